@@ -1,0 +1,1 @@
+"""The world behind protocols: simulated (PyBullet) and, later, hardware backends."""

@@ -1,0 +1,1 @@
+"""Value types and geometry shared by every layer."""
