@@ -7,10 +7,12 @@ sense, and a real foundation-model backend; all are chosen by configuration.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol, Sequence
+from typing import Protocol, Sequence, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
+
+from visograsp_bt.core.types import RGBDFrame
 
 
 @dataclass(frozen=True)
@@ -133,4 +135,16 @@ class Segmenter(Protocol):
 
     def segment(self, image: NDArray[np.uint8], detections: Sequence[Detection2D]) -> list[InstanceMask]:
         """One mask per detection (empty masks are dropped, with the reason logged by the caller)."""
+        ...
+
+
+@runtime_checkable
+class FrameObserver(Protocol):
+    """Optional: a backend that needs the whole RGB-D frame (e.g. depth), not only the colour image.
+
+    AMOV3D calls :meth:`observe` with each frame before it asks ``describe``/``detect``/``segment``.
+    """
+
+    def observe(self, frame: RGBDFrame) -> None:
+        """Take the frame the next questions are about."""
         ...

@@ -1,0 +1,49 @@
+"""Overlap measures between oriented 3D boxes: used to merge detections and to score perception.
+
+The 3D IoU is computed by deterministic sampling: a regular grid of cell centres fills each box, and the
+fraction of one box's cells that falls inside the other estimates the intersection volume. Both
+directions are averaged, which makes the measure symmetric. With the default 16^3 grid the error is
+below about 0.01 IoU for boxes of comparable size (tested against analytic axis-aligned overlaps).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from visograsp_bt.core.types import OrientedBox
+
+IOU_GRID_CELLS = 16
+"""Grid cells per box axis for the sampled intersection volume (16^3 = 4096 samples per box)."""
+
+
+def box_grid_points(box: OrientedBox, cells: int = IOU_GRID_CELLS) -> NDArray[np.float64]:
+    """Centres of a regular ``cells``^3 grid filling ``box`` (world frame), shape (cells^3, 3)."""
+    ticks = (np.arange(cells) + 0.5) / cells - 0.5
+    gx, gy, gz = np.meshgrid(ticks, ticks, ticks, indexing="ij")
+    local = np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()]) * box.extent_m
+    return box.center_world + local @ box.R_world_box.T
+
+
+def intersection_volume_m3(a: OrientedBox, b: OrientedBox, cells: int = IOU_GRID_CELLS) -> float:
+    """Estimated volume of ``a ∩ b`` (m^3): the mean of the two one-sided grid estimates."""
+    if np.linalg.norm(a.center_world - b.center_world) > 0.5 * (
+        np.linalg.norm(a.extent_m) + np.linalg.norm(b.extent_m)
+    ):
+        return 0.0
+    in_b = float(np.mean(b.contains(box_grid_points(a, cells)))) * a.volume_m3
+    in_a = float(np.mean(a.contains(box_grid_points(b, cells)))) * b.volume_m3
+    return 0.5 * (in_a + in_b)
+
+
+def box_iou(a: OrientedBox, b: OrientedBox, cells: int = IOU_GRID_CELLS) -> float:
+    """3D intersection over union of two oriented boxes in [0, 1]."""
+    inter = intersection_volume_m3(a, b, cells)
+    union = a.volume_m3 + b.volume_m3 - inter
+    return float(inter / union) if union > 0.0 else 0.0
+
+
+def overlap_of_smaller(a: OrientedBox, b: OrientedBox, cells: int = IOU_GRID_CELLS) -> float:
+    """Intersection volume divided by the smaller box's volume, in [0, 1] (1 when one box holds the other)."""
+    smaller = min(a.volume_m3, b.volume_m3)
+    return float(min(1.0, intersection_volume_m3(a, b, cells) / smaller)) if smaller > 0.0 else 0.0

@@ -1,0 +1,268 @@
+"""The persistent object list O' of AMOV3D (paper §IV-B2, Eq. 3–4): merge or add, across views.
+
+Association of a new observation O_i^t with a known object O_j (the φ of Eq. 4):
+
+* **Geometry agrees** when the new box and the known box overlap (intersection over the smaller box
+  >= ``merge_min_overlap``), or when a fraction >= ``merge_min_overlap`` of the new points lies within
+  ``point_near_m`` of the object's accumulated points (a partial view that re-sees a face), or when the
+  box centres are closer than ``merge_center_distance_m``.
+* **Semantics agree** when :func:`~visograsp_bt.perception.labels.label_similarity` of the new label to
+  any label voted for the object is >= ``label_min_similarity`` ("red mug" joins "red cup").
+* Merge when both agree, or when the geometry agrees *strongly* (overlap >= ``strong_overlap`` and volume
+  ratio >= ``strong_volume_ratio``) whatever the labels: two objects cannot fill the same space, so this
+  is a label confusion ("red can" for the Pringles can). A ball inside a bowl overlaps fully but has a
+  small volume ratio, so it stays a separate object.
+* Otherwise add. Within one frame each known object takes at most one observation (greedy by score).
+
+Label votes: every merge adds ``score * min(1, n_points / vote_full_points)`` to the voted label's weight
+(clear, large views count more). The object's label is the label of largest weight; ties go to the label
+seen first. Colour and pattern are voted the same way.
+
+Memory: the accumulated points are voxel-downsampled after every merge and capped at ``max_points`` by
+an evenly spaced subsample; the box is refitted from them (``fit_box``). Objects out of view stay in the
+list; :meth:`ObjectList.remove` takes out an object that was grasped away.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from visograsp_bt.core.types import OrientedBox, SceneObject
+from visograsp_bt.perception.box_metrics import overlap_of_smaller
+from visograsp_bt.perception.interfaces import KnownObject, ObjectDescription
+from visograsp_bt.perception.labels import is_container_label, label_similarity
+from visograsp_bt.perception.lifting import LiftingParams, fit_box, voxel_downsample
+
+
+@dataclass(frozen=True)
+class ObjectListParams:
+    """Association, voting and memory settings of O'.
+
+    Attributes:
+        merge_center_distance_m: box centres closer than this count as the same place (m).
+        merge_min_overlap: minimum box overlap (of the smaller) or near-point fraction for geometry to agree.
+        point_near_m: a new point within this distance of an accumulated point re-sees the object (m).
+        label_min_similarity: minimum label similarity for semantics to agree.
+        strong_overlap: overlap above which a merge ignores the labels (label confusion).
+        strong_volume_ratio: ... provided the smaller box has at least this fraction of the larger volume.
+        vote_full_points: an observation with this many points casts a full-weight label vote.
+        max_points: cap on the accumulated points per object.
+        target_min_similarity: minimum label similarity for :meth:`ObjectList.find_target`.
+        alternative_label_discount: a target matching only a minority label of an object scores this much less.
+        lifting: box fit and voxel size for the accumulated points.
+    """
+
+    merge_center_distance_m: float = 0.03
+    merge_min_overlap: float = 0.3
+    point_near_m: float = 0.008
+    label_min_similarity: float = 0.5
+    strong_overlap: float = 0.6
+    strong_volume_ratio: float = 0.3
+    vote_full_points: int = 200
+    max_points: int = 4000
+    target_min_similarity: float = 0.5
+    alternative_label_discount: float = 0.9
+    lifting: LiftingParams = field(default_factory=LiftingParams)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One lifted detection of the current view (O_i^t).
+
+    Attributes:
+        description: label and attributes from the VLM.
+        points_world: (N, 3) world points of the object in this view.
+        score: detector confidence in [0, 1].
+        visible_px: mask pixels in this view.
+    """
+
+    description: ObjectDescription
+    points_world: NDArray[np.float64]
+    score: float = 1.0
+    visible_px: int = 0
+
+
+@dataclass(frozen=True)
+class MergeResult:
+    """Outcome of integrating one observation: the object id and whether it was added or merged."""
+
+    object_id: int
+    merged: bool
+
+
+@dataclass
+class _Track:
+    obj: SceneObject
+    label_votes: dict[str, float]
+    color_votes: dict[str, float]
+    pattern_votes: dict[str, float]
+
+
+def _vote(votes: dict[str, float], key: str, weight: float) -> str:
+    """Add a vote and return the winner (largest weight; ties to the earliest key, dict order)."""
+    votes[key] = votes.get(key, 0.0) + weight
+    best = max(votes.values())
+    return next(k for k, w in votes.items() if w >= best - 1e-12)
+
+
+class ObjectList:
+    """O': objects with stable ids, merged across views (see module docstring for the rules)."""
+
+    def __init__(self, *, params: ObjectListParams | None = None) -> None:
+        self.params = params or ObjectListParams()
+        self._tracks: dict[int, _Track] = {}
+        self._next_id = 0
+
+    def __len__(self) -> int:
+        return len(self._tracks)
+
+    def objects(self) -> list[SceneObject]:
+        """Snapshot of every object (copies; the point arrays are shared and must not be mutated)."""
+        return [replace(t.obj) for t in self._tracks.values()]
+
+    def get(self, object_id: int) -> SceneObject | None:
+        """The object with ``object_id`` (a copy), or None."""
+        t = self._tracks.get(object_id)
+        return replace(t.obj) if t else None
+
+    def label_votes(self, object_id: int) -> dict[str, float]:
+        """Label -> accumulated vote weight of one object (empty for an unknown id)."""
+        t = self._tracks.get(object_id)
+        return dict(t.label_votes) if t else {}
+
+    def remove(self, object_id: int) -> bool:
+        """Forget an object (grasped away); returns whether it was in the list."""
+        return self._tracks.pop(object_id, None) is not None
+
+    def clear(self) -> None:
+        """Forget every object (ids keep counting up, so old ids are never reused)."""
+        self._tracks.clear()
+
+    def integrate(self, observations: list[Observation], stamp_s: float) -> list[MergeResult]:
+        """Merge or add each observation of one view (Eq. 3–4); results are in input order."""
+        boxes = [fit_box(o.points_world, params=self.params.lifting) for o in observations]
+        candidates: list[tuple[float, int, int]] = []
+        for i, (obs, box) in enumerate(zip(observations, boxes, strict=True)):
+            for oid, track in self._tracks.items():
+                score = self._association_score(obs, box, track)
+                if score is not None:
+                    candidates.append((score, i, oid))
+        assigned: dict[int, int] = {}
+        taken: set[int] = set()
+        for _, i, oid in sorted(candidates, key=lambda c: (-c[0], c[1], c[2])):
+            if i not in assigned and oid not in taken:
+                assigned[i] = oid
+                taken.add(oid)
+        results = []
+        for i, (obs, box) in enumerate(zip(observations, boxes, strict=True)):
+            if i in assigned:
+                self._merge(self._tracks[assigned[i]], obs, stamp_s)
+                results.append(MergeResult(assigned[i], merged=True))
+            else:
+                results.append(MergeResult(self._add(obs, box, stamp_s), merged=False))
+        return results
+
+    def find_target(self, target: str) -> SceneObject | None:
+        """The object that best matches the target prompt, or None when nothing matches well enough.
+
+        The prompt is compared with each object's "colour label" (voted label and colour); a minority
+        label voted for the object counts with ``alternative_label_discount``. Ties: more views, lower id.
+        """
+        best: tuple[float, int, int] | None = None
+        for oid, t in self._tracks.items():
+            s = self.target_similarity(target, oid)
+            if s >= self.params.target_min_similarity and (best is None or (s, t.obj.n_views, -oid) > best):
+                best = (s, t.obj.n_views, -oid)
+        return self.get(-best[2]) if best else None
+
+    def target_similarity(self, target: str, object_id: int) -> float:
+        """How well ``target`` names the object ``object_id`` (0 for an unknown id)."""
+        t = self._tracks.get(object_id)
+        if t is None:
+            return 0.0
+        main = label_similarity(target, _with_color(t.obj.label, t.obj.color))
+        others = [label_similarity(target, lbl) for lbl in t.label_votes if lbl != t.obj.label]
+        return max([main] + [self.params.alternative_label_discount * s for s in others])
+
+    def known_objects(self, visible_px: dict[int, int] | None = None) -> list[KnownObject]:
+        """What a VLM may be told about O' (perception only), with pixels visible now per object id."""
+        visible_px = visible_px or {}
+        out = []
+        for oid, t in self._tracks.items():
+            b = t.obj.box
+            out.append(
+                KnownObject(
+                    label=t.obj.label,
+                    color=t.obj.color,
+                    center_world=tuple(float(v) for v in b.center_world),
+                    extent_m=tuple(float(v) for v in b.extent_m),
+                    top_z_m=b.max_z,
+                    visible_px=int(visible_px.get(oid, 0)),
+                    is_container=is_container_label(t.obj.label),
+                )
+            )
+        return out
+
+    def _association_score(self, obs: Observation, box: OrientedBox, track: _Track) -> float | None:
+        p = self.params
+        old = track.obj.box
+        overlap = overlap_of_smaller(box, old)
+        near = _near_fraction(obs.points_world, track.obj.points_world, p.point_near_m)
+        geometry = max(overlap, near)
+        close = float(np.linalg.norm(box.center_world - old.center_world)) <= p.merge_center_distance_m
+        if geometry < p.merge_min_overlap and not close:
+            return None
+        label = _with_color(obs.description.label, obs.description.color)
+        semantic = max(label_similarity(label, _with_color(lbl, track.obj.color)) for lbl in track.label_votes)
+        volumes = sorted([box.volume_m3, old.volume_m3])
+        strong = geometry >= p.strong_overlap and volumes[0] >= p.strong_volume_ratio * volumes[1]
+        if semantic < p.label_min_similarity and not strong:
+            return None
+        return geometry + semantic
+
+    def _weight(self, obs: Observation) -> float:
+        return obs.score * min(1.0, len(obs.points_world) / self.params.vote_full_points)
+
+    def _add(self, obs: Observation, box: OrientedBox, stamp_s: float) -> int:
+        oid = self._next_id
+        self._next_id += 1
+        w = self._weight(obs)
+        d = obs.description
+        obj = SceneObject(oid, d.label, d.color, d.pattern, d.relation, box, obs.points_world, 1, stamp_s)
+        self._tracks[oid] = _Track(obj, {d.label: w}, {d.color: w}, {d.pattern: w})
+        return oid
+
+    def _merge(self, track: _Track, obs: Observation, stamp_s: float) -> None:
+        w = self._weight(obs)
+        d = obs.description
+        obj = track.obj
+        obj.label = _vote(track.label_votes, d.label, w)
+        obj.color = _vote(track.color_votes, d.color, w)
+        obj.pattern = _vote(track.pattern_votes, d.pattern, w)
+        obj.relation = d.relation or obj.relation
+        pts = voxel_downsample(np.vstack([obj.points_world, obs.points_world]), self.params.lifting.voxel_size_m)
+        if len(pts) > self.params.max_points:
+            pts = pts[np.linspace(0, len(pts) - 1, self.params.max_points).astype(int)]
+        obj.points_world = pts
+        obj.box = fit_box(pts, params=self.params.lifting)
+        obj.n_views += 1
+        obj.last_seen_s = stamp_s
+
+
+def _with_color(label: str, color: str) -> str:
+    """``"red cup"`` from label "cup" and colour "red" (the label alone if it already names a colour)."""
+    if not color or color == "unknown" or color.lower() in label.lower():
+        return label
+    return f"{color} {label}"
+
+
+def _near_fraction(new: NDArray[np.float64], old: NDArray[np.float64], radius_m: float) -> float:
+    """Fraction of ``new`` points within ``radius_m`` of some ``old`` point."""
+    if len(new) == 0 or len(old) == 0:
+        return 0.0
+    dist, _ = cKDTree(old).query(new, k=1, distance_upper_bound=radius_m)
+    return float(np.mean(np.isfinite(dist)))

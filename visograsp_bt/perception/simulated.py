@@ -1,0 +1,265 @@
+"""Embedded-default stand-ins for the VLM, detector and segmenter, fed by the renderer's segmentation.
+
+They see only what is visible in the current frame: an instance counts as visible when it covers at
+least ``min_visible_px`` pixels of the latest :class:`~visograsp_bt.core.types.InstanceSegmentation`
+(from the sim camera's ``last_segmentation``). Nothing hidden is ever named. Degradations emulate real
+model errors, all drawn from an RNG seeded by ``(seed, frame seq, instance id)``, so the VLM and the
+detector agree on the same confusion in a frame, and runs repeat exactly:
+
+* label confusion: ``label_confusions`` maps a true label to what the VLM says instead ("pringles can"
+  -> "red can"), with ``confusion_probability`` per instance and frame;
+* missed small masks: the detector misses instances under ``small_mask_px`` pixels with
+  ``miss_small_probability``;
+* eroded masks: the segmenter erodes every mask by ``erode_px``.
+
+The VLM's reasoning answers come from :mod:`~visograsp_bt.perception.occlusion_reasoning` over the
+object list it is given, restricted to objects visible now. :func:`add_depth_noise` degrades depth.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from visograsp_bt.core.types import InstanceSegmentation, RGBDFrame
+from visograsp_bt.perception.interfaces import (
+    Detection2D,
+    InstanceMask,
+    KnownObject,
+    ObjectDescription,
+    OccluderAnswer,
+    RemovalOrder,
+)
+from visograsp_bt.perception.labels import label_similarity
+from visograsp_bt.perception.occlusion_reasoning import ReasoningParams, find_occluder, removal_order
+
+SegmentationSource = Callable[[], InstanceSegmentation]
+"""Returns the segmentation of the latest camera frame (``SimCamera.last_segmentation``)."""
+
+SOURCE_NAME = "simulated"
+
+NEIGHBOUR_GAP_PX = 2
+"""Masks closer than this (px) touch, for the "next to" relation."""
+
+
+@dataclass(frozen=True)
+class SimulatedParams:
+    """Visibility and degradation settings of the simulated backends.
+
+    Attributes:
+        min_visible_px: fewer pixels than this and an instance is not visible.
+        small_mask_px: instances below this many pixels may be missed by the detector.
+        miss_small_probability: probability of missing such a small instance.
+        erode_px: erosion of the segmenter's masks (px).
+        label_confusions: true label -> the label the VLM says instead.
+        confusion_probability: probability that a confusable instance is misnamed in a frame.
+        match_min_similarity: detector: minimum label similarity between a prompt and an instance.
+        box_min_iou: segmenter: minimum 2D box IoU between a detection and an instance.
+        seed: RNG seed of all degradations.
+        reasoning: thresholds of the occlusion reasoner.
+    """
+
+    min_visible_px: int = 50
+    small_mask_px: int = 0
+    miss_small_probability: float = 0.0
+    erode_px: int = 0
+    label_confusions: Mapping[str, str] = field(default_factory=dict)
+    confusion_probability: float = 0.0
+    match_min_similarity: float = 0.5
+    box_min_iou: float = 0.5
+    seed: int = 0
+    reasoning: ReasoningParams = field(default_factory=ReasoningParams)
+
+
+@dataclass(frozen=True)
+class VisibleInstance:
+    """One visible instance of the current segmentation."""
+
+    instance_id: int
+    mask: NDArray[np.bool_]
+    pixels: int
+    box_xyxy: tuple[float, float, float, float]
+    description: ObjectDescription
+    true_label: str
+
+
+def _rng(params: SimulatedParams, seq: int, instance_id: int, stream: int) -> np.random.Generator:
+    return np.random.default_rng([params.seed, seq, instance_id, stream])
+
+
+def _neighbour(iid: int, masks: dict[int, NDArray[np.bool_]]) -> int | None:
+    """The visible instance with the longest shared mask border with ``iid``, None if none touches."""
+    grown = ndimage.binary_dilation(masks[iid], iterations=NEIGHBOUR_GAP_PX)
+    contact = {j: int((grown & m).sum()) for j, m in masks.items() if j != iid}
+    best = max(contact.items(), key=lambda kv: (kv[1], -kv[0]), default=(None, 0))
+    return best[0] if best[1] > 0 else None
+
+
+def visible_instances(seg: InstanceSegmentation, params: SimulatedParams) -> list[VisibleInstance]:
+    """Instances with at least ``min_visible_px`` pixels, largest first, with the VLM's (confused) naming."""
+    ids, counts = np.unique(seg.instance_ids[seg.instance_ids >= 0], return_counts=True)
+    kept = [(int(i), int(c)) for i, c in zip(ids, counts, strict=True) if c >= params.min_visible_px and int(i) in seg.metadata]
+    kept.sort(key=lambda ic: (-ic[1], ic[0]))
+    masks = {i: seg.instance_ids == i for i, _ in kept}
+    labels = {i: seg.metadata[i].get("label", "object") for i, _ in kept}
+    out = []
+    for i, c in kept:
+        meta = seg.metadata[i]
+        said = labels[i]
+        wrong = params.label_confusions.get(said)
+        if wrong is not None and _rng(params, seg.seq, i, 0).random() < params.confusion_probability:
+            said = wrong
+        nb = _neighbour(i, masks)
+        rel = f"next to {labels[nb]}" if nb is not None else ""
+        vs, us = np.nonzero(masks[i])
+        box = (float(us.min()), float(vs.min()), float(us.max() + 1), float(vs.max() + 1))
+        desc = ObjectDescription(said, meta.get("color", "unknown"), meta.get("pattern", "plain"), rel)
+        out.append(VisibleInstance(i, masks[i], c, box, desc, labels[i]))
+    return out
+
+
+def _box_iou_2d(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> float:
+    iw = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    ih = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = iw * ih
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+class SimulatedVLM:
+    """Names the visible instances (target first) and reasons over the visible part of O'."""
+
+    def __init__(self, source: SegmentationSource, *, params: SimulatedParams | None = None) -> None:
+        self.source = source
+        self.params = params or SimulatedParams()
+
+    def describe(self, image: NDArray[np.uint8], target: str) -> list[ObjectDescription]:
+        """Visible objects as (label, colour, pattern, relation); the best target match first."""
+        descs = [v.description for v in visible_instances(self.source(), self.params)]
+        scores = [label_similarity(target, d.prompt()) for d in descs]
+        if descs and max(scores) >= self.params.match_min_similarity:
+            first = int(np.argmax(scores))
+            descs.insert(0, descs.pop(first))
+        return descs
+
+    def find_occluder(self, image: NDArray[np.uint8], target: str, objects: Sequence[KnownObject]) -> OccluderAnswer:
+        """MoRE vote among the objects visible now (never a hidden one)."""
+        return find_occluder(target, self._visible(target, objects), params=self.params.reasoning, source=SOURCE_NAME)
+
+    def removal_order(self, image: NDArray[np.uint8], target: str, objects: Sequence[KnownObject]) -> RemovalOrder:
+        """Heuristic removal order among the objects visible now."""
+        return removal_order(target, self._visible(target, objects), params=self.params.reasoning, source=SOURCE_NAME)
+
+    def _visible(self, target: str, objects: Sequence[KnownObject]) -> list[KnownObject]:
+        """Objects visible now, plus the target's last known entry if it is out of sight.
+
+        The target entry is never a candidate (the reasoner recognises it by label); it only tells the
+        spatial expert where the target was last seen.
+        """
+        visible = [o for o in objects if o.visible_px >= self.params.min_visible_px]
+        hidden = [o for o in objects if o.visible_px < self.params.min_visible_px]
+        match = self.params.reasoning.target_match
+        scored = [(label_similarity(target, f"{o.color} {o.label}"), i) for i, o in enumerate(hidden)]
+        best = max(scored, default=(0.0, -1))
+        return visible + ([hidden[best[1]]] if best[0] >= match else [])
+
+
+class SimulatedDetector:
+    """A perfect open-vocabulary detector over the visible instances, optionally missing small ones."""
+
+    def __init__(self, source: SegmentationSource, *, params: SimulatedParams | None = None) -> None:
+        self.source = source
+        self.params = params or SimulatedParams()
+
+    def detect(self, image: NDArray[np.uint8], descriptions: Sequence[ObjectDescription]) -> list[Detection2D]:
+        """At most one box per description: the best-matching unused visible instance."""
+        seg = self.source()
+        p = self.params
+        pool = [
+            v for v in visible_instances(seg, p)
+            if not (v.pixels < p.small_mask_px and _rng(p, seg.seq, v.instance_id, 1).random() < p.miss_small_probability)
+        ]
+        used: set[int] = set()
+        out = []
+        for d in descriptions:
+            scored = [
+                (1.0 if v.description == d else label_similarity(d.prompt(), v.description.prompt()), v)
+                for v in pool if v.instance_id not in used
+            ]
+            if not scored:
+                continue
+            score, best = max(scored, key=lambda sv: (sv[0], sv[1].pixels))
+            if score >= p.match_min_similarity:
+                used.add(best.instance_id)
+                out.append(Detection2D(best.box_xyxy, float(score), d))
+        return out
+
+
+class SimulatedSegmenter:
+    """Box-prompted masks from the segmentation buffer: the instance that best fills the box."""
+
+    def __init__(self, source: SegmentationSource, *, params: SimulatedParams | None = None) -> None:
+        self.source = source
+        self.params = params or SimulatedParams()
+
+    def segment(self, image: NDArray[np.uint8], detections: Sequence[Detection2D]) -> list[InstanceMask]:
+        """One mask per detection (empty when no visible instance matches the box)."""
+        seg = self.source()
+        pool = visible_instances(seg, replace(self.params, label_confusions={}))
+        out = []
+        for det in detections:
+            scored = [(_box_iou_2d(det.box_xyxy, v.box_xyxy), v) for v in pool]
+            iou, best = max(scored, key=lambda sv: (sv[0], sv[1].pixels), default=(0.0, None))
+            mask = np.zeros(seg.instance_ids.shape, dtype=bool)
+            if best is not None and iou >= self.params.box_min_iou:
+                x0, y0, x1, y1 = (int(round(c)) for c in det.box_xyxy)
+                mask[y0:y1, x0:x1] = best.mask[y0:y1, x0:x1]
+                if self.params.erode_px > 0:
+                    mask = ndimage.binary_erosion(mask, iterations=self.params.erode_px)
+            out.append(InstanceMask(det, mask))
+        return out
+
+
+def simulated_backends(
+    source: SegmentationSource, *, params: SimulatedParams | None = None
+) -> tuple[SimulatedVLM, SimulatedDetector, SimulatedSegmenter]:
+    """The three stand-ins sharing one segmentation source and one parameter set."""
+    p = params or SimulatedParams()
+    return SimulatedVLM(source, params=p), SimulatedDetector(source, params=p), SimulatedSegmenter(source, params=p)
+
+
+@dataclass(frozen=True)
+class DepthNoiseParams:
+    """A structured-light/ToF-like depth error model.
+
+    Attributes:
+        sigma_m: constant part of the per-pixel Gaussian noise (m).
+        sigma_per_m2: part growing with depth squared (m per m^2).
+        dropout_probability: fraction of pixels that read invalid (0).
+        edge_jump_m: pixels whose 3x3 neighbourhood spans more depth than this are edge pixels (m).
+        flying_pixel_probability: an edge pixel takes a random depth between its neighbours' min and max.
+    """
+
+    sigma_m: float = 0.001
+    sigma_per_m2: float = 0.0025
+    dropout_probability: float = 0.01
+    edge_jump_m: float = 0.02
+    flying_pixel_probability: float = 0.5
+
+
+def add_depth_noise(frame: RGBDFrame, *, params: DepthNoiseParams, rng: np.random.Generator) -> RGBDFrame:
+    """A copy of ``frame`` with noisy depth: Gaussian (sigma grows with z^2), dropouts, flying edge pixels."""
+    d = frame.depth_m.astype(np.float64)
+    valid = np.isfinite(d) & (d > 0)
+    lo = ndimage.minimum_filter(np.where(valid, d, np.inf), size=3)
+    hi = ndimage.maximum_filter(np.where(valid, d, 0.0), size=3)
+    edge = valid & (hi - lo > params.edge_jump_m)
+    fly = edge & (rng.random(d.shape) < params.flying_pixel_probability)
+    noisy = d + rng.normal(size=d.shape) * (params.sigma_m + params.sigma_per_m2 * d**2)
+    noisy[fly] = lo[fly] + rng.random(int(fly.sum())) * (hi[fly] - lo[fly])
+    noisy[~valid | (rng.random(d.shape) < params.dropout_probability)] = 0.0
+    return replace(frame, depth_m=noisy.astype(np.float32))
