@@ -1,0 +1,1 @@
+"""py_trees leaves: thin adapters between the blackboard and the algorithms and drivers."""

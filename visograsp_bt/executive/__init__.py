@@ -1,0 +1,1 @@
+"""The behaviour-tree executive: tree files, registry, runner, observers, logs and recordings."""

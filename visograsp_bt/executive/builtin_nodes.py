@@ -1,0 +1,158 @@
+"""The composites and decorators every tree file can use, with their declared parameters.
+
+See ``trees/FORMAT.md`` for their semantics. ``memory`` is required on sequences and selectors (py_trees'
+with/without-memory difference is the most common source of surprises, so a file must say which).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import py_trees
+from py_trees.behaviour import Behaviour
+
+from visograsp_bt.executive.sim_decorators import BlackboardGuard, RateLimit, SimTimeout
+
+ParallelPolicyName = Literal["success_on_all", "success_on_one", "success_on_selected"]
+
+
+@dataclass(frozen=True)
+class MemoryParams:
+    """Parameters of Sequence and Selector."""
+
+    memory: bool
+    """True: resume at the running child; False: re-evaluate from the first child every tick."""
+
+
+@dataclass(frozen=True)
+class ParallelParams:
+    """Parameters of Parallel (FAILURE as soon as any child fails, under every policy)."""
+
+    policy: ParallelPolicyName
+    """When the parallel succeeds: all children, one child, or the ``selected`` ones."""
+    synchronise: bool = True
+    """success_on_all/selected: do not re-tick children that already succeeded."""
+    selected: tuple[str, ...] = ()
+    """success_on_selected: names of the children that must succeed."""
+
+
+@dataclass(frozen=True)
+class NoParams:
+    """A node without parameters."""
+
+
+@dataclass(frozen=True)
+class RetryParams:
+    """Parameters of Retry."""
+
+    num_failures: int
+    """Child failures tolerated (the child is restarted after each) before Retry fails."""
+
+
+@dataclass(frozen=True)
+class RepeatParams:
+    """Parameters of Repeat."""
+
+    num_success: int
+    """Child successes needed before Repeat succeeds (-1: repeat forever); a failure fails at once."""
+
+
+@dataclass(frozen=True)
+class TimeoutParams:
+    """Parameters of Timeout."""
+
+    duration_s: float
+    """Budget on the run's clock (s) for the child to finish."""
+
+
+@dataclass(frozen=True)
+class RateLimitParams:
+    """Parameters of RateLimit."""
+
+    period_s: float
+    """Minimum run time between two starts of the child (s)."""
+
+
+@dataclass(frozen=True)
+class GuardParams:
+    """Parameters of Guard."""
+
+    key: str
+    """Blackboard key the guard reads before every tick."""
+    value: Any = True
+    """The child runs only while the key equals this value."""
+
+
+def _sequence(name: str, params: MemoryParams, children: Sequence[Behaviour]) -> Behaviour:
+    return py_trees.composites.Sequence(name=name, memory=params.memory, children=list(children))
+
+
+def _selector(name: str, params: MemoryParams, children: Sequence[Behaviour]) -> Behaviour:
+    return py_trees.composites.Selector(name=name, memory=params.memory, children=list(children))
+
+
+def _parallel(name: str, params: ParallelParams, children: Sequence[Behaviour]) -> Behaviour:
+    policies = py_trees.common.ParallelPolicy
+    policy: py_trees.common.ParallelPolicy.Base
+    if params.policy == "success_on_all":
+        policy = policies.SuccessOnAll(synchronise=params.synchronise)
+    elif params.policy == "success_on_one":
+        policy = policies.SuccessOnOne()
+    else:
+        by_name = {c.name: c for c in children}
+        missing = [n for n in params.selected if n not in by_name]
+        if missing or not params.selected:
+            raise ValueError(f"selected must name children of the parallel; unknown: {missing or '(none given)'}")
+        policy = policies.SuccessOnSelected(
+            children=[by_name[n] for n in params.selected], synchronise=params.synchronise
+        )
+    return py_trees.composites.Parallel(name=name, policy=policy, children=list(children))
+
+
+def _inverter(name: str, params: NoParams, child: Behaviour) -> Behaviour:
+    return py_trees.decorators.Inverter(name=name, child=child)
+
+
+def _retry(name: str, params: RetryParams, child: Behaviour) -> Behaviour:
+    return py_trees.decorators.Retry(name=name, child=child, num_failures=params.num_failures)
+
+
+def _repeat(name: str, params: RepeatParams, child: Behaviour) -> Behaviour:
+    return py_trees.decorators.Repeat(name=name, child=child, num_success=params.num_success)
+
+
+def _timeout(name: str, params: TimeoutParams, child: Behaviour) -> Behaviour:
+    return SimTimeout(name=name, child=child, duration_s=params.duration_s)
+
+
+def _rate_limit(name: str, params: RateLimitParams, child: Behaviour) -> Behaviour:
+    return RateLimit(name=name, child=child, period_s=params.period_s)
+
+
+def _guard(name: str, params: GuardParams, child: Behaviour) -> Behaviour:
+    return BlackboardGuard(name=name, child=child, key=params.key, value=params.value)
+
+
+BuiltinEntry = tuple[str, Callable[..., Behaviour], type, str]
+
+BUILTIN_COMPOSITES: tuple[BuiltinEntry, ...] = (
+    ("Sequence", _sequence, MemoryParams, "Tick children in order until one does not succeed."),
+    ("Selector", _selector, MemoryParams, "Tick children in order until one does not fail (fallback)."),
+    ("Parallel", _parallel, ParallelParams, "Tick every child every tick; policy decides success."),
+)
+"""(name, build(name, params, children), Params, description) of the built-in composites."""
+
+BUILTIN_DECORATORS: tuple[BuiltinEntry, ...] = (
+    ("Inverter", _inverter, NoParams, "Swap SUCCESS and FAILURE of the child."),
+    ("Retry", _retry, RetryParams, "Restart a failed child up to num_failures times."),
+    ("Repeat", _repeat, RepeatParams, "Restart a succeeded child until num_success successes."),
+    ("Timeout", _timeout, TimeoutParams, "FAILURE if the child runs longer than duration_s of run time."),
+    ("RateLimit", _rate_limit, RateLimitParams, "Start the child at most once per period_s of run time."),
+    ("Guard", _guard, GuardParams, "Run the child only while blackboard key == value (checked every tick)."),
+)
+"""(name, build(name, params, child), Params, description) of the built-in decorators."""
+
+GUARD_TYPE = "Guard"
+"""The decorator whose ``key`` parameter is a blackboard read (the loader checks it like a port)."""

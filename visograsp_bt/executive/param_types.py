@@ -1,0 +1,101 @@
+"""Type checks for parameter values from tree files and ``--set`` overrides.
+
+Supported declared types: ``bool``, ``int``, ``float`` (ints accepted), ``str``, ``Literal[...]``,
+``tuple[T, ...]``, ``tuple[A, B]``, ``list[T]``, ``T | None`` and ``Any``.
+"""
+
+from __future__ import annotations
+
+import types
+import typing
+from typing import Any
+
+import yaml
+
+TRUE_WORDS = ("true", "yes", "on", "1")
+FALSE_WORDS = ("false", "no", "off", "0")
+
+
+def type_label(tp: Any) -> str:
+    """Readable name of a declared type (``float``, ``tuple[str, ...]``)."""
+    if isinstance(tp, type) and not typing.get_args(tp):
+        return tp.__name__
+    return str(tp).replace("typing.", "")
+
+
+def _describe(value: Any) -> str:
+    return f"{value!r} ({type(value).__name__})"
+
+
+def coerce(value: Any, tp: Any) -> Any:
+    """Check ``value`` against the declared type ``tp`` and convert lists to tuples and ints to floats.
+
+    Raises:
+        TypeError: with a message "must be <type>, got <value> (<its type>)".
+    """
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        for option in (a for a in args if a is not type(None)):
+            try:
+                return coerce(value, option)
+            except TypeError:
+                continue
+        raise TypeError(f"must be {type_label(tp)}, got {_describe(value)}")
+    if origin is typing.Literal:
+        if value in args:
+            return value
+        raise TypeError(f"must be one of {', '.join(repr(a) for a in args)}, got {_describe(value)}")
+    if origin in (tuple, list):
+        if not isinstance(value, list | tuple):
+            raise TypeError(f"must be a list ({type_label(tp)}), got {_describe(value)}")
+        if origin is list:
+            return [coerce(v, args[0]) for v in value] if args else list(value)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(coerce(v, args[0]) for v in value)
+        if args and len(args) != len(value):
+            raise TypeError(f"must be a list of {len(args)} values ({type_label(tp)}), got {_describe(value)}")
+        return tuple(coerce(v, a) for v, a in zip(value, args, strict=True)) if args else tuple(value)
+    if tp is float:
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+    elif tp is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+    elif isinstance(tp, type) and isinstance(value, tp):
+        return value
+    raise TypeError(f"must be {type_label(tp)}, got {_describe(value)}")
+
+
+def parse_override(text: str, default: Any) -> Any:
+    """Parse a ``--set`` value typed by the parameter's default.
+
+    Raises:
+        ValueError: the text does not fit the default's type.
+    """
+    if isinstance(default, bool):
+        word = text.strip().lower()
+        if word in TRUE_WORDS:
+            return True
+        if word in FALSE_WORDS:
+            return False
+        raise ValueError(f"expected a boolean (true/false), got {text!r}")
+    if isinstance(default, int):
+        try:
+            return int(text)
+        except ValueError:
+            raise ValueError(f"expected an integer, got {text!r}") from None
+    if isinstance(default, float):
+        try:
+            return float(text)
+        except ValueError:
+            raise ValueError(f"expected a number, got {text!r}") from None
+    if isinstance(default, str) or default is None:
+        return text
+    value = yaml.safe_load(text)
+    if type(value) is not type(default):
+        raise ValueError(f"expected a {type(default).__name__} like {default!r}, got {text!r}")
+    return value
