@@ -1,0 +1,144 @@
+"""Grasp-order rules of the TGV-Planner (paper §IV-C, rules i–iv) as a typed decision.
+
+i) target Below something → that object is grasped first; ii) a High object in Proximity → grasp the
+target if it is graspable, otherwise the occluder must go (after the view has been optimised);
+iii) Low objects are ignored; iv) High occluders trigger V-NBV. One addition the paper leaves implicit:
+a target whose centre lies inside another object's box (a cup turned over it) cannot be exposed by any
+view, so that object must go.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from visograsp_bt.core.types import SceneObject
+from visograsp_bt.planning.relations import RelationParams, SpatialRelations, compute_relations
+
+
+class DecisionKind(enum.Enum):
+    """What the tree should do next for the current target."""
+
+    GRASP_TARGET = "grasp_target"
+    """Nothing on top and either no High occluder or the target is graspable: grasp it."""
+    REMOVE_OBJECT_ABOVE = "remove_object_above"
+    """The target is Below ``object_id`` (rule i): grasp that object first."""
+    REMOVE_OCCLUDER = "remove_occluder"
+    """A High occluder must go: the view is already optimised (stagnation) and the target is still
+    not graspable, or the target sits inside the occluder's box."""
+    VIEW_PLAN = "view_plan"
+    """High occluders hide the target: follow the V-NBV field (rule iv)."""
+    TARGET_UNKNOWN = "target_unknown"
+    """The target is not in the object list: occlusion reasoning has to name a likely occluder."""
+
+
+@dataclass(frozen=True)
+class PlanningDecision:
+    """The outcome of the rules for one target.
+
+    Attributes:
+        kind: what to do.
+        object_id: the object to grasp (the target for GRASP_TARGET / VIEW_PLAN, the object to remove
+            for REMOVE_*); None for TARGET_UNKNOWN.
+        high_occluder_ids: every object High relative to the target: the V-NBV occluders.
+        proximal_high_ids: the High occluders in Proximity to the target (rule ii).
+        reason: one line for logs and ``feedback_message``.
+    """
+
+    kind: DecisionKind
+    object_id: int | None
+    high_occluder_ids: tuple[int, ...] = ()
+    proximal_high_ids: tuple[int, ...] = ()
+    reason: str = ""
+
+
+def _topmost_above(relations: SpatialRelations, object_id: int) -> int:
+    """Follow Below links upward (the highest top first, ties by id) to an object with nothing on it."""
+    current, seen = object_id, {object_id}
+    while True:
+        above = [j for j in relations.objects_above(current) if j not in seen]
+        if not above:
+            return current
+        ref = relations.index(object_id)
+        current = max(above, key=lambda j: (relations.height_diff_m[relations.index(j), ref], -j))
+        seen.add(current)
+
+
+def decide(
+    objects: Sequence[SceneObject],
+    target_id: int | None,
+    *,
+    target_graspable: bool | None = None,
+    at_stagnation: bool = False,
+    params: RelationParams = RelationParams(),
+) -> PlanningDecision:
+    """Apply rules i–iv to the object list O' for the current target.
+
+    Args:
+        objects: the object list O' (boxes in the world frame).
+        target_id: id of the current target in ``objects``, or None when it has not been found.
+        target_graspable: the grasp criterion's verdict for the target (the tree passes it, e.g.
+            ``q* > q_max``); None when no grasp has been evaluated yet.
+        at_stagnation: the V-NBV field has stagnated at the current view (paper §IV-D, criterion iii).
+        params: relation thresholds.
+
+    Returns:
+        The decision with the occluders the V-NBV field needs.
+    """
+    by_id = {o.object_id: o for o in objects}
+    if target_id is None or target_id not in by_id:
+        return PlanningDecision(DecisionKind.TARGET_UNKNOWN, None, reason="target not in the object list")
+    ids = [o.object_id for o in objects]
+    relations = compute_relations(ids, [o.box for o in objects], params=params)
+    labels = {o.object_id: o.label for o in objects}
+    target = by_id[target_id]
+    if relations.objects_above(target_id):
+        first = _topmost_above(relations, target_id)
+        return PlanningDecision(
+            DecisionKind.REMOVE_OBJECT_ABOVE,
+            first,
+            reason=f"target '{target.label}' is below '{labels[first]}': grasp that first (rule i)",
+        )
+    high = relations.high_relative_to(target_id)
+    proximal = set(relations.proximal_to(target_id))
+    proximal_high = tuple(i for i in high if i in proximal)
+    container = [i for i in high if by_id[i].box.contains(np.asarray(target.box.center_world)[None])[0]]
+    if container:
+        return PlanningDecision(
+            DecisionKind.REMOVE_OCCLUDER,
+            container[0],
+            high,
+            proximal_high,
+            reason=f"target '{target.label}' lies inside the box of '{labels[container[0]]}': no view exposes it",
+        )
+    if not high:
+        return PlanningDecision(
+            DecisionKind.GRASP_TARGET, target_id, reason="no High occluder (Low neighbours ignored, rule iii)"
+        )
+    if target_graspable:
+        return PlanningDecision(
+            DecisionKind.GRASP_TARGET, target_id, high, proximal_high, reason="target graspable despite High occluders"
+        )
+    if at_stagnation:
+        centre = np.asarray(target.box.center_world)
+        nearest = min(
+            proximal_high or high,
+            key=lambda i: (float(np.linalg.norm(np.asarray(by_id[i].box.center_world) - centre)), i),
+        )
+        return PlanningDecision(
+            DecisionKind.REMOVE_OCCLUDER,
+            nearest,
+            high,
+            proximal_high,
+            reason=f"view optimised but target not graspable: remove High occluder '{labels[nearest]}' (rule ii)",
+        )
+    return PlanningDecision(
+        DecisionKind.VIEW_PLAN,
+        target_id,
+        high,
+        proximal_high,
+        reason=f"{len(high)} High occluder(s) ({len(proximal_high)} in proximity): follow V-NBV (rule iv)",
+    )
