@@ -6,7 +6,8 @@ now, and the time spent per stage. Occlusion reasoning (:meth:`Amov3D.find_occlu
 :meth:`Amov3D.removal_order`) asks the VLM about O' with the pixels visible in the latest view.
 
 A backend that needs the whole frame (the geometric backend uses depth) implements
-:class:`~visograsp_bt.perception.interfaces.FrameObserver`; ``update`` hands it the frame first.
+:class:`~visograsp_bt.perception.interfaces.FrameObserver`; ``update`` hands it the frame first, once
+per backend instance even when one instance plays several roles.
 """
 
 from __future__ import annotations
@@ -80,7 +81,7 @@ class PerceptionUpdate:
         target_id: id in O' of the target (seen now or earlier), None if unknown.
         target_visible: whether the target was detected in this frame.
         visible_px: object id -> mask pixels in this frame (objects detected now).
-        timings_s: stage name ("describe", "detect", "segment", "lift", "merge") -> seconds.
+        timings_s: stage name ("observe", "describe", "detect", "segment", "lift", "merge") -> seconds.
     """
 
     seq: int
@@ -132,9 +133,11 @@ class Amov3D:
             timings[stage] = now - clock
             clock = now
 
-        for backend in (self.vlm, self.detector, self.segmenter):
+        backends = {id(b): b for b in (self.vlm, self.detector, self.segmenter)}
+        for backend in backends.values():
             if isinstance(backend, FrameObserver):
                 backend.observe(frame)
+        lap("observe")
         descriptions = self.vlm.describe(frame.color, target)
         lap("describe")
         detections = self.detector.detect(frame.color, descriptions) if descriptions else []

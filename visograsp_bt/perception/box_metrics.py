@@ -1,4 +1,4 @@
-"""Overlap measures between oriented 3D boxes: used to merge detections and to score perception.
+"""Overlap measures between boxes (oriented 3D, and 2D image boxes): for merging and for scoring.
 
 The 3D IoU is computed by deterministic sampling: a regular grid of cell centres fills each box, and the
 fraction of one box's cells that falls inside the other estimates the intersection volume. Both
@@ -47,3 +47,12 @@ def overlap_of_smaller(a: OrientedBox, b: OrientedBox, cells: int = IOU_GRID_CEL
     """Intersection volume divided by the smaller box's volume, in [0, 1] (1 when one box holds the other)."""
     smaller = min(a.volume_m3, b.volume_m3)
     return float(min(1.0, intersection_volume_m3(a, b, cells) / smaller)) if smaller > 0.0 else 0.0
+
+
+def box_iou_2d(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> float:
+    """IoU of two image boxes ``(x0, y0, x1, y1)`` in pixels."""
+    iw = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    ih = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = iw * ih
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0

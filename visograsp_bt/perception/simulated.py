@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from visograsp_bt.core.types import InstanceSegmentation, RGBDFrame
+from visograsp_bt.perception.box_metrics import box_iou_2d
 from visograsp_bt.perception.interfaces import (
     Detection2D,
     InstanceMask,
@@ -122,14 +123,6 @@ def visible_instances(seg: InstanceSegmentation, params: SimulatedParams) -> lis
     return out
 
 
-def _box_iou_2d(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> float:
-    iw = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    ih = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = iw * ih
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
-
-
 class SimulatedVLM:
     """Names the visible instances (target first) and reasons over the visible part of O'."""
 
@@ -212,7 +205,7 @@ class SimulatedSegmenter:
         pool = visible_instances(seg, replace(self.params, label_confusions={}))
         out = []
         for det in detections:
-            scored = [(_box_iou_2d(det.box_xyxy, v.box_xyxy), v) for v in pool]
+            scored = [(box_iou_2d(det.box_xyxy, v.box_xyxy), v) for v in pool]
             iou, best = max(scored, key=lambda sv: (sv[0], sv[1].pixels), default=(0.0, None))
             mask = np.zeros(seg.instance_ids.shape, dtype=bool)
             if best is not None and iou >= self.params.box_min_iou:
