@@ -1,0 +1,1 @@
+"""Scene files: schema, bundled paper scenes, seeded random scenes."""

@@ -1,0 +1,1 @@
+"""The paper's eight scenes (Table I, §V), reconstructed as scene files."""
