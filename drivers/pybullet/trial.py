@@ -1,0 +1,127 @@
+"""One simulated trial's setup: the world, the settled scene, the referee, the arm at the initial view.
+
+The initial view looks at the scene's workspace centre (mean xy of the objects' file positions, see
+:func:`drivers.pybullet.scene_builder.workspace_center`) from 45 deg elevation on the robot's side,
+with a seeded jitter of elevation and azimuth so that trials with different seeds start from slightly
+different views, as a real arm's start pose varies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drivers.pybullet.referee import Referee, RefereeConfig
+from drivers.pybullet.scene_builder import (
+    INITIAL_VIEW_RADIUS_M,
+    SettleReport,
+    SettleSettings,
+    SpawnedScene,
+    settle,
+    spawn_scene,
+    workspace_center,
+)
+from drivers.pybullet.world import SimWorld, SimWorldConfig
+from visograsp_bt.core.transforms import Mat4
+from visograsp_bt.core.views import INITIAL_AZIMUTH_DEG, INITIAL_ELEVATION_DEG, view_on_sphere
+from visograsp_bt.errors import UserInputError
+from visograsp_bt.scenes.schema import Scene
+
+
+@dataclass(frozen=True)
+class InitialViewSettings:
+    """Where the wrist camera starts.
+
+    Attributes:
+        radius_m: distance from the workspace centre (m).
+        elevation_deg: elevation above the horizontal (paper: 45 deg).
+        azimuth_deg: azimuth about world z (180: from the robot's -x side).
+        jitter_deg: uniform jitter (+-) of elevation and azimuth, drawn from the trial seed (deg).
+    """
+
+    radius_m: float = INITIAL_VIEW_RADIUS_M
+    elevation_deg: float = INITIAL_ELEVATION_DEG
+    azimuth_deg: float = INITIAL_AZIMUTH_DEG
+    jitter_deg: float = 2.0
+
+
+@dataclass(frozen=True)
+class TrialSettings:
+    """Everything :meth:`SimTrial.create` needs besides the scene and the seed."""
+
+    view: InitialViewSettings = field(default_factory=InitialViewSettings)
+    settle: SettleSettings = field(default_factory=SettleSettings)
+    referee: RefereeConfig = field(default_factory=RefereeConfig)
+
+
+@dataclass
+class SimTrial:
+    """A ready trial: the arm at the initial view over a settled scene.
+
+    Attributes:
+        scene: the scene file.
+        world: the simulated robot cell (what the decision logic may use: arm, gripper, camera, clock).
+        spawned: the scene's bodies.
+        referee: the ground-truth referee (for the trial runner and evaluation only).
+        settle_report: how the scene settled.
+        T_world_camera_initial: the initial camera pose.
+    """
+
+    scene: Scene
+    world: SimWorld
+    spawned: SpawnedScene
+    referee: Referee
+    settle_report: SettleReport
+    T_world_camera_initial: Mat4
+
+    @staticmethod
+    def create(
+        scene: Scene,
+        *,
+        seed: int,
+        world_config: SimWorldConfig | None = None,
+        settings: TrialSettings | None = None,
+    ) -> SimTrial:
+        """Build the world, spawn and settle the scene, put the camera at the initial view.
+
+        Args:
+            scene: the validated scene.
+            seed: seeds the world (depth noise) and the initial-view jitter.
+            world_config: world settings (defaults of :class:`SimWorldConfig`).
+            settings: initial view, settling and referee settings.
+
+        Returns:
+            The trial; call ``trial.world.close()`` when done.
+
+        Raises:
+            UserInputError: an object fell off the table while settling, or the initial view is out of reach.
+        """
+        settings = settings or TrialSettings()
+        world = SimWorld(world_config or SimWorldConfig(), seed)
+        try:
+            T_world_camera = initial_camera_pose(scene, settings.view, np.random.default_rng(seed))
+            q = world.arm.solve_ik(world.camera_pose_to_tcp(T_world_camera))
+            if q is None:
+                raise UserInputError(f"scene '{scene.name}': the initial view is out of the arm's reach")
+            world.teleport_to_joints(q)
+            spawned = spawn_scene(world.client_id, scene)
+            report = settle(world.client_id, spawned, settings=settings.settle)
+            world.camera.set_instance_metadata(spawned.instance_metadata())
+            referee = Referee(
+                world.client_id,
+                spawned,
+                robot_body_id=world.robot_body_id,
+                finger_link_ids=world.finger_link_ids,
+                config=settings.referee,
+            )
+        except BaseException:
+            world.close()
+            raise
+        return SimTrial(scene, world, spawned, referee, report, world.camera.pose())
+
+
+def initial_camera_pose(scene: Scene, view: InitialViewSettings, rng: np.random.Generator) -> Mat4:
+    """The jittered initial ``T_world_camera`` looking at the scene's workspace centre."""
+    d_el, d_az = rng.uniform(-view.jitter_deg, view.jitter_deg, size=2)
+    return view_on_sphere(workspace_center(scene), view.radius_m, view.elevation_deg + d_el, view.azimuth_deg + d_az)
