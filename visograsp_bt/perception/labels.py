@@ -4,7 +4,9 @@ A label is split into colour words, the head noun (last non-colour word, mapped 
 the other words. :func:`label_similarity` scores two labels in [0, 1]:
 
 * 1.0 – same words after normalisation;
-* head nouns of the same synonym group (cup/mug): 0.8, minus 0.3 when both name different colours;
+* head nouns of the same synonym group (cup/mug): 0.8, minus 0.3 when both name different colours,
+  minus 0.3 when both carry specific words (modifiers, or a head noun other than the group's generic
+  first word) and these are disjoint ("tennis ball" vs "baseball", "jello box" vs "cereal box");
 * one label generic ("red object", from the geometric backend) and the colours agree: 0.6;
 * otherwise the Jaccard overlap of the content words, times 0.6 (e.g. "pringles can" vs "red can").
 """
@@ -21,16 +23,16 @@ COLOR_WORDS: frozenset[str] = frozenset(
 )
 """Words treated as colour attributes, not as part of the object's name."""
 
-SYNONYM_GROUPS: tuple[frozenset[str], ...] = (
-    frozenset({"cup", "mug", "glass", "beaker"}),
-    frozenset({"bowl", "dish", "basin"}),
-    frozenset({"box", "package", "carton", "pack", "packet", "cuboid", "block", "brick"}),
-    frozenset({"can", "tin", "canister", "cylinder", "tube", "pringles", "container"}),
-    frozenset({"ball", "baseball", "sphere", "orb", "softball"}),
-    frozenset({"bottle", "flask", "jar"}),
-    frozenset({"cloth", "towel", "rag", "napkin"}),
+SYNONYM_GROUPS: tuple[tuple[str, ...], ...] = (
+    ("cup", "mug", "glass", "beaker"),
+    ("bowl", "dish", "basin"),
+    ("box", "package", "carton", "pack", "packet", "cuboid", "block", "brick"),
+    ("can", "tin", "canister", "cylinder", "tube", "pringles", "container"),
+    ("ball", "baseball", "sphere", "orb", "softball"),
+    ("bottle", "flask", "jar"),
+    ("cloth", "towel", "rag", "napkin"),
 )
-"""Head nouns that name the same kind of object."""
+"""Head nouns that name the same kind of object; the first word of each group is the generic one."""
 
 CONTAINER_NOUNS: frozenset[str] = frozenset(
     {"cup", "mug", "bowl", "dish", "basin", "basket", "bin", "pot", "jar", "bucket", "tray", "glass"}
@@ -39,6 +41,7 @@ CONTAINER_NOUNS: frozenset[str] = frozenset(
 
 SAME_GROUP_SCORE = 0.8
 COLOR_CONFLICT_PENALTY = 0.3
+SPECIFIC_CONFLICT_PENALTY = 0.3
 WORD_OVERLAP_WEIGHT = 0.6
 GENERIC_COLOR_SCORE = 0.6
 STOP_WORDS: frozenset[str] = frozenset({"a", "an", "the", "of", "object", "thing", "item", "small", "large", "big"})
@@ -65,6 +68,17 @@ def colors_of(label: str) -> set[str]:
     return {w for w in words(label) if w in COLOR_WORDS}
 
 
+def specific_words(label: str) -> set[str]:
+    """Modifiers of the head noun plus the head itself unless it is its group's generic word."""
+    content = [w for w in words(label) if w not in COLOR_WORDS and w not in STOP_WORDS]
+    if not content:
+        return set()
+    head = content[-1]
+    g = _group(head)
+    generic = g >= 0 and SYNONYM_GROUPS[g][0] == head
+    return set(content[:-1]) | (set() if generic else {head})
+
+
 def _group(noun: str) -> int:
     for i, g in enumerate(SYNONYM_GROUPS):
         if noun in g:
@@ -83,7 +97,13 @@ def label_similarity(a: str, b: str) -> float:
     color_conflict = bool(ca) and bool(cb) and not (ca & cb)
     ha, hb = head_noun(a), head_noun(b)
     if ha and (ha == hb or (_group(ha) >= 0 and _group(ha) == _group(hb))):
-        return SAME_GROUP_SCORE - (COLOR_CONFLICT_PENALTY if color_conflict else 0.0)
+        sa, sb = specific_words(a), specific_words(b)
+        specific_conflict = bool(sa) and bool(sb) and not (sa & sb)
+        return (
+            SAME_GROUP_SCORE
+            - (COLOR_CONFLICT_PENALTY if color_conflict else 0.0)
+            - (SPECIFIC_CONFLICT_PENALTY if specific_conflict else 0.0)
+        )
     if (not ha or not hb) and ca and cb and (ca & cb):
         return GENERIC_COLOR_SCORE
     sa = {w for w in wa if w not in STOP_WORDS}

@@ -10,8 +10,9 @@ nothing is visible, any known object):
   another one (covering stacks), else the tallest candidate (largest line-of-sight shadow).
 * **material** – an open container (cup, bowl, basket ...) whose opening fits the target; soft covers
   (cloth, towel) fit anything.
-* **geometric** – the candidate whose bounding volume could enclose the target (each footprint side and
-  the height at least the target's size) with the largest footprint; if none fits, the largest one.
+* **geometric** – a candidate that could cover the target: both footprint sides at least the target's
+  size and a height of at least ``cover_height_fraction`` of it (an upturned bowl, a box); the one with
+  the largest footprint wins; if none fits, the largest object by volume.
 
 Aggregation: most votes wins; ties go to the larger summed expert confidence, then to the label's
 alphabetical order (deterministic). The target's size comes from its box if it was seen, else from
@@ -56,12 +57,14 @@ class ReasoningParams:
         on_top_gap_m: an object whose bottom is higher than this above the table rests on something (m).
         stack_tolerance_m: vertical tolerance for "rests on" in the removal order (m).
         opening_fraction: a container holds the target if its smaller opening side >= this x target size.
+        cover_height_fraction: an object covers the target if its height >= this x target size.
     """
 
     target_match: float = 0.75
     on_top_gap_m: float = 0.03
     stack_tolerance_m: float = 0.02
     opening_fraction: float = 1.0
+    cover_height_fraction: float = 0.6
 
 
 @dataclass(frozen=True)
@@ -135,15 +138,19 @@ def material_expert(size_m: float, candidates: Sequence[KnownObject], params: Re
     return ExpertVote(None, 0.0, "no container or cover that fits the target")
 
 
-def geometric_expert(size_m: float, candidates: Sequence[KnownObject]) -> ExpertVote:
-    """The candidate whose volume could enclose the target with the largest footprint."""
+def geometric_expert(size_m: float, candidates: Sequence[KnownObject], params: ReasoningParams) -> ExpertVote:
+    """The candidate whose footprint and height could cover the target (largest footprint), else the largest."""
     if not candidates:
         return ExpertVote(None, 0.0, "no candidates")
-    fits = [o for o in candidates if min(o.extent_m) >= size_m]
-    pool = fits or list(candidates)
-    o = max(pool, key=lambda c: (c.extent_m[0] * c.extent_m[1] * c.extent_m[2], c.label))
-    why = "large enough to enclose the target" if fits else "largest object (none fully encloses the target)"
-    return ExpertVote(o.label, 0.7 if fits else 0.3, why)
+    fits = [
+        o for o in candidates
+        if min(o.extent_m[:2]) >= size_m and o.extent_m[2] >= params.cover_height_fraction * size_m
+    ]
+    if fits:
+        o = max(fits, key=lambda c: (c.extent_m[0] * c.extent_m[1], c.label))
+        return ExpertVote(o.label, 0.7, f"footprint {min(o.extent_m[:2]):.2f} m can cover a {size_m:.2f} m target")
+    o = max(candidates, key=lambda c: (c.extent_m[0] * c.extent_m[1] * c.extent_m[2], c.label))
+    return ExpertVote(o.label, 0.3, "largest object (none can fully cover the target)")
 
 
 def expert_votes(target: str, objects: Sequence[KnownObject], *, params: ReasoningParams | None = None) -> dict[str, ExpertVote]:
@@ -154,7 +161,7 @@ def expert_votes(target: str, objects: Sequence[KnownObject], *, params: Reasoni
     return {
         "spatial": spatial_expert(known_target, candidates, p),
         "material": material_expert(size, candidates, p),
-        "geometric": geometric_expert(size, candidates),
+        "geometric": geometric_expert(size, candidates, p),
     }
 
 

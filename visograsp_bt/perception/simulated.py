@@ -70,7 +70,7 @@ class SimulatedParams:
     erode_px: int = 0
     label_confusions: Mapping[str, str] = field(default_factory=dict)
     confusion_probability: float = 0.0
-    match_min_similarity: float = 0.5
+    match_min_similarity: float = 0.55
     box_min_iou: float = 0.5
     seed: int = 0
     reasoning: ReasoningParams = field(default_factory=ReasoningParams)
@@ -169,27 +169,29 @@ class SimulatedDetector:
         self.params = params or SimulatedParams()
 
     def detect(self, image: NDArray[np.uint8], descriptions: Sequence[ObjectDescription]) -> list[Detection2D]:
-        """At most one box per description: the best-matching unused visible instance."""
+        """At most one box per description; descriptions and visible instances are paired greedily by
+        match score (an exact description first, then label similarity), so a prompt never takes an
+        instance that another prompt names exactly."""
         seg = self.source()
         p = self.params
         pool = [
             v for v in visible_instances(seg, p)
             if not (v.pixels < p.small_mask_px and _rng(p, seg.seq, v.instance_id, 1).random() < p.miss_small_probability)
         ]
+        pairs = []
+        for i, d in enumerate(descriptions):
+            for v in pool:
+                score = 1.0 if v.description == d else label_similarity(d.prompt(), v.description.prompt())
+                if score >= p.match_min_similarity:
+                    pairs.append((score, v.pixels, i, v))
+        pairs.sort(key=lambda t: (-t[0], -t[1], t[2]))
+        chosen: dict[int, tuple[float, VisibleInstance]] = {}
         used: set[int] = set()
-        out = []
-        for d in descriptions:
-            scored = [
-                (1.0 if v.description == d else label_similarity(d.prompt(), v.description.prompt()), v)
-                for v in pool if v.instance_id not in used
-            ]
-            if not scored:
-                continue
-            score, best = max(scored, key=lambda sv: (sv[0], sv[1].pixels))
-            if score >= p.match_min_similarity:
-                used.add(best.instance_id)
-                out.append(Detection2D(best.box_xyxy, float(score), d))
-        return out
+        for score, _, i, v in pairs:
+            if i not in chosen and v.instance_id not in used:
+                chosen[i] = (score, v)
+                used.add(v.instance_id)
+        return [Detection2D(chosen[i][1].box_xyxy, float(chosen[i][0]), d) for i, d in enumerate(descriptions) if i in chosen]
 
 
 class SimulatedSegmenter:

@@ -1,0 +1,77 @@
+"""Heuristic Mixture-of-Reasoning-Experts: each expert's vote, aggregation and the removal order."""
+
+from __future__ import annotations
+
+from visograsp_bt.perception.interfaces import KnownObject
+from visograsp_bt.perception.occlusion_reasoning import (
+    ExpertVote,
+    HeuristicReasoner,
+    aggregate,
+    expert_votes,
+    find_occluder,
+    removal_order,
+)
+
+
+def obj(label: str, center: tuple[float, float, float], extent: tuple[float, float, float], *, visible_px: int = 500,
+        container: bool = False, color: str = "unknown") -> KnownObject:
+    return KnownObject(label, color, center, extent, center[2] + extent[2] / 2, visible_px, container)
+
+
+BOWL = obj("bowl", (0.0, 0.0, 0.03), (0.16, 0.16, 0.06), container=True)
+BLOCK = obj("wooden block", (0.2, 0.1, 0.025), (0.05, 0.05, 0.05))
+TALL = obj("cereal box", (-0.1, 0.2, 0.15), (0.06, 0.2, 0.3))
+BALL_ON_BOWL = obj("tennis ball", (0.0, 0.0, 0.095), (0.067, 0.067, 0.067))
+
+
+def test_material_expert_picks_a_container_that_fits_the_target() -> None:
+    votes = expert_votes("baseball", [BOWL, BLOCK, TALL])
+    assert votes["material"].label == "bowl"
+    small_cup = obj("cup", (0.3, 0.0, 0.03), (0.05, 0.05, 0.06), container=True)
+    assert expert_votes("baseball", [small_cup, BLOCK])["material"].label is None  # opening too small
+
+
+def test_spatial_expert_uses_the_targets_last_known_place() -> None:
+    target_seen = obj("red cup", (0.2, 0.12, 0.03), (0.08, 0.08, 0.06), visible_px=0, color="red")
+    votes = expert_votes("red cup", [target_seen, BOWL, TALL, obj("cracker box", (0.22, 0.2, 0.1), (0.05, 0.15, 0.2))])
+    assert votes["spatial"].label == "cracker box"  # higher than the cup and nearest to its last place
+
+
+def test_spatial_expert_prefers_stacked_objects_without_a_known_target() -> None:
+    assert expert_votes("baseball", [BOWL, BALL_ON_BOWL, TALL])["spatial"].label == "tennis ball"
+
+
+def test_majority_vote_and_deterministic_ties() -> None:
+    answer = find_occluder("baseball", [BOWL, BLOCK, TALL])
+    assert answer.votes[answer.occluder_label] >= 2
+    assert answer.occluder_label == "bowl"
+    tie = aggregate(
+        {"spatial": ExpertVote("b", 0.5, ""), "material": ExpertVote("a", 0.5, ""), "geometric": ExpertVote(None, 0.0, "")},
+        "test",
+    )
+    assert tie.occluder_label == "a"  # equal votes and confidence: alphabetical
+    weighted = aggregate({"spatial": ExpertVote("b", 0.9, ""), "material": ExpertVote("a", 0.5, "")}, "test")
+    assert weighted.occluder_label == "b"
+
+
+def test_only_visible_objects_are_candidates_when_any_is_visible() -> None:
+    hidden_bowl = obj("bowl", (0.0, 0.0, 0.03), (0.16, 0.16, 0.06), container=True, visible_px=0)
+    answer = find_occluder("baseball", [hidden_bowl, BLOCK])
+    assert answer.occluder_label == "wooden block"
+    assert find_occluder("baseball", []).occluder_label is None
+
+
+def test_removal_order_clears_the_stack_then_the_occluder() -> None:
+    order = removal_order("baseball", [BOWL, BALL_ON_BOWL, BLOCK])
+    assert order.labels[-1] == find_occluder("baseball", [BOWL, BALL_ON_BOWL, BLOCK]).occluder_label
+    target = obj("red cup", (0.0, 0.0, 0.03), (0.08, 0.08, 0.06), color="red")
+    on_cup = obj("tennis ball", (0.0, 0.0, 0.09), (0.067, 0.067, 0.067))
+    top = obj("sponge", (0.0, 0.0, 0.14), (0.06, 0.06, 0.03))
+    assert removal_order("red cup", [target, on_cup, top, BLOCK]).labels == ("sponge", "tennis ball")
+
+
+def test_heuristic_reasoner_cannot_describe_but_answers() -> None:
+    r = HeuristicReasoner()
+    assert r.describe(None, "baseball") == []  # type: ignore[arg-type]
+    assert r.find_occluder(None, "baseball", [BOWL]).occluder_label == "bowl"  # type: ignore[arg-type]
+    assert r.removal_order(None, "baseball", [BOWL]).labels == ("bowl",)  # type: ignore[arg-type]
