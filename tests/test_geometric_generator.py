@@ -1,0 +1,91 @@
+"""The geometric antipodal generator on analytic depth images of boxes and cylinders."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from visograsp_bt.core.types import CameraIntrinsics, OrientedBox, RGBDFrame
+from visograsp_bt.core.views import view_on_sphere
+from visograsp_bt.grasping.geometric_generator import GeometricGraspGenerator, GeometricParams
+from visograsp_bt.grasping.synthetic import Box, Cylinder, render_depth
+
+INTR = CameraIntrinsics.femto_mega()
+VIEW = view_on_sphere([0.0, 0.0, 0.03], 0.45, 45.0, 180.0)
+BOX = Box((0.0, 0.0), (0.05, 0.07, 0.06), yaw_rad=np.pi / 4)
+
+
+def box_axes(box: Box) -> np.ndarray:
+    c, s = np.cos(box.yaw_rad), np.sin(box.yaw_rad)
+    return np.array([[c, s, 0.0], [-s, c, 0.0]])
+
+
+@pytest.fixture(scope="module")
+def box_grasps():
+    return GeometricGraspGenerator().generate(render_depth([BOX], INTR, VIEW))
+
+
+def test_box_yields_grasps_across_both_visible_faces_with_matching_widths(box_grasps) -> None:
+    g = box_grasps
+    assert len(g) > 10
+    axes = box_axes(BOX)
+    along = np.abs(g.baseline_mu @ axes.T)  # |cos| to the box's x and y axes
+    on_x = along[:, 0] > 0.95
+    on_y = along[:, 1] > 0.95
+    assert on_x.sum() >= 3 and on_y.sum() >= 3
+    assert (on_x | on_y).mean() > 0.9
+    np.testing.assert_allclose(np.median(g.widths[on_x]), BOX.size_m[0], atol=0.004)
+    np.testing.assert_allclose(np.median(g.widths[on_y]), BOX.size_m[1], atol=0.004)
+
+
+def test_outputs_are_well_formed(box_grasps) -> None:
+    g = box_grasps
+    np.testing.assert_allclose(np.linalg.norm(g.baseline_mu, axis=1), 1.0)
+    assert g.approach_scores.shape == (len(g), GeometricParams().num_bins)
+    assert np.all((g.quality >= 0.0) & (g.quality <= 1.0))
+    assert np.all(g.kappa > 0.0) and np.all(g.kappa <= GeometricParams().kappa_cap)
+    assert np.all((g.widths > 0.0) & (g.widths <= GeometricParams().gripper.stroke_m))
+    # Grasp centres lie inside the box (grown a little).
+    half = np.array(BOX.size_m) / 2.0 + 0.005
+    local = (g.centers[:, :2] - np.array(BOX.center_xy)) @ box_axes(BOX)[:, :2].T
+    assert np.all(np.abs(local) <= half[:2]) and np.all(g.centers[:, 2] < BOX.size_m[2] + 0.005)
+
+
+def test_top_down_approach_is_free_for_a_box_but_bottom_approaches_are_not(box_grasps) -> None:
+    good = box_grasps.quality > 0.0
+    scores = box_grasps.approach_scores[good]
+    K = scores.shape[1]
+    assert scores[:, 0].mean() > 0.9  # bin 0: from above
+    assert scores[:, K // 2].max() == 0.0  # from below: through the table
+
+
+def test_cylinder_widths_match_its_diameter() -> None:
+    cyl = Cylinder((0.02, -0.03), 0.03, 0.1)
+    g = GeometricGraspGenerator().generate(render_depth([cyl], INTR, VIEW))
+    assert len(g) > 5
+    np.testing.assert_allclose(np.median(g.widths), 2 * cyl.radius_m, atol=0.004)
+
+
+def test_depth_noise_lowers_kappa() -> None:
+    frame = render_depth([BOX], INTR, VIEW)
+    rng = np.random.default_rng(3)
+    noisy = RGBDFrame(frame.color, (frame.depth_m + rng.normal(0.0, 0.002, frame.depth_m.shape)).astype(np.float32),
+                      frame.intrinsics, frame.T_world_camera, 0.0)
+    gen = GeometricGraspGenerator(params=GeometricParams(min_consistency=0.0))
+    assert np.median(gen.generate(noisy).kappa) < 0.7 * np.median(gen.generate(frame).kappa)
+
+
+def test_roi_restricts_contacts_and_empty_scene_gives_no_grasps() -> None:
+    other = Box((0.0, 0.15), (0.04, 0.04, 0.08))
+    frame = render_depth([BOX, other], INTR, VIEW)
+    roi = OrientedBox(np.array([0.0, 0.15, 0.04]), np.eye(3), np.array([0.04, 0.04, 0.08]))
+    g = GeometricGraspGenerator().generate(frame, roi=roi)
+    assert len(g) > 0 and np.all(g.contacts[:, 1] > 0.1)
+    assert len(GeometricGraspGenerator().generate(render_depth([], INTR, VIEW))) == 0
+
+
+def test_objects_wider_than_the_stroke_give_no_grasp_across_them() -> None:
+    big = Box((0.0, 0.0), (0.12, 0.12, 0.05))
+    g = GeometricGraspGenerator().generate(render_depth([big], INTR, VIEW))
+    assert np.all(g.widths < GeometricParams().gripper.stroke_m)
+    assert len(g) == 0 or np.all(np.abs(g.baseline_mu[:, 2]) > 0.3)

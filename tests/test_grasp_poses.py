@@ -1,0 +1,63 @@
+"""Contact grasp -> 6-DoF gripper pose (x = baseline, z = approach, y = z x x)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from visograsp_bt.core.types import GraspSet, approach_directions
+from visograsp_bt.grasping.gripper import GripperModel
+from visograsp_bt.grasping.poses import PoseParams, grasp_pose, ranked_bins, select_pose
+
+K = 8
+
+
+def one_grasp(mu=(1.0, 0.0, 0.0), scores=None, width=0.04) -> GraspSet:
+    s = np.ones((1, K)) if scores is None else np.atleast_2d(scores).astype(float)
+    return GraspSet(np.array([[0.1, 0.2, 0.03]]), np.array([mu], dtype=float), np.array([30.0]), s,
+                    np.array([width]), np.array([0.7]))
+
+
+@pytest.mark.parametrize("mu", [(1.0, 0.0, 0.0), (0.0, 0.6, 0.8), (0.3, -0.4, 0.2), (0.0, 0.0, 1.0)])
+@pytest.mark.parametrize("bin_index", [0, 3, 5])
+def test_pose_is_orthonormal_right_handed_and_centred(mu, bin_index) -> None:
+    g = one_grasp(mu=tuple(np.asarray(mu) / np.linalg.norm(mu)))
+    gripper = GripperModel()
+    pose = grasp_pose(g, 0, bin_index, gripper=gripper)
+    R = pose.T_world_grasp[:3, :3]
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    np.testing.assert_allclose(R[:, 0], g.baseline_mu[0], atol=1e-12)
+    approach = approach_directions(g.baseline_mu, K)[0, bin_index]
+    np.testing.assert_allclose(R[:, 2], approach, atol=1e-12)
+    np.testing.assert_allclose(R[:, 1], np.cross(R[:, 2], R[:, 0]), atol=1e-12)
+    center = g.contacts[0] + 0.5 * g.widths[0] * g.baseline_mu[0]
+    np.testing.assert_allclose(pose.T_world_grasp[:3, 3], center + gripper.tip_past_contact_m * approach, atol=1e-12)
+    assert pose.width_m == pytest.approx(min(gripper.stroke_m, 0.04 + gripper.width_margin_m))
+    assert pose.quality == pytest.approx(0.7) and pose.kappa == pytest.approx(30.0)
+
+
+def test_bin_zero_approaches_from_above_and_is_preferred() -> None:
+    g = one_grasp()
+    pose = grasp_pose(g, 0, 0)
+    np.testing.assert_allclose(pose.T_world_grasp[:3, 2], [0.0, 0.0, -1.0], atol=1e-12)
+    assert ranked_bins(g, 0)[0] == 0
+
+
+def test_ranked_bins_drop_blocked_and_upward_approaches() -> None:
+    scores = np.ones(K)
+    scores[0] = 0.0
+    bins = ranked_bins(one_grasp(scores=scores), 0, params=PoseParams(max_tilt_deg=80.0))
+    assert 0 not in bins
+    down = -approach_directions(np.array([[1.0, 0.0, 0.0]]), K)[0, :, 2]
+    assert np.all(down[bins] >= np.cos(np.radians(80.0)))
+    assert list(bins) == sorted(bins, key=lambda k: -down[k])
+
+
+def test_select_pose_skips_unreachable_approaches() -> None:
+    g = one_grasp()
+    first = ranked_bins(g, 0)[0]
+    blocked = grasp_pose(g, 0, int(first)).T_world_grasp
+    pose = select_pose(g, 0, reachable=lambda T: not np.allclose(T, blocked))
+    assert pose is not None and not np.allclose(pose.T_world_grasp, blocked)
+    assert select_pose(g, 0, reachable=lambda T: False) is None

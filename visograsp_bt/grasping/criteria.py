@@ -1,0 +1,41 @@
+"""Grasp execution criteria of RT-UMGF (paper §IV-D, termination criteria i-iii)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ExecutionCriteria:
+    """Thresholds of the execution criteria (the public code has no values; ours were measured).
+
+    Attributes:
+        q_max: the best grasp's quality q* must exceed this (criterion i). Default from
+            ``visograsp grasps eval`` on isolated objects; see the README of the grasping package.
+        kappa_max: its baseline precision kappa* must exceed this (criterion ii); chosen between the
+            typical kappa of a single view and of two fused views of the same grasp.
+    """
+
+    q_max: float = 0.5
+    kappa_max: float = 60.0
+
+
+def should_execute(
+    q_star: float, kappa_star: float, at_stagnation: bool, *, criteria: ExecutionCriteria = ExecutionCriteria()
+) -> bool:
+    """Whether to execute the current best grasp now.
+
+    Criteria i and ii: q* > q_max and kappa* > kappa_max. Criterion iii: at a stagnation point of the
+    V-NBV field (||x_dot|| ~ 0) the grasp is executed if criterion i alone holds.
+
+    Args:
+        q_star: quality of the best fused grasp on the target.
+        kappa_star: fused vMF precision of that grasp's baseline.
+        at_stagnation: the view-planning field has stagnated (next-best view reached).
+        criteria: the thresholds.
+
+    Returns:
+        True when the grasp should be executed.
+    """
+    good_quality = q_star > criteria.q_max
+    return (good_quality and kappa_star > criteria.kappa_max) or (at_stagnation and good_quality)

@@ -1,0 +1,391 @@
+"""RT-UMGF: the buffer of fused grasps and its per-frame update (paper §IV-D, Eqs. 7-11).
+
+Each frame's grasps are categorised against the buffer (Eqs. 7-9): a new grasp is *proximal* when the
+nearest buffered contact lies within ``gamma_d`` AND that same buffered grasp's baseline is aligned
+with it; proximal grasps are cross-fused into their match, the others are self-fused among themselves
+and appended. Fusion (Eqs. 10-11): quality-weighted contacts, the conjugate vMF update of (mu, kappa)
+and summed approach bins.
+
+Deliberate differences from the public code, each covered by ``tests/test_fusion.py``:
+
+* A far grasp is never dropped because its baseline resembles *some* buffered grasp: distance and
+  angle are tested on the same nearest grasp.
+* mu is renormalised after every update (the paper's Eq. 10 quotient is not a unit vector).
+* A grasp is the unordered pair of contacts {c, c + w mu}. A new grasp is also compared in its flipped
+  form (contact c + w mu, baseline -mu, bins re-indexed with :func:`flip_bins`), so the same grasp
+  seen from its other contact fuses after sign alignment, while a baseline pointing the opposite way
+  from the same contact (a different grasp) does not.
+* Quality stays bounded: ``quality`` is the mean of the fused observations' q (in [0, 1]); the
+  evidence grows in ``kappa``, ``observations`` and ``views`` instead. The contact weights of Eq. (8)
+  use the accumulated quality mass ``sum q``.
+
+Ageing: a buffered grasp is removed when a frame sees through its contact (observed free space, the
+object moved or was taken away), when its object is removed explicitly (:meth:`remove_object`) or when
+it was not re-observed for ``max_age_s`` (:meth:`prune`). Out of view, grasps persist: the camera moves
+around the target and the early views stay valuable.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from visograsp_bt.core.transforms import apply, invert
+from visograsp_bt.core.types import GraspSet, RGBDFrame, SceneObject, flip_bins
+
+CANONICAL_AXIS = np.array([0.8, 0.5, 0.33166248])
+"""Unit axis that fixes the sign of a baseline for self-fusion (any direction no grasp is ⊥ to in practice)."""
+
+UNATTRIBUTED = -1
+"""Object id of a grasp that lies on no object of O'."""
+
+
+@dataclass(frozen=True)
+class FusionParams:
+    """Tuning of RT-UMGF.
+
+    Attributes:
+        gamma_d_m: contact distance limit of the proximal test, Eq. (7) (public code: 0.01 m).
+        min_cos: baseline alignment of the proximal test, cos(mu_i, mu_j) after sign alignment
+            (public code: |cos| > 0.86, about 31 deg).
+        cell_m: contact cell size of the self-fusion grid clustering (m).
+        direction_cell: cell size of the self-fusion grid on the unit baseline's components
+            (0.25 groups baselines within roughly 15 deg).
+        free_space_margin_m: a contact counts as seen through when the observed depth at its pixel
+            (the nearest in a 3x3 window) lies this much behind it (m).
+        max_age_s: grasps not re-observed for this long are dropped by :meth:`GraspBuffer.prune` (s).
+        attribution_radius_m: a grasp belongs to the object whose points lie within this distance of
+            either contact (m); objects without points use their box grown by this margin.
+        initial_capacity: preallocated rows of the buffer (it doubles when full).
+    """
+
+    gamma_d_m: float = 0.01
+    min_cos: float = 0.86
+    cell_m: float = 0.01
+    direction_cell: float = 0.25
+    free_space_margin_m: float = 0.02
+    max_age_s: float = 60.0
+    attribution_radius_m: float = 0.015
+    initial_capacity: int = 1024
+
+
+@dataclass(frozen=True)
+class FusionStats:
+    """What one update did: grasps cross-fused, clusters appended, buffer size afterwards."""
+
+    proximal: int
+    appended: int
+    size: int
+
+
+@dataclass(frozen=True)
+class BestGrasp:
+    """The highest-quality fused grasp of an object (criterion i of §IV-D) and its evidence.
+
+    Attributes:
+        grasp: the grasp as a one-row set (approach scores are means per observation, in [0, 1]).
+        quality: q*, mean quality of the fused observations.
+        kappa: kappa*, fused vMF precision of the baseline.
+        observations: raw grasps fused into it.
+        views: updates (frames) that contributed to it.
+        object_id: the object of O' it belongs to.
+    """
+
+    grasp: GraspSet
+    quality: float
+    kappa: float
+    observations: int
+    views: int
+    object_id: int
+
+
+def _group_sum(index: NDArray[np.int64], values: NDArray[np.float64], size: int) -> NDArray[np.float64]:
+    """Sum rows of ``values`` (N,) or (N, D) into ``size`` groups given by ``index``."""
+    if values.ndim == 1:
+        return np.bincount(index, weights=values, minlength=size)
+    out = np.zeros((size, values.shape[1]))
+    np.add.at(out, index, values)
+    return out
+
+
+def _flip(grasps: GraspSet, rows: NDArray[np.bool_]) -> GraspSet:
+    """The same grasps with ``rows`` expressed from their other contact (c + w mu, -mu, flipped bins)."""
+    c, mu, delta = grasps.contacts.copy(), grasps.baseline_mu.copy(), grasps.approach_scores.copy()
+    c[rows] = c[rows] + grasps.widths[rows, None] * mu[rows]
+    mu[rows] = -mu[rows]
+    delta[rows] = flip_bins(delta[rows])
+    return GraspSet(c, mu, grasps.kappa, delta, grasps.widths, grasps.quality)
+
+
+def _normalized(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
+
+
+class GraspBuffer:
+    """The fused grasps G_{t-1} as preallocated structure-of-arrays (world frame)."""
+
+    def __init__(self, num_bins: int, *, params: FusionParams = FusionParams()) -> None:
+        """Create an empty buffer for grasps with ``num_bins`` approach bins."""
+        self.params = params
+        self.num_bins = num_bins
+        self._n = 0
+        self._alloc(params.initial_capacity)
+
+    def _alloc(self, capacity: int) -> None:
+        old = {k: getattr(self, k) for k in self._fields()} if hasattr(self, "_c") else None
+        self._c = np.zeros((capacity, 3))
+        self._mu = np.zeros((capacity, 3))
+        self._kappa = np.zeros(capacity)
+        self._delta = np.zeros((capacity, self.num_bins))
+        self._w = np.zeros(capacity)
+        self._q_mean = np.zeros(capacity)
+        self._q_mass = np.zeros(capacity)
+        self._obs = np.zeros(capacity, dtype=np.int64)
+        self._views = np.zeros(capacity, dtype=np.int64)
+        self._last_s = np.zeros(capacity)
+        self._object = np.full(capacity, UNATTRIBUTED, dtype=np.int64)
+        if old is not None:
+            for k, arr in old.items():
+                getattr(self, k)[: self._n] = arr[: self._n]
+
+    @staticmethod
+    def _fields() -> tuple[str, ...]:
+        return ("_c", "_mu", "_kappa", "_delta", "_w", "_q_mean", "_q_mass", "_obs", "_views", "_last_s", "_object")
+
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def object_ids(self) -> NDArray[np.int64]:
+        """(N,) object of O' of every fused grasp (-1 = unattributed)."""
+        return self._object[: self._n].copy()
+
+    @property
+    def observations(self) -> NDArray[np.int64]:
+        """(N,) number of raw grasps fused into every buffered grasp."""
+        return self._obs[: self._n].copy()
+
+    @property
+    def views(self) -> NDArray[np.int64]:
+        """(N,) number of updates (frames) that contributed to every buffered grasp."""
+        return self._views[: self._n].copy()
+
+    def grasps(self) -> GraspSet:
+        """A copy of the fused grasps; approach scores are the mean per observation (in [0, 1])."""
+        n = self._n
+        return GraspSet(
+            self._c[:n].copy(),
+            self._mu[:n].copy(),
+            self._kappa[:n].copy(),
+            self._delta[:n] / np.maximum(self._obs[:n, None], 1),
+            self._w[:n].copy(),
+            self._q_mean[:n].copy(),
+        )
+
+    def update(self, new: GraspSet, stamp_s: float) -> FusionStats:
+        """Fuse one frame's grasps into the buffer (Eqs. 7-11).
+
+        Args:
+            new: the frame's grasps (world frame), quality in [0, 1].
+            stamp_s: capture time of the frame (s).
+
+        Returns:
+            Counts of cross-fused grasps and appended clusters.
+        """
+        if new.approach_scores.shape[1] != self.num_bins:
+            raise ValueError(f"grasps have {new.approach_scores.shape[1]} approach bins, buffer has {self.num_bins}")
+        if len(new) == 0:
+            return FusionStats(0, 0, self._n)
+        new = GraspSet(
+            new.contacts, _normalized(new.baseline_mu), new.kappa, new.approach_scores, new.widths,
+            np.clip(new.quality, 0.0, 1.0),
+        )
+        match = np.full(len(new), -1, dtype=np.int64)
+        if self._n > 0:
+            match, flipped = self._categorize(new)
+            new = _flip(new, flipped)
+        prox = match >= 0
+        if np.any(prox):
+            self._cross_fuse(new.take(prox), match[prox], stamp_s)
+        appended = self._append_self_fused(new.take(~prox), stamp_s)
+        return FusionStats(int(prox.sum()), appended, self._n)
+
+    def _categorize(self, new: GraspSet) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+        """Proximal match (or -1) of every new grasp, and whether it matched in its flipped form."""
+        p = self.params
+        tree = cKDTree(self._c[: self._n])
+        mu_buf = self._mu[: self._n]
+        far_contacts = new.contacts + new.widths[:, None] * new.baseline_mu
+        d0, i0 = tree.query(new.contacts, k=1, distance_upper_bound=p.gamma_d_m)
+        d1, i1 = tree.query(far_contacts, k=1, distance_upper_bound=p.gamma_d_m)
+        ok0 = np.isfinite(d0)
+        ok1 = np.isfinite(d1)
+        i0c, i1c = np.minimum(i0, self._n - 1), np.minimum(i1, self._n - 1)
+        ok0 &= np.einsum("ij,ij->i", new.baseline_mu, mu_buf[i0c]) > p.min_cos
+        ok1 &= -np.einsum("ij,ij->i", new.baseline_mu, mu_buf[i1c]) > p.min_cos
+        flipped = ok1 & (~ok0 | (d1 < d0))
+        match = np.where(flipped, i1c, np.where(ok0, i0c, -1))
+        return match, flipped
+
+    def _cross_fuse(self, g: GraspSet, match: NDArray[np.int64], stamp_s: float) -> None:
+        """Fuse aligned new grasps into their buffered matches (Eqs. 8, 10, 11)."""
+        targets, inv = np.unique(match, return_inverse=True)
+        m = len(targets)
+        q_sum = _group_sum(inv, g.quality, m)
+        n_sum = np.bincount(inv, minlength=m)
+        qc_sum = _group_sum(inv, g.quality[:, None] * g.contacts, m)
+        qw_sum = _group_sum(inv, g.quality * g.widths, m)
+        km_sum = _group_sum(inv, g.kappa[:, None] * g.baseline_mu, m)
+        k_sum = _group_sum(inv, g.kappa, m)
+        d_sum = _group_sum(inv, g.approach_scores, m)
+        t = targets
+        mass = self._q_mass[t] + q_sum
+        safe = np.maximum(mass, 1e-12)[:, None]
+        self._c[t] = (self._q_mass[t, None] * self._c[t] + qc_sum) / safe
+        self._w[t] = (self._q_mass[t] * self._w[t] + qw_sum) / safe[:, 0]
+        self._mu[t] = _normalized(self._kappa[t, None] * self._mu[t] + km_sum)
+        self._kappa[t] += k_sum
+        self._delta[t] += d_sum
+        self._q_mean[t] = (self._obs[t] * self._q_mean[t] + q_sum) / (self._obs[t] + n_sum)
+        self._q_mass[t] = mass
+        self._obs[t] += n_sum
+        self._views[t] += 1
+        self._last_s[t] = stamp_s
+
+    def _append_self_fused(self, g: GraspSet, stamp_s: float) -> int:
+        """Self-fuse new grasps by grid clustering of (contact, baseline) and append the clusters."""
+        if len(g) == 0:
+            return 0
+        g = _flip(g, g.baseline_mu @ CANONICAL_AXIS < 0.0)
+        p = self.params
+        keys = np.column_stack(
+            [np.floor(g.contacts / p.cell_m), np.floor(g.baseline_mu / p.direction_cell)]
+        ).astype(np.int64)
+        _, inv = np.unique(keys, axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        m = int(inv.max()) + 1
+        q_sum = _group_sum(inv, g.quality, m)
+        n_sum = np.bincount(inv, minlength=m)
+        # A cluster of zero-quality grasps falls back to the plain mean of its contacts.
+        weight = np.where(q_sum[inv] > 0.0, g.quality, 1.0)
+        w_sum = _group_sum(inv, weight, m)
+        rows = slice(self._n, self._n + m)
+        self._reserve(self._n + m)
+        self._c[rows] = _group_sum(inv, weight[:, None] * g.contacts, m) / w_sum[:, None]
+        self._w[rows] = _group_sum(inv, weight * g.widths, m) / w_sum
+        self._mu[rows] = _normalized(_group_sum(inv, g.kappa[:, None] * g.baseline_mu, m))
+        self._kappa[rows] = _group_sum(inv, g.kappa, m)
+        self._delta[rows] = _group_sum(inv, g.approach_scores, m)
+        self._q_mean[rows] = q_sum / n_sum
+        self._q_mass[rows] = q_sum
+        self._obs[rows] = n_sum
+        self._views[rows] = 1
+        self._last_s[rows] = stamp_s
+        self._object[rows] = UNATTRIBUTED
+        self._n += m
+        return m
+
+    def _reserve(self, size: int) -> None:
+        capacity = self._c.shape[0]
+        if size > capacity:
+            while capacity < size:
+                capacity *= 2
+            self._alloc(capacity)
+
+    def _keep(self, keep: NDArray[np.bool_]) -> int:
+        """Compact the buffer to the rows in ``keep``; returns how many were removed."""
+        removed = int(self._n - keep.sum())
+        if removed:
+            idx = np.flatnonzero(keep)
+            for k in self._fields():
+                arr = getattr(self, k)
+                arr[: len(idx)] = arr[idx]
+            self._n = len(idx)
+        return removed
+
+    def carve_free_space(self, frame: RGBDFrame) -> int:
+        """Remove grasps whose contact the frame sees through (observed free space behind it).
+
+        Returns:
+            How many grasps were removed.
+        """
+        if self._n == 0:
+            return 0
+        k = frame.intrinsics
+        p_cam = apply(invert(frame.T_world_camera), self._c[: self._n])
+        z = p_cam[:, 2]
+        front = z > 1e-6
+        zs = np.where(front, z, 1.0)
+        u = np.floor(k.fx * p_cam[:, 0] / zs + k.cx).astype(np.int64)
+        v = np.floor(k.fy * p_cam[:, 1] / zs + k.cy).astype(np.int64)
+        inside = front & (u >= 1) & (u < k.width - 1) & (v >= 1) & (v < k.height - 1)
+        depth = np.nan_to_num(frame.depth_m.astype(np.float64), nan=0.0)
+        nearest = np.full(self._n, np.inf)
+        for du in (-1, 0, 1):
+            for dv in (-1, 0, 1):
+                d = depth[np.clip(v + dv, 0, k.height - 1), np.clip(u + du, 0, k.width - 1)]
+                nearest = np.minimum(nearest, np.where(d > 0.0, d, np.inf))
+        seen_through = inside & np.isfinite(nearest) & (nearest > z + self.params.free_space_margin_m)
+        return self._keep(~seen_through)
+
+    def prune(self, now_s: float) -> int:
+        """Remove grasps not re-observed for ``max_age_s``; returns how many were removed."""
+        return self._keep(now_s - self._last_s[: self._n] <= self.params.max_age_s)
+
+    def remove_object(self, object_id: int) -> int:
+        """Remove every grasp attributed to an object (e.g. after it was grasped away)."""
+        return self._keep(self._object[: self._n] != object_id)
+
+    def attribute(self, objects: Sequence[SceneObject]) -> None:
+        """Attribute every fused grasp to the nearest object of O' (by its points, else its box).
+
+        A grasp belongs to the object with the smallest distance from either contact to its points,
+        if that is below ``attribution_radius_m``; otherwise it stays unattributed.
+        """
+        n = self._n
+        r = self.params.attribution_radius_m
+        best = np.full(n, np.inf)
+        ids = np.full(n, UNATTRIBUTED, dtype=np.int64)
+        if n == 0:
+            return
+        ends = np.vstack([self._c[:n], self._c[:n] + self._w[:n, None] * self._mu[:n]])
+        for obj in objects:
+            if len(obj.points_world) > 0:
+                d, _ = cKDTree(obj.points_world).query(ends, k=1, distance_upper_bound=r)
+            else:
+                d = np.where(obj.box.contains(ends, margin_m=r), 0.0, np.inf)
+            d = np.minimum(d[:n], d[n:])
+            better = d < best
+            best[better] = d[better]
+            ids[better] = obj.object_id
+        self._object[:n] = ids
+
+    def best_grasp(self, object_id: int | None = None) -> BestGrasp | None:
+        """The highest-quality grasp (ties: higher kappa) with an approachable bin, on ``object_id``.
+
+        Args:
+            object_id: restrict to this object of O'; None considers every grasp.
+
+        Returns:
+            The grasp and its evidence, or None when the object has no approachable grasp.
+        """
+        n = self._n
+        ok = self._delta[:n].max(axis=1, initial=0.0) > 0.0
+        if object_id is not None:
+            ok &= self._object[:n] == object_id
+        if not np.any(ok):
+            return None
+        idx = np.flatnonzero(ok)
+        i = int(idx[np.lexsort((-self._kappa[idx], -self._q_mean[idx]))[0]])
+        return BestGrasp(
+            grasp=self.grasps().take(np.array([i])),
+            quality=float(self._q_mean[i]),
+            kappa=float(self._kappa[i]),
+            observations=int(self._obs[i]),
+            views=int(self._views[i]),
+            object_id=int(self._object[i]),
+        )

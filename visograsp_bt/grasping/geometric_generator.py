@@ -1,0 +1,269 @@
+"""The embedded default grasp generator: antipodal contact grasps on one frame's cloud, no weights.
+
+For each sampled contact c with outward normal n the baseline is searched along d = -n:
+
+* *observed* opposite: a cloud point within ``ray_radius_m`` of the ray whose normal points along d
+  (inside the friction cone) — both contacts were seen;
+* *inferred* opposite: otherwise the object's extent along d is read from the points in a band above
+  the ray (top faces seen from above, the 2.5-D assumption of tabletop objects), up to the first gap.
+
+Approach bins are scored by a box model of the gripper against the cloud and the table; quality is
+antipodality x clearance x width margin; kappa is the vMF concentration implied by the normals'
+local consistency, scaled down for grazing views, little support and an inferred opposite side.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from visograsp_bt.core.types import GraspSet, OrientedBox, RGBDFrame, approach_reference
+from visograsp_bt.grasping.generator import NUM_APPROACH_BINS
+from visograsp_bt.grasping.gripper import GripperModel
+from visograsp_bt.grasping.pointcloud import CloudParams, SurfaceCloud, in_roi, surface_cloud, voxel_subsample
+
+WORLD_UP = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class GeometricParams:
+    """Tuning of :class:`GeometricGraspGenerator`.
+
+    Attributes:
+        num_bins: K approach bins.
+        search_cell_m: voxel size of the cloud in which opposite contacts are searched (m).
+        collision_cell_m: voxel size of the cloud the gripper model is checked against (m).
+        contact_cell_m: at most one sampled contact per voxel of this size (m).
+        max_contacts: contacts sampled per frame.
+        max_contact_normal_z: contacts whose normal is steeper than this (tops, bottoms) are skipped:
+            their baseline runs into the table or the sky.
+        min_consistency: contacts with less local normal consistency are skipped.
+        friction_coefficient: Coulomb friction assumed at the fingers (friction cone half-angle atan).
+        ray_radius_m: radius of the ray cylinder in which an observed opposite point is searched (m).
+        band_half_width_m: half width of the band above the ray used to infer the extent (m).
+        band_height_m: height of that band above the ray (m).
+        band_bin_m: resolution of the extent along the ray (m).
+        band_gap_bins: that many empty bins end the object along the ray.
+        inferred_antipodality: antipodality credited to an opposite side that was not observed.
+        inferred_kappa_factor: kappa multiplier for an inferred opposite side.
+        kappa_cap: largest kappa one view can give a grasp.
+        support_half_points: band points at which the support factor of kappa reaches 1/2.
+        min_free_bins: collision-free approach bins needed for full clearance quality.
+        table_clearance_m: fingers and palm must stay this high above the table (m).
+        roi_margin_m: growth of a region of interest (m).
+        seed: seed of the contact sampling.
+        cloud: depth-image to cloud settings.
+        gripper: the gripper model.
+    """
+
+    num_bins: int = NUM_APPROACH_BINS
+    search_cell_m: float = 0.004
+    collision_cell_m: float = 0.007
+    contact_cell_m: float = 0.01
+    max_contacts: int = 256
+    max_contact_normal_z: float = 0.7
+    min_consistency: float = 0.9
+    friction_coefficient: float = 0.5
+    ray_radius_m: float = 0.004
+    band_half_width_m: float = 0.006
+    band_height_m: float = 0.08
+    band_bin_m: float = 0.005
+    band_gap_bins: int = 2
+    inferred_antipodality: float = 0.7
+    inferred_kappa_factor: float = 0.3
+    kappa_cap: float = 200.0
+    support_half_points: float = 10.0
+    min_free_bins: int = 3
+    table_clearance_m: float = 0.003
+    roi_margin_m: float = 0.02
+    seed: int = 0
+    cloud: CloudParams = field(default_factory=CloudParams)
+    gripper: GripperModel = field(default_factory=GripperModel)
+
+
+def vmf_kappa_from_resultant(rbar: NDArray[np.float64], cap: float) -> NDArray[np.float64]:
+    """vMF concentration on S^2 from a mean resultant length (Banerjee et al.'s approximation)."""
+    r = np.clip(rbar, 0.0, 1.0 - 1e-9)
+    return np.minimum(r * (3.0 - r * r) / (1.0 - r * r), cap)
+
+
+def _pairs(tree: cKDTree, centers: NDArray[np.float64], radius: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """(query index, point index) of every point within ``radius`` of each centre."""
+    lists = tree.query_ball_point(centers, radius)
+    lengths = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
+    if lengths.sum() == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.repeat(np.arange(len(lists)), lengths), np.concatenate(lists).astype(np.int64)
+
+
+class GeometricGraspGenerator:
+    """Antipodal contact grasps with approach bins, quality and kappa from one frame (no weights)."""
+
+    def __init__(self, *, params: GeometricParams = GeometricParams()) -> None:
+        """Create the generator with its tuning."""
+        self.params = params
+
+    @property
+    def num_bins(self) -> int:
+        """K approach bins."""
+        return self.params.num_bins
+
+    def generate(self, frame: RGBDFrame, *, roi: OrientedBox | None = None) -> GraspSet:
+        """Grasps on the frame's surface cloud, see :class:`~visograsp_bt.grasping.generator.GraspGenerator`."""
+        return self.generate_from_cloud(surface_cloud(frame, params=self.params.cloud), roi=roi)
+
+    def generate_from_cloud(self, cloud: SurfaceCloud, *, roi: OrientedBox | None = None) -> GraspSet:
+        """Grasps on a surface cloud (world frame), see :meth:`generate`."""
+        p = self.params
+        if len(cloud) == 0:
+            return GraspSet.empty(p.num_bins)
+        search = cloud.take(voxel_subsample(cloud.points, p.search_cell_m))
+        contacts = self._sample_contacts(cloud, roi)
+        if len(contacts) == 0:
+            return GraspSet.empty(p.num_bins)
+        tree = cKDTree(search.points)
+        c, mu, width, antipodal, kappa = self._opposites(contacts, search, tree)
+        if len(c) == 0:
+            return GraspSet.empty(p.num_bins)
+        obstacles = search.points[voxel_subsample(search.points, p.collision_cell_m)]
+        scores = self._approach_scores(c, mu, width, obstacles, cKDTree(obstacles))
+        g = p.gripper
+        clearance = np.minimum(1.0, scores.sum(axis=1) / p.min_free_bins)
+        width_margin = np.clip((g.stroke_m - width) / g.width_margin_m, 0.0, 1.0)
+        quality = antipodal * clearance * width_margin
+        return GraspSet(c, mu, kappa, scores, width, quality)
+
+    def _sample_contacts(self, cloud: SurfaceCloud, roi: OrientedBox | None) -> SurfaceCloud:
+        p = self.params
+        ok = (
+            (np.abs(cloud.normals[:, 2]) < p.max_contact_normal_z)
+            & (cloud.consistency > p.min_consistency)
+            & in_roi(cloud.points, roi, p.roi_margin_m)
+        )
+        cand = cloud.take(np.flatnonzero(ok))
+        if len(cand) == 0:
+            return cand
+        idx = voxel_subsample(cand.points, p.contact_cell_m)
+        rng = np.random.default_rng(p.seed)
+        if len(idx) > p.max_contacts:
+            idx = rng.choice(idx, size=p.max_contacts, replace=False)
+        return cand.take(idx)
+
+    def _opposites(
+        self, contacts: SurfaceCloud, search: SurfaceCloud, tree: cKDTree
+    ) -> tuple[NDArray[np.float64], ...]:
+        """Contacts, baselines, widths, antipodality and kappa of the grasps with a valid opposite side."""
+        p = self.params
+        g = p.gripper
+        cos_cone = 1.0 / np.sqrt(1.0 + p.friction_coefficient**2)
+        d = -contacts.normals
+        e = np.cross(d, WORLD_UP)
+        e /= np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-12)
+        up = np.cross(e, d)
+        half = 0.5 * (g.stroke_m + p.band_bin_m * p.band_gap_bins)
+        mid = contacts.points + half * d + 0.5 * p.band_height_m * up
+        qi, pj = _pairs(tree, mid, float(np.hypot(half + p.band_half_width_m, 0.5 * p.band_height_m)))
+        rel = search.points[pj] - contacts.points[qi]
+        t = np.einsum("ij,ij->i", rel, d[qi])
+        lat = np.einsum("ij,ij->i", rel, e[qi])
+        vert = np.einsum("ij,ij->i", rel, up[qi])
+        m = len(contacts)
+        # Observed opposite: nearest point on the ray cylinder whose normal leaves along d.
+        n_dot_d = np.einsum("ij,ij->i", search.normals[pj], d[qi])
+        on_ray = (lat**2 + vert**2 < p.ray_radius_m**2) & (t > g.min_width_m) & (t < g.stroke_m) & (n_dot_d > cos_cone)
+        t_obs = np.full(m, np.inf)
+        np.minimum.at(t_obs, qi[on_ray], t[on_ray])
+        first = np.full(m, -1, dtype=np.int64)
+        order = np.flatnonzero(on_ray)
+        hit = t[order] <= t_obs[qi[order]]
+        first[qi[order[hit]]] = pj[order[hit]]
+        observed = first >= 0
+        # Inferred opposite: extent of the band occupancy along d up to the first gap.
+        n_bins = int(np.ceil(g.stroke_m / p.band_bin_m)) + p.band_gap_bins + 1
+        in_band = (np.abs(lat) < p.band_half_width_m) & (vert > -p.ray_radius_m) & (vert < p.band_height_m) & (t >= 0.0)
+        b = np.minimum((t[in_band] / p.band_bin_m).astype(np.int64), n_bins - 1)
+        occ = np.zeros((m, n_bins), dtype=bool)
+        occ[qi[in_band], b] = True
+        occ[:, 0] = True
+        support = np.bincount(qi[in_band], minlength=m).astype(np.float64)
+        empty = ~occ
+        gap = np.ones((m, n_bins - p.band_gap_bins), dtype=bool)
+        for k in range(p.band_gap_bins):
+            gap &= empty[:, k : n_bins - p.band_gap_bins + k]
+        t_gap = np.argmax(gap, axis=1) * p.band_bin_m
+        t_inf = np.zeros(m)
+        before_gap = in_band & (t < t_gap[qi])
+        np.maximum.at(t_inf, qi[before_gap], t[before_gap])
+        t_inf += 0.5 * p.search_cell_m  # the true edge lies on average half a sampling cell beyond the last point
+        inferable = gap.any(axis=1) & (t_inf > g.min_width_m) & (t_inf < g.stroke_m) & (np.abs(d[:, 2]) < p.max_contact_normal_z)
+        keep = observed | inferable
+        n_far = np.where(observed[:, None], search.normals[np.maximum(first, 0)], 0.0)
+        mu = np.where(observed[:, None], d + n_far, d)
+        mu /= np.linalg.norm(mu, axis=1, keepdims=True)
+        width = np.where(observed, t_obs, t_inf)
+        s_near = np.clip((np.einsum("ij,ij->i", d, mu) - cos_cone) / (1.0 - cos_cone), 0.0, 1.0)
+        s_far = np.where(observed, np.clip((np.einsum("ij,ij->i", n_far, mu) - cos_cone) / (1.0 - cos_cone), 0.0, 1.0),
+                         p.inferred_antipodality)
+        antipodal = np.sqrt(s_near * s_far)
+        k_near = vmf_kappa_from_resultant(contacts.consistency, p.kappa_cap) * contacts.view_cos
+        k_far = np.where(
+            observed,
+            vmf_kappa_from_resultant(search.consistency[np.maximum(first, 0)], p.kappa_cap)
+            * search.view_cos[np.maximum(first, 0)],
+            p.inferred_kappa_factor * k_near,
+        )
+        kappa = np.minimum(k_near, k_far) * support / (support + p.support_half_points)
+        keep &= antipodal > 0.0
+        return contacts.points[keep], mu[keep], width[keep], antipodal[keep], kappa[keep]
+
+    def _approach_scores(
+        self,
+        c: NDArray[np.float64],
+        mu: NDArray[np.float64],
+        width: NDArray[np.float64],
+        points: NDArray[np.float64],
+        tree: cKDTree,
+    ) -> NDArray[np.float64]:
+        """(N, K) 1 for approach bins where the gripper boxes touch neither cloud nor table, else 0."""
+        p = self.params
+        g = p.gripper
+        K = p.num_bins
+        opening = np.minimum(g.stroke_m, width + g.width_margin_m)
+        center = c + 0.5 * width[:, None] * mu
+        tcp_back = g.finger_length_m + g.palm_thickness_m
+        r = approach_reference(mu)
+        s = np.cross(mu, r)
+        theta = 2.0 * np.pi * np.arange(K) / K
+        cos_t, sin_t = np.cos(theta), np.sin(theta)
+        reach = float(np.sqrt((0.5 * g.stroke_m + g.finger_thickness_m) ** 2 + tcp_back**2 + (0.5 * g.palm_width_m) ** 2))
+        qi, pj = _pairs(tree, center, reach)
+        rel = points[pj] - center[qi]
+        x = np.abs(np.einsum("ij,ij->i", rel, mu[qi]))
+        ru = np.einsum("ij,ij->i", rel, r[qi])
+        rs = np.einsum("ij,ij->i", rel, s[qi])
+        half_open = 0.5 * opening[qi]
+        # Only points beside the fingers, or between them but behind the fingertips, can touch the gripper.
+        rho = np.hypot(ru, rs)
+        near = (x <= half_open + g.finger_thickness_m) & ((x >= half_open) | (rho >= g.finger_length_m - g.tip_past_contact_m))
+        qi, x, ru, rs, half_open = qi[near], x[near, None], ru[near, None], rs[near, None], half_open[near, None]
+        along = ru * cos_t + rs * sin_t - g.tip_past_contact_m
+        lat = np.abs(rs * cos_t - ru * sin_t)
+        finger = (x >= half_open) & (lat <= 0.5 * g.finger_width_m) & (along <= 0.0) & (along >= -g.finger_length_m)
+        palm = (lat <= 0.5 * g.palm_width_m) & (along < -g.finger_length_m) & (along >= -tcp_back)
+        hit_q, hit_k = np.nonzero(finger | palm)
+        hits = np.bincount(qi[hit_q] * K + hit_k, minlength=len(c) * K).reshape(len(c), K)
+        # Table: lowest corner of the fingers and the palm for every bin.
+        a = cos_t[None, :, None] * r[:, None, :] + sin_t[None, :, None] * s[:, None, :]
+        y = np.cross(a, mu[:, None, :])
+        tcp_z = center[:, 2:3] + g.tip_past_contact_m * a[..., 2]
+        x_out = 0.5 * opening[:, None] + g.finger_thickness_m
+        mu_z = np.abs(mu[:, 2:3])
+        finger_low = tcp_z - x_out * mu_z - np.maximum(0.0, g.finger_length_m * a[..., 2]) \
+            - 0.5 * g.finger_width_m * np.abs(y[..., 2])
+        palm_low = tcp_z - x_out * mu_z - np.maximum(g.finger_length_m * a[..., 2], tcp_back * a[..., 2]) \
+            - 0.5 * g.palm_width_m * np.abs(y[..., 2])
+        table_ok = np.minimum(finger_low, palm_low) > p.cloud.table_z_m + p.table_clearance_m
+        return ((hits == 0) & table_ok).astype(np.float64)

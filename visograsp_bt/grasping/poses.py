@@ -1,0 +1,88 @@
+"""From a contact grasp to a 6-DoF gripper pose (paper §IV-D): x = baseline, z = approach, y = z x x."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from visograsp_bt.core.transforms import Mat4, make_transform
+from visograsp_bt.core.types import GraspPose, GraspSet, approach_directions
+from visograsp_bt.grasping.gripper import GripperModel
+
+Reachable = Callable[[Mat4], bool]
+"""Answers whether the arm can put its TCP at ``T_world_grasp`` (e.g. an IK check)."""
+
+
+@dataclass(frozen=True)
+class PoseParams:
+    """Which approach bins are acceptable.
+
+    Attributes:
+        min_bin_score: smallest mean approach-bin score (collision-free fraction) to consider a bin.
+        max_tilt_deg: largest angle between the approach and world "down" (90 = horizontal approach).
+    """
+
+    min_bin_score: float = 0.5
+    max_tilt_deg: float = 80.0
+
+
+def grasp_pose(
+    grasps: GraspSet, index: int, bin_index: int, *, gripper: GripperModel = GripperModel(), object_id: int = -1
+) -> GraspPose:
+    """The gripper pose of grasp ``index`` approached along bin ``bin_index``.
+
+    The grasp centre is t = c + (w/2) mu; the TCP (between the fingertips) sits
+    ``gripper.tip_past_contact_m`` beyond it along the approach, so the contacts lie on the pads.
+
+    Args:
+        grasps: the grasp set (world frame).
+        index: row of the grasp.
+        bin_index: approach bin, see :func:`approach_directions`.
+        gripper: the gripper model.
+        object_id: object of O' the grasp belongs to.
+
+    Returns:
+        The pose with the opening width to pre-shape, q and kappa.
+    """
+    x = grasps.baseline_mu[index] / np.linalg.norm(grasps.baseline_mu[index])
+    z = approach_directions(x[None, :], grasps.approach_scores.shape[1])[0, bin_index]
+    y = np.cross(z, x)
+    center = grasps.contacts[index] + 0.5 * grasps.widths[index] * x
+    tcp = center + gripper.tip_past_contact_m * z
+    return GraspPose(
+        T_world_grasp=make_transform(np.column_stack([x, y, z]), tcp),
+        width_m=gripper.opening_m(float(grasps.widths[index])),
+        quality=float(grasps.quality[index]),
+        kappa=float(grasps.kappa[index]),
+        object_id=object_id,
+    )
+
+
+def ranked_bins(grasps: GraspSet, index: int, *, params: PoseParams = PoseParams()) -> NDArray[np.int64]:
+    """Acceptable approach bins of grasp ``index``, best first (score, then closeness to top-down)."""
+    K = grasps.approach_scores.shape[1]
+    scores = grasps.approach_scores[index]
+    down_cos = -approach_directions(grasps.baseline_mu[index][None, :], K)[0, :, 2]
+    ok = (scores >= params.min_bin_score) & (down_cos >= np.cos(np.radians(params.max_tilt_deg)))
+    bins = np.flatnonzero(ok)
+    return bins[np.lexsort((-down_cos[bins], -scores[bins]))]
+
+
+def select_pose(
+    grasps: GraspSet,
+    index: int,
+    *,
+    params: PoseParams = PoseParams(),
+    gripper: GripperModel = GripperModel(),
+    reachable: Reachable | None = None,
+    object_id: int = -1,
+) -> GraspPose | None:
+    """The best acceptable, reachable approach of grasp ``index`` as a pose, or None if there is none."""
+    for k in ranked_bins(grasps, index, params=params):
+        pose = grasp_pose(grasps, index, int(k), gripper=gripper, object_id=object_id)
+        if reachable is None or reachable(pose.T_world_grasp):
+            return pose
+    return None

@@ -1,0 +1,94 @@
+"""Analytic depth images of boxes and upright cylinders on the table, for tests and benchmarks.
+
+Ray casting without a simulator: every pixel's ray is intersected with the table plane z = 0 and the
+primitives; the nearest hit gives the depth along the optical axis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from visograsp_bt.core.transforms import Mat4
+from visograsp_bt.core.types import CameraIntrinsics, RGBDFrame
+
+TABLE_HALF_EXTENT_M = 0.4
+"""Half side of the square table top (m); rays missing it see nothing (depth 0)."""
+
+
+@dataclass(frozen=True)
+class Box:
+    """An upright box standing on the table, rotated by ``yaw_rad`` about world z."""
+
+    center_xy: tuple[float, float]
+    size_m: tuple[float, float, float]
+    yaw_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """An upright cylinder standing on the table."""
+
+    center_xy: tuple[float, float]
+    radius_m: float
+    height_m: float
+
+
+Primitive = Box | Cylinder
+
+
+def _ray_box(o: NDArray[np.float64], d: NDArray[np.float64], box: Box) -> NDArray[np.float64]:
+    c, s = np.cos(box.yaw_rad), np.sin(box.yaw_rad)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    center = np.array([box.center_xy[0], box.center_xy[1], box.size_m[2] / 2.0])
+    ol = (o - center) @ R
+    dl = d @ R
+    half = np.asarray(box.size_m) / 2.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (-half - ol) / dl
+        t2 = (half - ol) / dl
+    t_near = np.nanmax(np.minimum(t1, t2), axis=1)
+    t_far = np.nanmin(np.maximum(t1, t2), axis=1)
+    return np.where((t_near <= t_far) & (t_near > 0.0), t_near, np.inf)
+
+
+def _ray_cylinder(o: NDArray[np.float64], d: NDArray[np.float64], cyl: Cylinder) -> NDArray[np.float64]:
+    cx, cy = cyl.center_xy
+    ox, oy = o[0] - cx, o[1] - cy
+    a = d[:, 0] ** 2 + d[:, 1] ** 2
+    b = 2.0 * (ox * d[:, 0] + oy * d[:, 1])
+    cc = ox**2 + oy**2 - cyl.radius_m**2
+    disc = b * b - 4.0 * a * cc
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t_side = (-b - np.sqrt(disc)) / (2.0 * a)
+    z_side = o[2] + t_side * d[:, 2]
+    side = np.where((disc >= 0.0) & (t_side > 0.0) & (z_side >= 0.0) & (z_side <= cyl.height_m), t_side, np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_top = (cyl.height_m - o[2]) / d[:, 2]
+    xt, yt = ox + t_top * d[:, 0], oy + t_top * d[:, 1]
+    top = np.where((t_top > 0.0) & (xt**2 + yt**2 <= cyl.radius_m**2), t_top, np.inf)
+    return np.minimum(side, top)
+
+
+def render_depth(
+    primitives: list[Primitive], intrinsics: CameraIntrinsics, T_world_camera: Mat4, *, stamp_s: float = 0.0
+) -> RGBDFrame:
+    """An RGB-D frame (grey colour) of the primitives on the table seen from ``T_world_camera``."""
+    H, W = intrinsics.height, intrinsics.width
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    rays_cam = np.stack([(u + 0.5 - intrinsics.cx) / intrinsics.fx, (v + 0.5 - intrinsics.cy) / intrinsics.fy,
+                         np.ones_like(u)], axis=-1).reshape(-1, 3)
+    d = rays_cam @ T_world_camera[:3, :3].T
+    o = T_world_camera[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_table = -o[2] / d[:, 2]
+    hit = o + t_table[:, None] * d
+    t = np.where((t_table > 0.0) & (np.abs(hit[:, 0]) <= TABLE_HALF_EXTENT_M)
+                 & (np.abs(hit[:, 1]) <= TABLE_HALF_EXTENT_M), t_table, np.inf)
+    for prim in primitives:
+        t = np.minimum(t, _ray_box(o, d, prim) if isinstance(prim, Box) else _ray_cylinder(o, d, prim))
+    depth = np.where(np.isfinite(t), t, 0.0).reshape(H, W).astype(np.float32)  # rays_cam has z = 1
+    color = np.full((H, W, 3), 128, dtype=np.uint8)
+    return RGBDFrame(color=color, depth_m=depth, intrinsics=intrinsics, T_world_camera=T_world_camera, stamp_s=stamp_s)
