@@ -13,6 +13,8 @@ from collections.abc import Sequence
 
 COMMAND_MODULES: tuple[str, ...] = (
     "visograsp_bt.cli.scenes_cmd",
+    "visograsp_bt.cli.tree_cmd",
+    "visograsp_bt.cli.logs_cmd",
 )
 """Sub-command modules, in the order ``visograsp --help`` lists them."""
 

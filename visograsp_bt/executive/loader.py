@@ -30,7 +30,7 @@ from visograsp_bt.executive.tree_file import NodeDef, TreeFile, TreeFileError, V
 PARAM_REF = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
 """``${name}`` references to shared parameters."""
 
-KEY_PATTERN = re.compile(r"[A-Za-z_][A-Za-z0-9_.]*")
+KEY_PATTERN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 """Valid blackboard key names."""
 
 PATH_SEPARATOR = "/"

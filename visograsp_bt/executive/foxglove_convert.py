@@ -1,0 +1,226 @@
+"""Conversions from the shared value types (``visograsp_bt.core``) to Foxglove messages.
+
+Frames: ``world`` (the table frame), ``camera`` (optical), ``tcp``. Pure functions, no I/O.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from foxglove.messages import (
+    ArrowPrimitive,
+    CameraCalibration,
+    Color,
+    CubePrimitive,
+    FrameTransform,
+    LinePrimitive,
+    LinePrimitiveLineType,
+    PackedElementField,
+    PackedElementFieldNumericType,
+    Point3,
+    PointCloud,
+    Pose,
+    Quaternion,
+    RawImage,
+    SceneEntity,
+    TextPrimitive,
+    Timestamp,
+    Vector3,
+)
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from visograsp_bt.core.transforms import Mat4
+from visograsp_bt.core.types import GraspSet, RGBDFrame, SceneObject, approach_directions, backproject_pixels
+
+WORLD_FRAME = "world"
+CAMERA_FRAME = "camera"
+TCP_FRAME = "tcp"
+
+CLOUD_STRIDE_PX = 4
+"""Every n-th pixel (in both directions) of the depth image goes into the recorded point cloud."""
+
+GRASP_ARROW_M = 0.06
+"""Length of a grasp arrow (m); it ends at the grasp centre, pointing along the approach."""
+
+FIELD_ARROW_SCALE_S = 0.2
+"""Field arrows are drawn as velocity * this (s), giving metres."""
+
+ARROW_SHAFT_M = 0.004
+ARROW_HEAD_M = 0.012
+TEXT_SIZE_M = 0.02
+TEXT_LIFT_M = 0.03
+"""Object labels float this far above the box top (m)."""
+
+PATH_THICKNESS_M = 0.004
+OBJECT_RGBA = (0.2, 0.5, 1.0, 0.35)
+TARGET_RGBA = (1.0, 0.8, 0.0, 0.5)
+FIELD_RGBA = (0.6, 0.2, 0.9, 0.9)
+PATH_RGBA = (1.0, 0.4, 0.0, 1.0)
+TEXT_RGBA = (1.0, 1.0, 1.0, 1.0)
+
+
+def timestamp(t_s: float) -> Timestamp:
+    """A Foxglove timestamp from seconds on the run's clock."""
+    ns = int(round(t_s * 1e9))
+    return Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def _color(rgba: Sequence[float]) -> Color:
+    return Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+
+
+def quality_color(q: float) -> Color:
+    """Red (q = 0) through yellow to green (q = 1)."""
+    q = float(np.clip(q, 0.0, 1.0))
+    return Color(r=min(1.0, 2.0 * (1.0 - q)), g=min(1.0, 2.0 * q), b=0.0, a=1.0)
+
+
+def _quat_from_matrix(R: NDArray[np.float64]) -> Quaternion:
+    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    return Quaternion(x=float(x), y=float(y), z=float(z), w=float(w))
+
+
+def pose(T: Mat4) -> Pose:
+    """A Foxglove pose from a 4x4 transform."""
+    t = T[:3, 3]
+    return Pose(position=Vector3(x=float(t[0]), y=float(t[1]), z=float(t[2])), orientation=_quat_from_matrix(T[:3, :3]))
+
+
+def _arrow_poses(starts: NDArray[np.float64], directions: NDArray[np.float64]) -> list[Pose]:
+    """Poses whose +x axis (an arrow's axis in Foxglove) points along each direction (vectorised)."""
+    x = directions / np.maximum(np.linalg.norm(directions, axis=1, keepdims=True), 1e-12)
+    helper = np.where(np.abs(x[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    y = np.cross(helper, x)
+    y /= np.linalg.norm(y, axis=1, keepdims=True)
+    quats = Rotation.from_matrix(np.stack([x, y, np.cross(x, y)], axis=2)).as_quat() if len(x) else np.zeros((0, 4))
+    return [
+        Pose(position=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+             orientation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))
+        for p, q in zip(starts, quats, strict=True)
+    ]
+
+
+def transform(T_parent_child: Mat4, parent: str, child: str, t_s: float) -> FrameTransform:
+    """A frame transform of ``child`` in ``parent``."""
+    p = T_parent_child[:3, 3]
+    return FrameTransform(
+        timestamp=timestamp(t_s),
+        parent_frame_id=parent,
+        child_frame_id=child,
+        translation=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+        rotation=_quat_from_matrix(T_parent_child[:3, :3]),
+    )
+
+
+def color_image(frame: RGBDFrame) -> RawImage:
+    """The frame's RGB image (rgb8)."""
+    h, w = frame.color.shape[:2]
+    data = np.ascontiguousarray(frame.color, dtype=np.uint8).tobytes()
+    return RawImage(timestamp=timestamp(frame.stamp_s), frame_id=CAMERA_FRAME, width=w, height=h,
+                    encoding="rgb8", step=3 * w, data=data)
+
+
+def depth_image(frame: RGBDFrame) -> RawImage:
+    """The frame's depth image in metres (32FC1)."""
+    h, w = frame.depth_m.shape
+    data = np.ascontiguousarray(frame.depth_m, dtype=np.float32).tobytes()
+    return RawImage(timestamp=timestamp(frame.stamp_s), frame_id=CAMERA_FRAME, width=w, height=h,
+                    encoding="32FC1", step=4 * w, data=data)
+
+
+def calibration(frame: RGBDFrame) -> CameraCalibration:
+    """Pinhole calibration of the frame (no distortion)."""
+    k = frame.intrinsics
+    return CameraCalibration(
+        timestamp=timestamp(frame.stamp_s),
+        frame_id=CAMERA_FRAME,
+        width=k.width,
+        height=k.height,
+        distortion_model="plumb_bob",
+        D=[0.0] * 5,
+        K=[k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0],
+        R=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        P=[k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+    )
+
+
+def point_cloud(frame: RGBDFrame, stride_px: int = CLOUD_STRIDE_PX) -> PointCloud:
+    """A coloured world-frame cloud from every ``stride_px``-th pixel of the frame (Eq. 2)."""
+    mask = np.zeros(frame.depth_m.shape, dtype=bool)
+    mask[::stride_px, ::stride_px] = True
+    d = frame.depth_m
+    mask &= np.isfinite(d) & (d > 0)
+    xyz = backproject_pixels(frame.depth_m, frame.intrinsics, frame.T_world_camera, mask).astype(np.float32)
+    rgb = frame.color[mask]
+    packed = np.zeros(len(xyz), dtype=[("xyz", np.float32, 3), ("rgba", np.uint8, 4)])
+    packed["xyz"] = xyz
+    packed["rgba"][:, :3] = rgb
+    packed["rgba"][:, 3] = 255
+    f32, u8 = PackedElementFieldNumericType.Float32, PackedElementFieldNumericType.Uint8
+    fields = [PackedElementField(name=n, offset=4 * i, type=f32) for i, n in enumerate("xyz")]
+    fields += [PackedElementField(name=n, offset=12 + i, type=u8) for i, n in enumerate(("red", "green", "blue", "alpha"))]
+    return PointCloud(timestamp=timestamp(frame.stamp_s), frame_id=WORLD_FRAME, pose=pose(np.eye(4)),
+                      point_stride=16, fields=fields, data=packed.tobytes())
+
+
+def object_entities(objects: Sequence[SceneObject], target_id: int | None, t_s: float) -> list[SceneEntity]:
+    """One entity per object of O': its oriented box and a label (the current target highlighted)."""
+    entities = []
+    for obj in objects:
+        box = obj.box
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = box.R_world_box, box.center_world
+        top = np.eye(4)
+        top[:3, 3] = (box.center_world[0], box.center_world[1], box.max_z + TEXT_LIFT_M)
+        rgba = TARGET_RGBA if obj.object_id == target_id else OBJECT_RGBA
+        e = box.extent_m
+        entities.append(SceneEntity(
+            timestamp=timestamp(t_s), frame_id=WORLD_FRAME, id=f"object/{obj.object_id}",
+            cubes=[CubePrimitive(pose=pose(T), size=Vector3(x=float(e[0]), y=float(e[1]), z=float(e[2])),
+                                 color=_color(rgba))],
+            texts=[TextPrimitive(pose=pose(top), billboard=True, font_size=TEXT_SIZE_M, color=_color(TEXT_RGBA),
+                                 text=f"{obj.object_id}: {obj.label} ({obj.n_views} views)")],
+        ))
+    return entities
+
+
+def grasp_entity(grasps: GraspSet, t_s: float, max_arrows: int) -> SceneEntity:
+    """The ``max_arrows`` best grasps as arrows ending at their centres along their best approach bin."""
+    order = np.argsort(-grasps.quality)[:max_arrows]
+    arrows = []
+    if len(order):
+        best_bin = np.argmax(grasps.approach_scores[order], axis=1)
+        dirs = approach_directions(grasps.baseline_mu[order], grasps.approach_scores.shape[1])
+        approach = dirs[np.arange(len(order)), best_bin]
+        poses = _arrow_poses(grasps.centers[order] - GRASP_ARROW_M * approach, approach)
+        for p, q in zip(poses, grasps.quality[order], strict=True):
+            arrows.append(ArrowPrimitive(pose=p,
+                                         shaft_length=GRASP_ARROW_M - ARROW_HEAD_M, shaft_diameter=ARROW_SHAFT_M,
+                                         head_length=ARROW_HEAD_M, head_diameter=2 * ARROW_SHAFT_M,
+                                         color=quality_color(float(q))))
+    return SceneEntity(timestamp=timestamp(t_s), frame_id=WORLD_FRAME, id="grasps", arrows=arrows)
+
+
+def field_entity(samples: NDArray[np.float64], t_s: float) -> SceneEntity:
+    """V-NBV field samples (N, 6) = position (m) and velocity as arrows."""
+    rows = np.asarray(samples, dtype=float).reshape(-1, 6)
+    v = rows[:, 3:] * FIELD_ARROW_SCALE_S
+    lengths = np.linalg.norm(v, axis=1)
+    keep = lengths > 1e-9
+    color = _color(FIELD_RGBA)
+    arrows = [
+        ArrowPrimitive(pose=p, shaft_length=float(n), shaft_diameter=ARROW_SHAFT_M / 2, head_length=ARROW_HEAD_M / 2,
+                       head_diameter=ARROW_SHAFT_M, color=color)
+        for p, n in zip(_arrow_poses(rows[keep, :3], v[keep]), lengths[keep], strict=True)
+    ]
+    return SceneEntity(timestamp=timestamp(t_s), frame_id=WORLD_FRAME, id="vnbv_field", arrows=arrows)
+
+
+def path_entity(points: NDArray[np.float64], t_s: float) -> SceneEntity:
+    """The camera path (N, 3) as a line strip."""
+    pts = [Point3(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in np.asarray(points, dtype=float).reshape(-1, 3)]
+    line = LinePrimitive(type=LinePrimitiveLineType.LineStrip, pose=pose(np.eye(4)), thickness=PATH_THICKNESS_M,
+                         points=pts, color=_color(PATH_RGBA))
+    return SceneEntity(timestamp=timestamp(t_s), frame_id=WORLD_FRAME, id="camera_path", lines=[line])
