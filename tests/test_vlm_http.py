@@ -274,6 +274,20 @@ def test_fenced_occluder_votes_are_counted_by_the_client(server: ReplayServer) -
     assert sum(m["role"] == "assistant" for m in messages) == 2  # bundled VICL text examples
 
 
+def test_known_target_is_not_a_candidate(server: ReplayServer) -> None:
+    hidden_target = KnownObject("Pringles can", "red", (0.06, 0.0, 0.06), (0.07, 0.07, 0.12), 0.12, 0)
+    pick_target = json.dumps(
+        {e: {"label": "Pringles can", "reason": "it is there"} for e in ("spatial", "material")}
+        | {"geometric": {"label": "white bowl", "reason": "large"}}
+    )
+    server.script = [Scripted(content=pick_target), Scripted(content=OCCLUDER_FENCED)]
+    answer = make_vlm(server.port).find_occluder(IMAGE, "Pringles can", (*OBJECTS, hidden_target))
+    assert answer.occluder_label == "white bowl"
+    question = last_user_text(server.requests[0])
+    assert "seen earlier" in question and question.count("Pringles can") == 2  # target line + its last box
+    assert "'Pringles can'" in last_user_text(server.requests[1])  # rejected: not a candidate
+
+
 def test_tie_goes_to_the_spatial_expert(server: ReplayServer) -> None:
     server.script = [Scripted(content=OCCLUDER_TIE)]
     answer = make_vlm(server.port).find_occluder(IMAGE, "Pringles can", OBJECTS)

@@ -44,6 +44,7 @@ from visograsp_bt.perception.vlm_answers import (
 from visograsp_bt.perception.vlm_prompts import (
     DESCRIBE_SYSTEM,
     REASON_SYSTEM,
+    REMOVAL_SYSTEM,
     describe_question,
     image_data_url,
     image_example_messages,
@@ -51,6 +52,8 @@ from visograsp_bt.perception.vlm_prompts import (
     objects_json,
     occluder_question,
     removal_question,
+    split_known_target,
+    target_text,
     text_example_messages,
     user_message,
 )
@@ -118,6 +121,7 @@ class HttpVLMConfig:
     structured_output: bool = True
     max_objects: int = 20
     call_log_size: int = 200
+    target_match: float = 0.75
 
     def __post_init__(self) -> None:
         if not self.base_url.startswith(("http://", "https://")):
@@ -133,6 +137,8 @@ class HttpVLMConfig:
             "max_objects": self.max_objects,
             "call_log_size": self.call_log_size,
         }
+        if not 0.0 <= self.target_match <= 1.0:
+            raise UserInputError(f"HttpVLMConfig.target_match = {self.target_match!r}: must be in [0, 1]")
         non_negative = {
             "max_retries": self.max_retries,
             "backoff_s": self.backoff_s,
@@ -234,14 +240,16 @@ class OpenAICompatibleVLM:
         self, image: NDArray[np.uint8], target: str, objects: Sequence[KnownObject]
     ) -> OccluderAnswer:
         """Most likely occluder by VICL + MoRE: three expert votes, aggregated here (§IV-B3)."""
-        candidates = [o.label for o in objects]
+        known, others = split_known_target(target, objects, target_match=self.config.target_match)
+        candidates = [o.label for o in others]
         if not candidates:
             return OccluderAnswer(None, rationale={"client": "no candidate objects"}, source=self.source)
+        question = occluder_question(target_text(target, known), objects_json(others))
         messages = [
             {"role": "system", "content": REASON_SYSTEM},
             *text_example_messages(),
             *image_example_messages(self._examples, max_side_px=self.config.max_image_side_px),
-            user_message(occluder_question(target, objects_json(objects)), self._data_url(image)),
+            user_message(question, self._data_url(image)),
         ]
 
         def convert(answer: OccluderExperts) -> OccluderAnswer:
@@ -264,12 +272,14 @@ class OpenAICompatibleVLM:
         self, image: NDArray[np.uint8], target: str, objects: Sequence[KnownObject]
     ) -> RemovalOrder:
         """Order in which to remove candidates to reach the target."""
-        candidates = [o.label for o in objects]
+        known, others = split_known_target(target, objects, target_match=self.config.target_match)
+        candidates = [o.label for o in others]
         if not candidates:
             return RemovalOrder((), rationale="no candidate objects", source=self.source)
+        question = removal_question(target_text(target, known), objects_json(others))
         messages = [
-            {"role": "system", "content": REASON_SYSTEM.split("\n", 1)[0]},
-            user_message(removal_question(target, objects_json(objects)), self._data_url(image)),
+            {"role": "system", "content": REMOVAL_SYSTEM},
+            user_message(question, self._data_url(image)),
         ]
         return self._ask(
             "removal_order",

@@ -21,6 +21,7 @@ from pydantic import ValidationError
 
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.perception.interfaces import KnownObject
+from visograsp_bt.perception.labels import label_similarity
 from visograsp_bt.perception.vlm_answers import OccluderExperts
 
 DESCRIBE_SYSTEM = (
@@ -37,6 +38,11 @@ REASON_SYSTEM = (
     "- geometric: sizes and heights - only an object taller/larger than the target can hide it.\n"
     "Each expert names exactly one candidate label, spelled exactly as given (or null if none can hide it), "
     "with a one-sentence reason. Do not add a final answer. Answer with one JSON object only."
+)
+
+REMOVAL_SYSTEM = (
+    "You are the planning module of a robot that must grasp a target object on a cluttered table and may "
+    "first remove objects that hide or block it. Answer with one JSON object only, no prose."
 )
 
 TEXT_EXAMPLES: tuple[tuple[str, str, dict[str, Any]], ...] = (
@@ -137,6 +143,33 @@ def objects_json(objects: Sequence[KnownObject]) -> str:
     return json.dumps(rows)
 
 
+def split_known_target(
+    target: str, objects: Sequence[KnownObject], *, target_match: float
+) -> tuple[KnownObject | None, list[KnownObject]]:
+    """The object of O' that is the target (seen earlier, hidden now), and the other objects (candidates).
+
+    Args:
+        target: the prompt-specified target.
+        objects: O' as perceived.
+        target_match: label similarity (of "colour label" to the target) from which an object is the target.
+
+    Returns:
+        (the known target or None, the candidates in the given order).
+
+    """
+    scored = [(label_similarity(target, f"{o.color} {o.label}"), i) for i, o in enumerate(objects)]
+    score, index = max(scored, default=(0.0, -1))
+    known = objects[index] if score >= target_match else None
+    return known, [o for o in objects if o is not known]
+
+
+def target_text(target: str, known: KnownObject | None) -> str:
+    """How the questions name the target, with its last perceived box when it was seen before."""
+    if known is None:
+        return f"Target: {target!r} (not seen so far)."
+    return f"Target: {target!r}, seen earlier, hidden now; last perceived as {objects_json([known])}."
+
+
 def describe_question(target: str) -> str:
     """User text of the describe question (Eq. 1: label, colour, pattern, spatial relation)."""
     return (
@@ -147,19 +180,19 @@ def describe_question(target: str) -> str:
     )
 
 
-def occluder_question(target: str, candidates_json: str) -> str:
-    """User text of the occluder question (VICL + MoRE)."""
+def occluder_question(target_line: str, candidates_json: str) -> str:
+    """User text of the occluder question (VICL + MoRE); ``target_line`` from :func:`target_text`."""
     return (
-        f"Target: {target!r} (not visible). Candidate objects (perceived): {candidates_json}. "
+        f"{target_line} Candidate objects (perceived): {candidates_json}. "
         'Answer as {"spatial": {"label", "reason"}, "material": {"label", "reason"}, '
         '"geometric": {"label", "reason"}}.'
     )
 
 
-def removal_question(target: str, candidates_json: str) -> str:
-    """User text of the removal-order question."""
+def removal_question(target_line: str, candidates_json: str) -> str:
+    """User text of the removal-order question; ``target_line`` from :func:`target_text`."""
     return (
-        f"Target: {target!r}. Candidate objects (perceived): {candidates_json}. In which order should the "
+        f"{target_line} Candidate objects (perceived): {candidates_json}. In which order should the "
         "robot remove candidates to reach the target? Answer as "
         '{"order": [candidate labels, first to remove first], "reason": "one sentence"}.'
     )
@@ -169,7 +202,7 @@ def text_example_messages() -> list[dict[str, Any]]:
     """The bundled VICL examples as alternating user/assistant turns."""
     messages: list[dict[str, Any]] = []
     for target, candidates, answer in TEXT_EXAMPLES:
-        messages.append({"role": "user", "content": occluder_question(target, candidates)})
+        messages.append({"role": "user", "content": occluder_question(target_text(target, None), candidates)})
         messages.append({"role": "assistant", "content": json.dumps(answer)})
     return messages
 
@@ -179,7 +212,8 @@ def image_example_messages(examples: Sequence[ImageExample], *, max_side_px: int
     messages: list[dict[str, Any]] = []
     for example in examples:
         url = image_data_url(example.image, max_side_px=max_side_px)
-        messages.append(user_message(occluder_question(example.target, example.objects_json), url))
+        question = occluder_question(target_text(example.target, None), example.objects_json)
+        messages.append(user_message(question, url))
         messages.append({"role": "assistant", "content": json.dumps(example.answer)})
     return messages
 
