@@ -29,14 +29,15 @@ class ContactSettings:
     Attributes:
         lateral_friction: Coulomb friction coefficient of objects.
         spinning_friction: torsional friction about the contact normal (keeps pinched objects from spinning).
-        rolling_friction: rolling resistance (lets balls come to rest).
+        rolling_friction: rolling resistance (lets balls and cans come to rest; with 0.0005 cans from
+            random piles rolled off the table in 5 of 12 seeds, with 0.004 in none of 24).
         restitution: bounciness (0: none).
         table_lateral_friction: Coulomb friction coefficient of the table top.
     """
 
     lateral_friction: float = 0.9
     spinning_friction: float = 0.003
-    rolling_friction: float = 0.0005
+    rolling_friction: float = 0.004
     restitution: float = 0.0
     table_lateral_friction: float = 0.8
 
@@ -90,6 +91,28 @@ def create_table(client_id: int, *, contact: ContactSettings, shape: ShapeSettin
         physicsClientId=client_id,
     )
     return body
+
+
+DROP_BOX_WALL_HEIGHT_M = 0.3
+"""Height of the temporary walls of a pile's drop box (m)."""
+
+
+def create_drop_box(client_id: int, side_m: float, *, shape: ShapeSettings) -> list[int]:
+    """Four static walls around a square of ``side_m`` centred on the origin (VGN's pile box).
+
+    Returns:
+        The wall body ids (remove them with ``pybullet.removeBody`` once the pile has settled).
+    """
+    t, h = shape.table_thickness_m, DROP_BOX_WALL_HEIGHT_M
+    walls = []
+    for axis in (0, 1):
+        for sign in (-1.0, 1.0):
+            half = [t / 2.0, side_m / 2.0 + t, h / 2.0] if axis == 0 else [side_m / 2.0 + t, t / 2.0, h / 2.0]
+            pos = [0.0, 0.0, h / 2.0]
+            pos[axis] = sign * (side_m / 2.0 + t / 2.0)
+            col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client_id)
+            walls.append(pb.createMultiBody(0.0, col, -1, basePosition=pos, physicsClientId=client_id))
+    return walls
 
 
 def default_mass_kg(spec: ObjectSpec, shape: ShapeSettings) -> float:

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as pb
 
-from drivers.pybullet.objects import ContactSettings, ShapeSettings, create_object, create_table
+from drivers.pybullet.objects import ContactSettings, ShapeSettings, create_drop_box, create_object, create_table
 from drivers.pybullet.rendering import RenderSettings, render
 from visograsp_bt.core.transforms import Mat4
 from visograsp_bt.core.types import CameraIntrinsics
@@ -148,8 +148,23 @@ def _all_at_rest(client_id: int, bodies: list[int], settings: SettleSettings) ->
     return True
 
 
+def _step_until_rest(client_id: int, spawned: SpawnedScene, settings: SettleSettings) -> tuple[float, bool]:
+    """Step until all objects rest for ``rest_time_s`` or ``max_time_s`` passes: (sim time, at rest)."""
+    dt = float(pb.getPhysicsEngineParameters(physicsClientId=client_id)["fixedTimeStep"])
+    bodies = list(spawned.body_ids.values())
+    t, rest_s = 0.0, 0.0
+    while t < settings.max_time_s and rest_s < settings.rest_time_s:
+        pb.stepSimulation(physicsClientId=client_id)
+        t += dt
+        rest_s = rest_s + dt if _all_at_rest(client_id, bodies, settings) else 0.0
+    return t, rest_s >= settings.rest_time_s
+
+
 def settle(client_id: int, spawned: SpawnedScene, *, settings: SettleSettings | None = None) -> SettleReport:
     """Step physics until every object rests (or ``max_time_s`` passes) and check nothing fell off.
+
+    A scene with ``drop_box_m`` first settles inside a temporary box, which is then removed and the
+    scene settles again (VGN's pile procedure).
 
     Args:
         client_id: PyBullet physics client; its fixed time step is used.
@@ -163,15 +178,15 @@ def settle(client_id: int, spawned: SpawnedScene, *, settings: SettleSettings | 
         UserInputError: an object fell off the table (the scene file is unusable as written).
     """
     settings = settings or SettleSettings()
-    dt = float(pb.getPhysicsEngineParameters(physicsClientId=client_id)["fixedTimeStep"])
-    bodies = list(spawned.body_ids.values())
     start = {label: np.array(pb.getBasePositionAndOrientation(b, physicsClientId=client_id)[0])
              for label, b in spawned.body_ids.items()}
-    t, rest_s = 0.0, 0.0
-    while t < settings.max_time_s and rest_s < settings.rest_time_s:
-        pb.stepSimulation(physicsClientId=client_id)
-        t += dt
-        rest_s = rest_s + dt if _all_at_rest(client_id, bodies, settings) else 0.0
+    t = 0.0
+    if spawned.scene.drop_box_m is not None:
+        walls = create_drop_box(client_id, spawned.scene.drop_box_m, shape=ShapeSettings())
+        t, _ = _step_until_rest(client_id, spawned, settings)
+        for wall in walls:
+            pb.removeBody(wall, physicsClientId=client_id)
+    t_free, at_rest = _step_until_rest(client_id, spawned, settings)
     fallen = off_table_labels(client_id, spawned, settings.off_table_margin_m)
     if fallen:
         raise UserInputError(
@@ -182,7 +197,7 @@ def settle(client_id: int, spawned: SpawnedScene, *, settings: SettleSettings | 
         label: float(np.linalg.norm(np.array(pb.getBasePositionAndOrientation(b, physicsClientId=client_id)[0]) - start[label]))
         for label, b in spawned.body_ids.items()
     }
-    return SettleReport(sim_time_s=t, at_rest=rest_s >= settings.rest_time_s, max_displacement_m=moved)
+    return SettleReport(sim_time_s=t + t_free, at_rest=at_rest, max_displacement_m=moved)
 
 
 def workspace_center(scene: Scene) -> np.ndarray:

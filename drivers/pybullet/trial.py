@@ -18,6 +18,7 @@ from drivers.pybullet.scene_builder import (
     SettleReport,
     SettleSettings,
     SpawnedScene,
+    choose_hidden_target,
     settle,
     spawn_scene,
     workspace_center,
@@ -82,6 +83,7 @@ class SimTrial:
         seed: int,
         world_config: SimWorldConfig | None = None,
         settings: TrialSettings | None = None,
+        hidden_target: bool = False,
     ) -> SimTrial:
         """Build the world, spawn and settle the scene, put the camera at the initial view.
 
@@ -90,6 +92,8 @@ class SimTrial:
             seed: seeds the world (depth noise) and the initial-view jitter.
             world_config: world settings (defaults of :class:`SimWorldConfig`).
             settings: initial view, settling and referee settings.
+            hidden_target: replace the scene's target by the object least visible from the initial view
+                after settling (random scenes, whose generators leave the target as a placeholder).
 
         Returns:
             The trial; call ``trial.world.close()`` when done.
@@ -107,6 +111,10 @@ class SimTrial:
             world.teleport_to_joints(q)
             spawned = spawn_scene(world.client_id, scene)
             report = settle(world.client_id, spawned, settings=settings.settle)
+            if hidden_target:
+                label = choose_hidden_target(world.client_id, spawned, world.camera.pose(), world.camera.intrinsics)
+                scene = scene.with_target(label)
+                spawned = SpawnedScene(scene=scene, table_id=spawned.table_id, body_ids=spawned.body_ids)
             world.camera.set_instance_metadata(spawned.instance_metadata())
             referee = Referee(
                 world.client_id,

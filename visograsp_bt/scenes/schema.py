@@ -101,6 +101,9 @@ class Scene(BaseModel):
     description: Annotated[str, Field(strict=True)] = ""
     target: Annotated[str, Field(strict=True, min_length=1)]
     objects: Annotated[list[ObjectSpec], Field(min_length=1)]
+    drop_box_m: Annotated[float, Field(strict=True, gt=0.0, le=min(TABLE_SIZE_M))] | None = None
+    """Optional: side of a temporary square box, centred on the origin, in which the objects settle
+    before it is removed (VGN-style piles); None (default) settles without a box."""
 
     @model_validator(mode="after")
     def _consistent(self) -> Scene:
@@ -131,11 +134,11 @@ class Scene(BaseModel):
 
     def with_target(self, label: str) -> Scene:
         """The same scene asking for another object."""
-        return Scene(name=self.name, description=self.description, target=label, objects=list(self.objects))
+        return self.model_copy(update={"target": label})
 
     def to_yaml(self) -> str:
         """The scene as a YAML document that :func:`parse_scene` reads back to an equal scene."""
-        return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False, default_flow_style=None)
+        return yaml.safe_dump(self.model_dump(mode="json", exclude_none=True), sort_keys=False, default_flow_style=None)
 
 
 BUNDLED_PACKAGE = "visograsp_bt.scenes.bundled"
