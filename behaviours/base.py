@@ -84,10 +84,12 @@ class Port:
     Attributes:
         type: the Python type of the value (for documentation and ``visograsp tree show``).
         description: what the value means, with units.
+        key: blackboard key used when the tree file does not remap the port (the port's name if None).
     """
 
     type: type | str
     description: str
+    key: str | None = None
 
     @property
     def type_name(self) -> str:
@@ -137,7 +139,8 @@ class Leaf(py_trees.behaviour.Behaviour):
         unknown = set(remap) - set(reads) - set(writes)
         if unknown:
             raise KeyError(f"{type(self).__name__} has no port(s) {sorted(unknown)}")
-        self.keys: dict[str, str] = {port: remap.get(port, port) for port in (*reads, *writes)}
+        ports = {**reads, **writes}
+        self.keys: dict[str, str] = {p: remap.get(p, port.key or p) for p, port in ports.items()}
         self.bb = self.attach_blackboard_client(name=name)
         for port in reads:
             self.bb.register_key(key=port, access=Access.READ, remap_to=_absolute(self.keys[port]))

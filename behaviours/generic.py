@@ -97,12 +97,12 @@ class WaitSimTime(Leaf):
 class ErrorCodesPresent(Leaf):
     """SUCCESS if the ``error_code`` input is one of ``codes`` (ErrorCode names), else FAILURE.
 
-    The recovery condition of nav2's ``AreErrorCodesPresent``: remap ``error_code`` to the key written
-    by the action whose failure you want to inspect.
-    Usage in YAML: ``- ErrorCodesPresent: {codes: [NO_GRASP], inputs: {error_code: grasp_error}}``
+    The recovery condition of nav2's ``AreErrorCodesPresent``. Its input port ``code`` reads the key
+    ``error_code`` unless remapped to the key an action's ``error_code`` output was remapped to.
+    Usage in YAML: ``- ErrorCodesPresent: {codes: [NO_GRASP], inputs: {code: grasp_error}}``
     """
 
-    READS = {"error_code": Port(ErrorCode, "error code written by an earlier action")}
+    READS = {"code": Port(ErrorCode, "error code written by an earlier action", key="error_code")}
 
     @dataclass(frozen=True)
     class Params:
@@ -117,7 +117,7 @@ class ErrorCodesPresent(Leaf):
 
     def update(self) -> Status:
         """Look the current code up."""
-        code = ErrorCode(self.read("error_code", ErrorCode.NONE))
+        code = ErrorCode(self.read("code", ErrorCode.NONE))
         if code.name in self.params.codes:
             return self.succeed(f"error {code.name} present")
         self.feedback_message = f"error {code.name} not in {list(self.params.codes)}"

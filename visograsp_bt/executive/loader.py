@@ -270,6 +270,7 @@ class _Builder:
         label = f"{node.type} '{name}'"
         reads, writes = cls.read_ports(params), cls.output_ports(params)
         remap: dict[str, str] = {}
+        remap_where: dict[str, Where] = {}
         for section, ports in (("inputs", reads), ("outputs", writes)):
             for port, value in getattr(node, section).items():
                 if port not in ports:
@@ -279,9 +280,10 @@ class _Builder:
                 if not isinstance(key, str) or not KEY_PATTERN.fullmatch(key):
                     raise value.where.error(f"{label}: {section}.{port}: {key!r} is not a blackboard key name")
                 remap[port] = key
+                remap_where[port] = value.where
         leaf = cls(name, params, remap=remap)
         for port in reads:
-            self.reads.append(_Read(leaf.keys[port], label, port, node.where))
+            self.reads.append(_Read(leaf.keys[port], label, port, remap_where.get(port, node.where)))
         self.written.update(leaf.keys[p] for p in writes)
         self.leaves.append(
             LeafInfo(

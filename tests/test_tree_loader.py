@@ -1,0 +1,250 @@
+"""Tree files: every error kind names file and line; remapping, includes, subtrees, typed overrides."""
+
+from __future__ import annotations
+
+import argparse
+import textwrap
+from pathlib import Path
+
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from visograsp_bt.cli import tree_cmd
+from visograsp_bt.errors import UserInputError
+from visograsp_bt.executive.clock import SimClock
+from visograsp_bt.executive.loader import LoadedTree, load_tree, parse_set_args
+from visograsp_bt.executive.tree_file import TreeFileError
+
+VALID = """\
+# A small valid tree: set a flag, wait, check the flag.
+tree: small
+parameters:
+  wait_s: 0.2
+  flag_key: done
+  tries: 2
+  verbose: false
+blackboard:
+  done: false
+root:
+  Sequence:
+    name: Root
+    memory: true
+    children:
+      - SetBlackboard: {name: Mark, key: "${flag_key}", value: true}
+      - WaitSimTime: {name: Wait, duration_s: "${wait_s}"}
+      - CheckBlackboardFlag: {name: Check, key: done}
+"""
+
+
+def write(directory: Path, name: str, text: str) -> Path:
+    path = directory / name
+    path.write_text(textwrap.dedent(text), encoding="utf-8")
+    return path
+
+
+def tick_to_end(tree: LoadedTree, limit: int = 20) -> list[Status]:
+    """Tick a loaded tree on a sim clock (0.1 s per tick) until it finishes or ``limit`` ticks."""
+    for key, value in tree.initial_blackboard.items():
+        py_trees.blackboard.Blackboard.set("/" + key, value)
+    clock = SimClock()
+    bt = py_trees.trees.BehaviourTree(tree.root)
+    bt.setup(clock=clock)
+    statuses = []
+    for _ in range(limit):
+        bt.tick()
+        statuses.append(bt.root.status)
+        clock.advance(0.1)
+        if bt.root.status != Status.RUNNING:
+            break
+    return statuses
+
+
+def assert_error_at(path: Path, line: int, *fragments: str) -> None:
+    with pytest.raises(TreeFileError) as info:
+        load_tree(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}:{line}: "), message
+    assert info.value.line == line
+    for fragment in fragments:
+        assert fragment in message, message
+
+
+def test_valid_tree_loads_with_metadata_and_runs(tmp_path: Path) -> None:
+    tree = load_tree(write(tmp_path, "small.yaml", VALID))
+    assert tree.name == "small"
+    assert tree.description.startswith("A small valid tree")
+    assert tree.parameters == {"wait_s": 0.2, "flag_key": "done", "tries": 2, "verbose": False}
+    assert [leaf.path for leaf in tree.leaves] == ["Root/Mark", "Root/Wait", "Root/Check"]
+    assert tree.leaves[0].writes["done"] == "done"
+    assert tree.leaves[2].where.line == 17
+    # Expect: RUNNING while waiting 0.2 s (ticks at 0.0, 0.1), SUCCESS at t = 0.2
+    assert tick_to_end(tree) == [Status.RUNNING, Status.RUNNING, Status.SUCCESS]
+
+
+def test_yaml_syntax_error_names_line(tmp_path: Path) -> None:
+    path = write(tmp_path, "bad.yaml", "root:\n  Sequence:\n    memory: true\n    children: [a, b\n")
+    with pytest.raises(TreeFileError) as info:
+        load_tree(path)
+    assert "YAML syntax error" in str(info.value) and info.value.line is not None
+    assert str(info.value).startswith(f"{path}:")
+
+
+def test_unknown_type_lists_known_types_and_closest_match(tmp_path: Path) -> None:
+    path = write(tmp_path, "t.yaml", """\
+        root:
+          Sequence:
+            memory: false
+            children:
+              - CheckBlackbordFlag: {key: x}
+        """)
+    assert_error_at(path, 5, "unknown node type 'CheckBlackbordFlag'", "did you mean 'CheckBlackboardFlag'",
+                    "Known types:", "WaitSimTime")
+
+
+def test_missing_and_extra_and_mistyped_parameters(tmp_path: Path) -> None:
+    missing = write(tmp_path, "m.yaml", "root:\n  Sequence:\n    children: [StatusQueue]\n")
+    assert_error_at(missing, 2, "missing parameter 'memory'")
+    extra = write(tmp_path, "e.yaml", "root:\n  WaitSimTime:\n    duration_s: 1.0\n    speed: 3\n")
+    assert_error_at(extra, 4, "unknown parameter 'speed'", "duration_s")
+    typed = write(tmp_path, "w.yaml", "root:\n  WaitSimTime:\n    duration_s: soon\n")
+    assert_error_at(typed, 3, "parameter 'duration_s' must be float", "'soon'")
+    bool_for_int = write(tmp_path, "b.yaml", "root:\n  Retry:\n    num_failures: true\n    child: StatusQueue\n")
+    assert_error_at(bool_for_int, 3, "must be int")
+    literal = write(tmp_path, "l.yaml", "root:\n  Parallel:\n    policy: all\n    children: [StatusQueue]\n")
+    assert_error_at(literal, 3, "must be one of", "'success_on_all'")
+
+
+def test_unknown_blackboard_key_and_port(tmp_path: Path) -> None:
+    unread = write(tmp_path, "k.yaml", """\
+        blackboard:
+          done: false
+        root:
+          Sequence:
+            memory: true
+            children:
+              - SetBlackboard: {key: grasp_count, value: 1}
+              - ErrorCodesPresent: {codes: [NO_GRASP], inputs: {code: grasp_eror}}
+        """)
+    assert_error_at(unread, 8, "unknown blackboard key 'grasp_eror'", "port 'code'")
+    port = write(tmp_path, "p.yaml", "root:\n  ErrorCodesPresent:\n    codes: [NO_IK]\n    inputs: {error_code: x}\n")
+    assert_error_at(port, 4, "inputs names unknown port 'error_code'; ports: code")
+    guard = write(tmp_path, "g.yaml", "root:\n  Guard:\n    key: armed\n    child: StatusQueue\n")
+    assert_error_at(guard, 2, "unknown blackboard key 'armed'")
+    assert load_tree(guard, provided_keys={"armed"}).root.name == "Guard"
+
+
+def test_structure_errors(tmp_path: Path) -> None:
+    no_child = write(tmp_path, "d.yaml", "root:\n  Inverter:\n    name: Not\n")
+    assert_error_at(no_child, 2, "needs exactly one 'child:'")
+    twins = write(tmp_path, "n.yaml", "root:\n  Selector:\n    memory: false\n    children: [StatusQueue, StatusQueue]\n")
+    assert_error_at(twins, 4, "named 'StatusQueue'", "unique 'name:'")
+    two_keys = write(tmp_path, "two.yaml", "root:\n  Inverter: {child: StatusQueue}\n  Sequence: {memory: true}\n")
+    assert_error_at(two_keys, 2, "exactly one key (its type)", "['Inverter', 'Sequence']")
+    bad_code = write(tmp_path, "c.yaml", "root:\n  ErrorCodesPresent: {codes: [NO_SUCH_CODE]}\n")
+    assert_error_at(bad_code, 2, "unknown error code", "NO_GRASP")
+    undefined = write(tmp_path, "u.yaml", "root:\n  WaitSimTime: {duration_s: '${budget}'}\n")
+    assert_error_at(undefined, 2, "unknown parameter '${budget}'")
+
+
+def test_include_cycle_and_missing_include(tmp_path: Path) -> None:
+    a = write(tmp_path, "a.yaml", "root:\n  Inverter:\n    child: {include: b.yaml}\n")
+    write(tmp_path, "b.yaml", "root:\n  Inverter:\n    child:\n      include: a.yaml\n")
+    with pytest.raises(TreeFileError) as info:
+        load_tree(tmp_path / "b.yaml")
+    assert str(info.value) == f"{a}:3: include cycle: b.yaml -> a.yaml -> b.yaml"
+    missing = write(tmp_path, "m.yaml", "root:\n  Inverter:\n    child: {include: nowhere.yaml}\n")
+    assert_error_at(missing, 3, "included file not found: nowhere.yaml")
+    subtree_cycle = write(tmp_path, "s.yaml", """\
+        subtrees:
+          Loop:
+            Inverter:
+              child: {subtree: Loop}
+        root: {subtree: Loop}
+        """)
+    assert_error_at(subtree_cycle, 4, "subtree cycle: Loop -> Loop")
+
+
+def test_includes_and_named_subtrees_merge_parameters(tmp_path: Path) -> None:
+    write(tmp_path, "lib.yaml", """\
+        # Library of reusable pieces.
+        parameters:
+          settle_s: 0.1
+          wait_s: 9.0
+        subtrees:
+          Settle:
+            WaitSimTime: {name: Settle, duration_s: "${settle_s}"}
+        """)
+    main = write(tmp_path, "main.yaml", """\
+        parameters:
+          wait_s: 0.2
+        subtrees:
+          Twice:
+            Repeat:
+              name: Twice
+              num_success: 2
+              child: {include: {file: lib.yaml, subtree: Settle}}
+        root:
+          Sequence:
+            name: Root
+            memory: true
+            children:
+              - subtree: Twice
+              - subtree: {ref: Twice, name: AgainTwice}
+              - WaitSimTime: {name: Wait, duration_s: "${wait_s}"}
+        """)
+    tree = load_tree(main)
+    assert tree.parameters == {"wait_s": 0.2, "settle_s": 0.1}  # the including file's default wins
+    paths = [leaf.path for leaf in tree.leaves]
+    assert paths == ["Root/Twice/Settle", "Root/AgainTwice/Settle", "Root/Wait"]
+    assert tree.leaves[0].where.file.name == "lib.yaml" and tree.leaves[0].where.line == 7
+    # Expect: a Settle is RUNNING at its start and SUCCESS 0.1 s later, twice per Repeat. Ticks 1-4: Twice
+    # (Repeat SUCCESS on 4); AgainTwice starts in tick 4 and succeeds on 7; Wait starts in 7, SUCCESS on 9
+    statuses = tick_to_end(tree, limit=30)
+    assert statuses == [Status.RUNNING] * 8 + [Status.SUCCESS]
+
+
+def test_remapping_connects_ports_to_keys(tmp_path: Path) -> None:
+    path = write(tmp_path, "r.yaml", """\
+        root:
+          Sequence:
+            name: Root
+            memory: true
+            children:
+              - StatusQueue: {name: Fails, queue: [FAILURE], outputs: {error_code: first_error}}
+        """)
+    tree = load_tree(path)
+    assert tree.leaves[0].writes["error_code"] == "first_error"
+    assert "first_error" in tree.initial_blackboard and "error_code" not in tree.initial_blackboard
+    # Expect: the stub fails on its first tick and writes its code to the remapped key
+    assert tick_to_end(tree) == [Status.FAILURE]
+    assert py_trees.blackboard.Blackboard.get("/first_error").name == "UNKNOWN"
+
+
+def test_set_overrides_are_typed_by_the_default(tmp_path: Path) -> None:
+    path = write(tmp_path, "small.yaml", VALID)
+    tree = load_tree(path, overrides=parse_set_args(["wait_s=1", "tries=3", "verbose=true", "flag_key=ok"]))
+    assert tree.parameters == {"wait_s": 1.0, "tries": 3, "verbose": True, "flag_key": "ok"}
+    assert isinstance(tree.parameters["wait_s"], float)
+    assert tree.leaves[1].params.duration_s == 1.0
+    with pytest.raises(UserInputError, match="expected an integer"):
+        load_tree(path, overrides={"tries": "2.5"})
+    with pytest.raises(UserInputError, match="has no parameter 'q_max'.*wait_s"):
+        load_tree(path, overrides={"q_max": "0.7"})
+    with pytest.raises(UserInputError, match="expected NAME=VALUE"):
+        parse_set_args(["wait_s"])
+
+
+def test_tree_show_prints_tree_and_exits_2_on_bad_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    parser = argparse.ArgumentParser()
+    tree_cmd.register(parser.add_subparsers())
+    good = write(tmp_path, "small.yaml", VALID)
+    args = parser.parse_args(["tree", "show", str(good), "--set", "wait_s=0.5", "--dot", str(tmp_path / "t.svg")])
+    assert args.func(args) == 0
+    out = capsys.readouterr().out
+    assert "--> Wait" in out and "wait_s = 0.5  (default 0.2)" in out and "reads:  done" in out
+    assert (tmp_path / "t.svg").exists() or (tmp_path / "t.dot").read_text().startswith("digraph")
+    bad = write(tmp_path, "bad.yaml", "root:\n  Sequense: {memory: true, children: [StatusQueue]}\n")
+    args = parser.parse_args(["tree", "show", str(bad)])
+    assert args.func(args) == 2
+    assert capsys.readouterr().err.startswith(f"visograsp: {bad}:2: unknown node type 'Sequense'")
