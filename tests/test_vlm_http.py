@@ -6,11 +6,7 @@ import base64
 import json
 import logging
 import socket
-import threading
-import time
 from collections.abc import Iterator
-from dataclasses import dataclass, field
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +24,7 @@ from visograsp_bt.perception.vlm_http import (
     VLMModelNotFoundError,
     VLMUnavailableError,
 )
+from visograsp_bt.perception.vlm_replay import ReplayServer, ScriptedReply
 
 MODEL = "Qwen/Qwen2.5-VL-7B-Instruct"
 KEY_ENV = "VISOGRASP_TEST_VLM_KEY"
@@ -103,87 +100,10 @@ OCCLUDER_TIE = json.dumps(
 REMOVAL_EMPTY = json.dumps({"order": [], "reason": "nothing needs to be removed"})
 
 
-@dataclass
-class Scripted:
-    """One scripted HTTP response."""
-
-    status: int = 200
-    content: str = ""
-    finish_reason: str = "stop"
-    delay_s: float = 0.0
-    raw: dict[str, Any] | None = None
-
-
-def chat_body(content: str, finish_reason: str = "stop") -> dict[str, Any]:
-    return {
-        "id": "chatcmpl-3f2a",
-        "object": "chat.completion",
-        "created": 1765560000,
-        "model": MODEL,
-        "choices": [
-            {"index": 0, "message": {"role": "assistant", "content": content}, "finish_reason": finish_reason}
-        ],
-        "usage": {"prompt_tokens": 812, "completion_tokens": 96, "total_tokens": 908},
-    }
-
-
-@dataclass
-class ReplayServer:
-    """A real HTTP server replaying scripted answers and recording every request."""
-
-    script: list[Scripted] = field(default_factory=list)
-    requests: list[dict[str, Any]] = field(default_factory=list)
-    port: int = 0
-
-    def handler(self) -> type[BaseHTTPRequestHandler]:
-        server = self
-
-        class Handler(BaseHTTPRequestHandler):
-            def do_POST(self) -> None:  # noqa: N802 - http.server API
-                body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
-                server.requests.append({"path": self.path, "headers": dict(self.headers), "body": body})
-                step = server.script.pop(0) if server.script else Scripted(status=500, content="script ended")
-                time.sleep(step.delay_s)
-                if step.status == 200:
-                    payload = step.raw or chat_body(step.content, step.finish_reason)
-                elif step.status == 404:
-                    payload = {
-                        "error": {
-                            "message": f"The model `{body['model']}` does not exist.",
-                            "type": "NotFoundError",
-                            "param": None,
-                            "code": 404,
-                        }
-                    }
-                else:
-                    payload = {"error": {"message": "CUDA out of memory", "type": "InternalServerError"}}
-                data = json.dumps(payload).encode()
-                try:
-                    self.send_response(step.status)
-                    self.send_header("Content-Type", "application/json")
-                    self.send_header("Content-Length", str(len(data)))
-                    self.end_headers()
-                    self.wfile.write(data)
-                except (BrokenPipeError, ConnectionResetError):
-                    pass  # the client gave up (timeout test)
-
-            def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - http.server API
-                pass
-
-        return Handler
-
-
 @pytest.fixture
 def server() -> Iterator[ReplayServer]:
-    replay = ReplayServer()
-    httpd = ThreadingHTTPServer(("127.0.0.1", 0), replay.handler())
-    httpd.daemon_threads = True
-    replay.port = httpd.server_address[1]
-    thread = threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.01}, daemon=True)
-    thread.start()
-    yield replay
-    httpd.shutdown()
-    httpd.server_close()
+    with ReplayServer() as replay:
+        yield replay
 
 
 class HeuristicStub:
@@ -223,7 +143,7 @@ def test_describe_request_format_and_target_first(
 ) -> None:
     monkeypatch.setenv(KEY_ENV, SECRET)
     caplog.set_level(logging.DEBUG)
-    server.script = [Scripted(content=DESCRIBE_GOOD)]
+    server.script = [ScriptedReply(content=DESCRIBE_GOOD)]
     vlm = make_vlm(server.port)
     descriptions = vlm.describe(IMAGE, "Pringles can")
     assert [d.label for d in descriptions] == ["Pringles can", "white bowl", "cracker box"]
@@ -249,13 +169,13 @@ def test_describe_request_format_and_target_first(
 
 def test_no_authorization_header_without_key(server: ReplayServer, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv(KEY_ENV, raising=False)
-    server.script = [Scripted(content=DESCRIBE_GOOD)]
+    server.script = [ScriptedReply(content=DESCRIBE_GOOD)]
     make_vlm(server.port).describe(IMAGE, "mug")
     assert "Authorization" not in server.requests[0]["headers"]
 
 
 def test_image_is_downscaled_to_max_side(server: ReplayServer) -> None:
-    server.script = [Scripted(content=DESCRIBE_GOOD)]
+    server.script = [ScriptedReply(content=DESCRIBE_GOOD)]
     make_vlm(server.port, max_image_side_px=32).describe(IMAGE, "mug")
     url = server.requests[0]["body"]["messages"][-1]["content"][1]["image_url"]["url"]
     decoded = cv2.imdecode(np.frombuffer(base64.b64decode(url.split(",", 1)[1]), np.uint8), cv2.IMREAD_COLOR)
@@ -263,7 +183,7 @@ def test_image_is_downscaled_to_max_side(server: ReplayServer) -> None:
 
 
 def test_fenced_occluder_votes_are_counted_by_the_client(server: ReplayServer) -> None:
-    server.script = [Scripted(content=OCCLUDER_FENCED)]
+    server.script = [ScriptedReply(content=OCCLUDER_FENCED)]
     answer = make_vlm(server.port).find_occluder(IMAGE, "Pringles can", OBJECTS)
     # Expect: 2 votes bowl, 1 box; the model's own "final" (cracker box) is ignored
     assert answer.occluder_label == "white bowl"
@@ -280,7 +200,7 @@ def test_known_target_is_not_a_candidate(server: ReplayServer) -> None:
         {e: {"label": "Pringles can", "reason": "it is there"} for e in ("spatial", "material")}
         | {"geometric": {"label": "white bowl", "reason": "large"}}
     )
-    server.script = [Scripted(content=pick_target), Scripted(content=OCCLUDER_FENCED)]
+    server.script = [ScriptedReply(content=pick_target), ScriptedReply(content=OCCLUDER_FENCED)]
     answer = make_vlm(server.port).find_occluder(IMAGE, "Pringles can", (*OBJECTS, hidden_target))
     assert answer.occluder_label == "white bowl"
     question = last_user_text(server.requests[0])
@@ -289,14 +209,14 @@ def test_known_target_is_not_a_candidate(server: ReplayServer) -> None:
 
 
 def test_tie_goes_to_the_spatial_expert(server: ReplayServer) -> None:
-    server.script = [Scripted(content=OCCLUDER_TIE)]
+    server.script = [ScriptedReply(content=OCCLUDER_TIE)]
     answer = make_vlm(server.port).find_occluder(IMAGE, "Pringles can", OBJECTS)
     assert answer.occluder_label == "mug"
     assert answer.votes == {"mug": 1, "white bowl": 1, "cracker box": 1}
 
 
 def test_removal_order_inside_prose(server: ReplayServer) -> None:
-    server.script = [Scripted(content=REMOVAL_PROSE)]
+    server.script = [ScriptedReply(content=REMOVAL_PROSE)]
     order = make_vlm(server.port).removal_order(IMAGE, "Pringles can", OBJECTS)
     assert order.labels == ("cracker box", "white bowl")
     assert order.source == f"http:{MODEL}"
@@ -304,8 +224,8 @@ def test_removal_order_inside_prose(server: ReplayServer) -> None:
 
 def test_truncated_answer_is_reasked(server: ReplayServer) -> None:
     server.script = [
-        Scripted(content=OCCLUDER_TRUNCATED, finish_reason="length"),
-        Scripted(content=OCCLUDER_FENCED),
+        ScriptedReply(content=OCCLUDER_TRUNCATED, finish_reason="length"),
+        ScriptedReply(content=OCCLUDER_FENCED),
     ]
     vlm = make_vlm(server.port)
     assert vlm.find_occluder(IMAGE, "Pringles can", OBJECTS).occluder_label == "white bowl"
@@ -316,21 +236,21 @@ def test_truncated_answer_is_reasked(server: ReplayServer) -> None:
 
 
 def test_invalid_json_then_good_reask(server: ReplayServer) -> None:
-    server.script = [Scripted(content=DESCRIBE_INVALID), Scripted(content=DESCRIBE_GOOD)]
+    server.script = [ScriptedReply(content=DESCRIBE_INVALID), ScriptedReply(content=DESCRIBE_GOOD)]
     descriptions = make_vlm(server.port).describe(IMAGE, "white bowl")
     assert descriptions[0].label == "white bowl"
     assert "no complete JSON object" in last_user_text(server.requests[1])
 
 
 def test_schema_violation_is_reasked_with_the_error(server: ReplayServer) -> None:
-    server.script = [Scripted(content=OCCLUDER_MISSING_EXPERT), Scripted(content=OCCLUDER_FENCED)]
+    server.script = [ScriptedReply(content=OCCLUDER_MISSING_EXPERT), ScriptedReply(content=OCCLUDER_FENCED)]
     make_vlm(server.port).find_occluder(IMAGE, "Pringles can", OBJECTS)
     feedback = last_user_text(server.requests[1])
     assert "material" in feedback and "schema" in feedback
 
 
 def test_unknown_label_is_reasked_then_falls_back(server: ReplayServer) -> None:
-    server.script = [Scripted(content=OCCLUDER_UNKNOWN)] * 3
+    server.script = [ScriptedReply(content=OCCLUDER_UNKNOWN)] * 3
     vlm = make_vlm(server.port, fallback=HeuristicStub())
     answer = vlm.find_occluder(IMAGE, "Pringles can", OBJECTS)
     # Expect: 1 ask + 2 re-asks, all naming "cereal box"; then the heuristic answers
@@ -342,42 +262,42 @@ def test_unknown_label_is_reasked_then_falls_back(server: ReplayServer) -> None:
 
 
 def test_empty_removal_order_is_reasked(server: ReplayServer) -> None:
-    server.script = [Scripted(content=REMOVAL_EMPTY), Scripted(content=REMOVAL_PROSE)]
+    server.script = [ScriptedReply(content=REMOVAL_EMPTY), ScriptedReply(content=REMOVAL_PROSE)]
     order = make_vlm(server.port).removal_order(IMAGE, "Pringles can", OBJECTS)
     assert order.labels == ("cracker box", "white bowl")
     assert "order" in last_user_text(server.requests[1])
 
 
 def test_wrong_model_name_is_not_retried(server: ReplayServer) -> None:
-    server.script = [Scripted(status=404)]
+    server.script = [ScriptedReply(status=404)]
     with pytest.raises(VLMModelNotFoundError, match="qwen-typo"):
         make_vlm(server.port, model="qwen-typo").describe(IMAGE, "mug")
     assert len(server.requests) == 1
 
 
 def test_wrong_model_name_with_fallback(server: ReplayServer) -> None:
-    server.script = [Scripted(status=404)]
+    server.script = [ScriptedReply(status=404)]
     vlm = make_vlm(server.port, fallback=HeuristicStub(), model="qwen-typo")
     order = vlm.removal_order(IMAGE, "Pringles can", OBJECTS)
     assert order.labels == ("mug",) and "qwen-typo" in order.source and "404" in order.source
 
 
 def test_server_error_then_success(server: ReplayServer) -> None:
-    server.script = [Scripted(status=500), Scripted(content=REMOVAL_PROSE)]
+    server.script = [ScriptedReply(status=500), ScriptedReply(content=REMOVAL_PROSE)]
     vlm = make_vlm(server.port)
     assert vlm.removal_order(IMAGE, "Pringles can", OBJECTS).labels == ("cracker box", "white bowl")
     assert len(server.requests) == 2 and vlm.calls[-1].http_attempts == 2
 
 
 def test_persistent_server_error_raises_unavailable(server: ReplayServer) -> None:
-    server.script = [Scripted(status=503)] * 3
+    server.script = [ScriptedReply(status=503)] * 3
     with pytest.raises(VLMUnavailableError, match="HTTP 503.*3 attempts"):
         make_vlm(server.port).describe(IMAGE, "mug")
     assert len(server.requests) == 3
 
 
 def test_slow_answer_times_out(server: ReplayServer) -> None:
-    server.script = [Scripted(content=DESCRIBE_GOOD, delay_s=0.6)] * 2
+    server.script = [ScriptedReply(content=DESCRIBE_GOOD, delay_s=0.6)] * 2
     vlm = make_vlm(server.port, timeout_s=0.2, max_retries=1)
     with pytest.raises(VLMUnavailableError, match="no answer within 0.2 s"):
         vlm.describe(IMAGE, "mug")
@@ -396,7 +316,7 @@ def test_server_down_uses_the_fallback() -> None:
 
 
 def test_answer_error_without_fallback(server: ReplayServer) -> None:
-    server.script = [Scripted(content="I cannot see the table clearly.")] * 2
+    server.script = [ScriptedReply(content="I cannot see the table clearly.")] * 2
     with pytest.raises(VLMAnswerError, match="2 tries"):
         make_vlm(server.port, max_reasks=1).describe(IMAGE, "mug")
 
@@ -415,7 +335,7 @@ def test_few_shot_image_examples_are_sent(server: ReplayServer, tmp_path: Path) 
             }
         )
     )
-    server.script = [Scripted(content=OCCLUDER_FENCED)]
+    server.script = [ScriptedReply(content=OCCLUDER_FENCED)]
     make_vlm(server.port, few_shot_dir=str(tmp_path)).find_occluder(IMAGE, "Pringles can", OBJECTS)
     messages = server.requests[0]["body"]["messages"]
     images = [

@@ -15,6 +15,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "visograsp_bt.cli.scenes_cmd",
     "visograsp_bt.cli.tree_cmd",
     "visograsp_bt.cli.logs_cmd",
+    "visograsp_bt.cli.vlm_cmd",
+    "visograsp_bt.cli.field_cmd",
 )
 """Sub-command modules, in the order ``visograsp --help`` lists them."""
 
