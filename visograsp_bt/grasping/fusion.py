@@ -40,6 +40,13 @@ from visograsp_bt.core.types import GraspSet, RGBDFrame, SceneObject, flip_bins
 CANONICAL_AXIS = np.array([0.8, 0.5, 0.33166248])
 """Unit axis that fixes the sign of a baseline for self-fusion (any direction no grasp is ⊥ to in practice)."""
 
+CELL_RANGE = 1 << 16
+"""Contact cells per axis the self-fusion key can hold (+-327 m at 1 cm cells)."""
+CELL_OFFSET = CELL_RANGE // 2
+DIRECTION_RANGE = 64
+"""Direction cells per axis the self-fusion key can hold (direction_cell >= 1/32)."""
+DIRECTION_OFFSET = DIRECTION_RANGE // 2
+
 UNATTRIBUTED = -1
 """Object id of a grasp that lies on no object of O'."""
 
@@ -107,9 +114,7 @@ def _group_sum(index: NDArray[np.int64], values: NDArray[np.float64], size: int)
     """Sum rows of ``values`` (N,) or (N, D) into ``size`` groups given by ``index``."""
     if values.ndim == 1:
         return np.bincount(index, weights=values, minlength=size)
-    out = np.zeros((size, values.shape[1]))
-    np.add.at(out, index, values)
-    return out
+    return np.column_stack([np.bincount(index, weights=values[:, j], minlength=size) for j in range(values.shape[1])])
 
 
 def _flip(grasps: GraspSet, rows: NDArray[np.bool_]) -> GraspSet:
@@ -217,7 +222,7 @@ class GraspBuffer:
     def _categorize(self, new: GraspSet) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
         """Proximal match (or -1) of every new grasp, and whether it matched in its flipped form."""
         p = self.params
-        tree = cKDTree(self._c[: self._n])
+        tree = cKDTree(self._c[: self._n], balanced_tree=False, compact_nodes=False)
         mu_buf = self._mu[: self._n]
         far_contacts = new.contacts + new.widths[:, None] * new.baseline_mu
         d0, i0 = tree.query(new.contacts, k=1, distance_upper_bound=p.gamma_d_m)
@@ -262,11 +267,12 @@ class GraspBuffer:
             return 0
         g = _flip(g, g.baseline_mu @ CANONICAL_AXIS < 0.0)
         p = self.params
-        keys = np.column_stack(
-            [np.floor(g.contacts / p.cell_m), np.floor(g.baseline_mu / p.direction_cell)]
-        ).astype(np.int64)
-        _, inv = np.unique(keys, axis=0, return_inverse=True)
-        inv = inv.reshape(-1)
+        cells = np.floor(g.contacts / p.cell_m).astype(np.int64) + CELL_OFFSET
+        dirs = np.floor(g.baseline_mu / p.direction_cell).astype(np.int64) + DIRECTION_OFFSET
+        key = ((cells[:, 0] * CELL_RANGE + cells[:, 1]) * CELL_RANGE + cells[:, 2]) * DIRECTION_RANGE**3 + (
+            (dirs[:, 0] * DIRECTION_RANGE + dirs[:, 1]) * DIRECTION_RANGE + dirs[:, 2]
+        )
+        _, inv = np.unique(key, return_inverse=True)
         m = int(inv.max()) + 1
         q_sum = _group_sum(inv, g.quality, m)
         n_sum = np.bincount(inv, minlength=m)

@@ -63,7 +63,7 @@ class GeometricParams:
     search_cell_m: float = 0.004
     collision_cell_m: float = 0.007
     contact_cell_m: float = 0.01
-    max_contacts: int = 256
+    max_contacts: int = 160
     max_contact_normal_z: float = 0.7
     min_consistency: float = 0.9
     friction_coefficient: float = 0.5
@@ -91,12 +91,9 @@ def vmf_kappa_from_resultant(rbar: NDArray[np.float64], cap: float) -> NDArray[n
 
 
 def _pairs(tree: cKDTree, centers: NDArray[np.float64], radius: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """(query index, point index) of every point within ``radius`` of each centre."""
-    lists = tree.query_ball_point(centers, radius)
-    lengths = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
-    if lengths.sum() == 0:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    return np.repeat(np.arange(len(lists)), lengths), np.concatenate(lists).astype(np.int64)
+    """(query index, point index) of every point of ``tree`` within ``radius`` of each centre."""
+    found = cKDTree(centers).sparse_distance_matrix(tree, radius, output_type="ndarray")
+    return found["i"].astype(np.int64), found["j"].astype(np.int64)
 
 
 class GeometricGraspGenerator:
@@ -248,12 +245,17 @@ class GeometricGraspGenerator:
         # Only points beside the fingers, or between them but behind the fingertips, can touch the gripper.
         rho = np.hypot(ru, rs)
         near = (x <= half_open + g.finger_thickness_m) & ((x >= half_open) | (rho >= g.finger_length_m - g.tip_past_contact_m))
-        qi, x, ru, rs, half_open = qi[near], x[near, None], ru[near, None], rs[near, None], half_open[near, None]
-        along = ru * cos_t + rs * sin_t - g.tip_past_contact_m
-        lat = np.abs(rs * cos_t - ru * sin_t)
-        finger = (x >= half_open) & (lat <= 0.5 * g.finger_width_m) & (along <= 0.0) & (along >= -g.finger_length_m)
-        palm = (lat <= 0.5 * g.palm_width_m) & (along < -g.finger_length_m) & (along >= -tcp_back)
-        hit_q, hit_k = np.nonzero(finger | palm)
+        qi, slab = qi[near], (x >= half_open)[near]
+        ru, rs = ru[near, None].astype(np.float32), rs[near, None].astype(np.float32)
+        cos32, sin32 = cos_t.astype(np.float32), sin_t.astype(np.float32)
+        along = ru * cos32 + rs * sin32
+        lat = np.abs(rs * cos32 - ru * sin32)
+        tip = g.tip_past_contact_m
+        # Fingers span along in [tip - finger_length, tip] on the slab; the palm lies behind them.
+        in_reach = (along <= tip) & (along >= tip - tcp_back)
+        lat_limit = np.where(along >= tip - g.finger_length_m,
+                             np.where(slab, 0.5 * g.finger_width_m, -1.0)[:, None], 0.5 * g.palm_width_m)
+        hit_q, hit_k = np.nonzero(in_reach & (lat <= lat_limit))
         hits = np.bincount(qi[hit_q] * K + hit_k, minlength=len(c) * K).reshape(len(c), K)
         # Table: lowest corner of the fingers and the palm for every bin.
         a = cos_t[None, :, None] * r[:, None, :] + sin_t[None, :, None] * s[:, None, :]

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from visograsp_bt.core.types import RGBDFrame, OrientedBox
+from visograsp_bt.core.types import CameraIntrinsics, OrientedBox, RGBDFrame
 
 
 @dataclass(frozen=True)
@@ -64,12 +65,20 @@ class SurfaceCloud:
         )
 
 
+@lru_cache(maxsize=8)
+def _ray_grid(intrinsics: CameraIntrinsics, stride_px: int) -> NDArray[np.float32]:
+    """(h, w, 3) camera-frame rays with z = 1 through the centres of every ``stride_px``-th pixel."""
+    k = intrinsics
+    v, u = np.mgrid[0 : k.height : stride_px, 0 : k.width : stride_px].astype(np.float32)
+    return np.stack([(u + 0.5 - k.cx) / k.fx, (v + 0.5 - k.cy) / k.fy, np.ones_like(u)], axis=-1)
+
+
 def surface_cloud(frame: RGBDFrame, *, params: CloudParams = CloudParams()) -> SurfaceCloud:
     """Back-project the frame (paper Eq. 2) on a pixel grid and estimate normals from the grid.
 
     Normals are cross products of central differences of the organised point grid, averaged over
-    ``normal_window_px``; pixels across depth edges, the table and points outside the workspace are
-    dropped.
+    ``normal_window_px`` among the kept pixels; pixels across depth edges, the table and points
+    outside the workspace are dropped.
 
     Args:
         frame: the RGB-D frame.
@@ -79,56 +88,60 @@ def surface_cloud(frame: RGBDFrame, *, params: CloudParams = CloudParams()) -> S
         The surface cloud in the world frame.
     """
     s = params.stride_px
-    k = frame.intrinsics
     z = np.nan_to_num(frame.depth_m[::s, ::s].astype(np.float32), nan=0.0)
-    v, u = np.mgrid[0 : frame.depth_m.shape[0] : s, 0 : frame.depth_m.shape[1] : s].astype(np.float32)
-    pts = np.stack([(u + 0.5 - k.cx) * z / k.fx, (v + 0.5 - k.cy) * z / k.fy, z], axis=-1)
-    valid = z > 0
-    dx = pts[1:-1, 2:] - pts[1:-1, :-2]
-    dy = pts[2:, 1:-1] - pts[:-2, 1:-1]
-    zc = z[1:-1, 1:-1]
-    jump = params.max_jump_ratio * zc * 2.0
-    ok = (
-        valid[1:-1, 1:-1] & valid[1:-1, 2:] & valid[1:-1, :-2] & valid[2:, 1:-1] & valid[:-2, 1:-1]
-        & (np.abs(dx[..., 2]) < jump) & (np.abs(dy[..., 2]) < jump)
-    )
-    n = np.cross(dx, dy)
-    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
-    p = pts[1:-1, 1:-1]
-    n *= np.where(np.einsum("ijk,ijk->ij", n, p) > 0, -1.0, 1.0)[..., None].astype(np.float32)
-    n *= ok[..., None]
-    win = (params.normal_window_px, params.normal_window_px)
-    n_sum = cv2.blur(n, win)
-    count = cv2.blur(ok.astype(np.float32), win)
-    n_norm = np.linalg.norm(n_sum, axis=-1)
-    consistency = np.where(count > 0, n_norm / np.maximum(count, 1e-6), 0.0)
-    R = frame.T_world_camera[:3, :3]
-    t = frame.T_world_camera[:3, 3]
-    sel = np.flatnonzero(ok.reshape(-1))
-    p_cam = p.reshape(-1, 3)[sel].astype(np.float64)
-    n_cam = n_sum.reshape(-1, 3)[sel].astype(np.float64) / n_norm.reshape(-1)[sel, None]
-    p_world = p_cam @ R.T + t
-    height = p_world[:, 2] - params.table_z_m
+    pts = _ray_grid(frame.intrinsics, s) * z[..., None]
+    R = frame.T_world_camera[:3, :3].astype(np.float32)
+    t = frame.T_world_camera[:3, 3].astype(np.float32)
+    world = pts @ R.T + t
+    height = world[..., 2] - params.table_z_m
     keep = (
-        (height > params.table_margin_m) & (height < params.max_height_m)
-        & (np.abs(p_world[:, 0]) < params.workspace_half_extent_m)
-        & (np.abs(p_world[:, 1]) < params.workspace_half_extent_m)
+        (z > 0) & (height > params.table_margin_m) & (height < params.max_height_m)
+        & (np.abs(world[..., 0]) < params.workspace_half_extent_m)
+        & (np.abs(world[..., 1]) < params.workspace_half_extent_m)
     )
-    p_cam, n_cam = p_cam[keep], n_cam[keep]
+    keep[0, :] = keep[-1, :] = keep[:, 0] = keep[:, -1] = False
+    i, j = np.nonzero(keep)
+    dx = pts[i, j + 1] - pts[i, j - 1]
+    dy = pts[i + 1, j] - pts[i - 1, j]
+    zc = z[i, j]
+    jump = 2.0 * params.max_jump_ratio * zc
+    ok = (
+        (z[i, j + 1] > 0) & (z[i, j - 1] > 0) & (z[i + 1, j] > 0) & (z[i - 1, j] > 0)
+        & (np.abs(dx[:, 2]) < jump) & (np.abs(dy[:, 2]) < jump)
+    )
+    i, j, dx, dy = i[ok], j[ok], dx[ok], dy[ok]
+    n = np.cross(dx, dy)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    p_cam = pts[i, j]
+    n *= np.where(np.einsum("ij,ij->i", n, p_cam) > 0, -1.0, 1.0).astype(np.float32)[:, None]
+    grid = np.zeros(pts.shape, dtype=np.float32)
+    grid[i, j] = n
+    mask = np.zeros(z.shape, dtype=np.float32)
+    mask[i, j] = 1.0
+    win = (params.normal_window_px, params.normal_window_px)
+    n_sum = cv2.blur(grid, win)[i, j].astype(np.float64)
+    count = cv2.blur(mask, win)[i, j].astype(np.float64)
+    n_norm = np.maximum(np.linalg.norm(n_sum, axis=1), 1e-12)
+    n_cam = n_sum / n_norm[:, None]
+    p_cam = p_cam.astype(np.float64)
     view_cos = -np.einsum("ij,ij->i", n_cam, p_cam) / np.linalg.norm(p_cam, axis=1)
+    R64 = frame.T_world_camera[:3, :3]
     return SurfaceCloud(
-        points=p_world[keep],
-        normals=n_cam @ R.T,
-        consistency=consistency.reshape(-1)[sel][keep].astype(np.float64),
+        points=p_cam @ R64.T + frame.T_world_camera[:3, 3],
+        normals=n_cam @ R64.T,
+        consistency=np.clip(n_norm / np.maximum(count, 1e-6), 0.0, 1.0),
         view_cos=np.clip(view_cos, 0.0, 1.0),
-        camera_world=t.copy(),
+        camera_world=frame.T_world_camera[:3, 3].copy(),
     )
 
 
 def voxel_subsample(points: NDArray[np.float64], cell_m: float) -> NDArray[np.int64]:
     """Indices of one point per occupied voxel of side ``cell_m`` (the first in input order)."""
-    keys = np.floor(points / cell_m).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
+    cells = np.floor(points / cell_m).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    key = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+    _, first = np.unique(key, return_index=True)
     return np.sort(first)
 
 
