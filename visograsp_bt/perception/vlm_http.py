@@ -204,7 +204,11 @@ class OpenAICompatibleVLM:
         self._fallback = fallback
         self._url = config.base_url.rstrip("/") + "/chat/completions"
         self._api_key = os.environ.get(config.api_key_env, "").strip()
-        self._examples = load_image_examples(config.few_shot_dir) if config.few_shot_dir else ()
+        examples = load_image_examples(config.few_shot_dir) if config.few_shot_dir else ()
+        self._example_messages = [
+            *text_example_messages(),
+            *image_example_messages(examples, max_side_px=config.max_image_side_px),
+        ]
         self._policy = RetryPolicy(config.timeout_s, config.max_retries, config.backoff_s)
         self._calls: deque[VLMCall] = deque(maxlen=config.call_log_size)
 
@@ -247,8 +251,7 @@ class OpenAICompatibleVLM:
         question = occluder_question(target_text(target, known), objects_json(others))
         messages = [
             {"role": "system", "content": REASON_SYSTEM},
-            *text_example_messages(),
-            *image_example_messages(self._examples, max_side_px=self.config.max_image_side_px),
+            *self._example_messages,
             user_message(question, self._data_url(image)),
         ]
 
