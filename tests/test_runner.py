@@ -17,7 +17,7 @@ from py_trees.common import Status
 from behaviours.base import ErrorCode, Leaf, Port
 from behaviours.generic import StatusQueue
 from visograsp_bt.executive.loader import load_tree
-from visograsp_bt.executive.observers import TickLogger, TransitionCounter
+from visograsp_bt.executive.observers import TickInfo, TickLogger, TransitionCounter
 from visograsp_bt.executive.recorder import McapRecorder
 from visograsp_bt.executive.registry import default_registry
 from visograsp_bt.executive.runner import EndReason, run_tree
@@ -74,9 +74,27 @@ def load(tmp_path: Path, **overrides: str) -> Any:
     return load_tree(path, overrides=overrides, registry=registry, provided_keys={"done"})
 
 
+class Collect:
+    """Keeps every TickInfo."""
+
+    def __init__(self) -> None:
+        self.infos: list[TickInfo] = []
+
+    def on_tick(self, info: TickInfo) -> None:
+        self.infos.append(info)
+
+    def close(self) -> None:
+        pass
+
+
 def test_each_tick_steps_the_world_exactly_one_period(tmp_path: Path) -> None:
     world = FakeWorld(start_s=3.0)
-    outcome = run_tree(load(tmp_path), world, period_s=0.1, max_sim_time_s=1.0, initial_blackboard={"done": False})
+    collect = Collect()
+    outcome = run_tree(load(tmp_path), world, period_s=0.1, max_sim_time_s=1.0, initial_blackboard={"done": False},
+                       observers=[collect])
+    assert [round(i.sim_time_s, 9) for i in collect.infos] == [round(3.0 + 0.1 * k, 9) for k in range(10)]
+    assert [i.written for i in collect.infos[:2]] == [{"count": 1}, {"count": 2}]
+    assert collect.infos[0].tip == "Root/Count" and collect.infos[0].blackboard["done"] is False
     assert outcome.reason is EndReason.MAX_SIM_TIME
     assert outcome.ticks == 10 and world.steps == [0.1] * 10
     assert outcome.sim_time_s == pytest.approx(1.0)

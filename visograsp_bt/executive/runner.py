@@ -40,7 +40,8 @@ DEFAULT_MAX_SIM_TIME_S = 600.0
 ACTIVITY_STREAM_SIZE = 100_000
 """Blackboard activity items kept per tick (the stream is cleared after every tick)."""
 
-WRITE_ACTIVITIES = (ActivityType.WRITE, ActivityType.INITIALISED)
+WRITE_ACTIVITIES = (ActivityType.WRITE.value, ActivityType.INITIALISED.value)
+"""Activity items store the type's value (a string), not the enum."""
 
 
 class EndReason(enum.Enum):
