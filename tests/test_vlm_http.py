@@ -315,6 +315,19 @@ def test_server_down_uses_the_fallback() -> None:
     assert vlm.describe(IMAGE, "mug") == [ObjectDescription("stub object")]
 
 
+def test_unavailable_server_is_not_asked_again_during_the_cooldown(server: ReplayServer) -> None:
+    server.script = [ScriptedReply(status=503)] * 3 + [ScriptedReply(content=REMOVAL_PROSE)]
+    vlm = make_vlm(server.port, fallback=HeuristicStub(), max_retries=1, unavailable_cooldown_s=60.0)
+    assert "HTTP 503" in vlm.removal_order(IMAGE, "Pringles can", OBJECTS).source
+    second = vlm.removal_order(IMAGE, "Pringles can", OBJECTS)
+    # Expect: the second question went straight to the fallback, without a request
+    assert len(server.requests) == 2
+    assert second.source.startswith("fallback: not asked") and vlm.calls[-1].http_attempts == 0
+    no_cooldown = make_vlm(server.port, max_retries=1, unavailable_cooldown_s=0.0)
+    assert no_cooldown.removal_order(IMAGE, "Pringles can", OBJECTS).labels == ("cracker box", "white bowl")
+    assert len(server.requests) == 4
+
+
 def test_answer_error_without_fallback(server: ReplayServer) -> None:
     server.script = [ScriptedReply(content="I cannot see the table clearly.")] * 2
     with pytest.raises(VLMAnswerError, match="2 tries"):

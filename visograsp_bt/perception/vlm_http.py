@@ -104,6 +104,10 @@ class HttpVLMConfig:
         structured_output: send ``response_format`` with the JSON schema (disable for servers without it).
         max_objects: at most this many descriptions are kept from a describe answer.
         call_log_size: number of recent calls kept in :attr:`OpenAICompatibleVLM.calls`.
+        unavailable_cooldown_s: after the server was found unavailable (down, too slow, 5xx after all
+            retries), questions go straight to the fallback for this long instead of waiting again.
+        target_match: label similarity from which an object of O' is taken to be the (hidden) target: it is
+            then described as the target's last known place and is not a candidate.
 
     """
 
@@ -121,6 +125,7 @@ class HttpVLMConfig:
     structured_output: bool = True
     max_objects: int = 20
     call_log_size: int = 200
+    unavailable_cooldown_s: float = 30.0
     target_match: float = 0.75
 
     def __post_init__(self) -> None:
@@ -144,6 +149,7 @@ class HttpVLMConfig:
             "backoff_s": self.backoff_s,
             "max_reasks": self.max_reasks,
             "temperature": self.temperature,
+            "unavailable_cooldown_s": self.unavailable_cooldown_s,
         }
         for name, value in positive.items():
             if not value > 0:
@@ -211,6 +217,8 @@ class OpenAICompatibleVLM:
         ]
         self._policy = RetryPolicy(config.timeout_s, config.max_retries, config.backoff_s)
         self._calls: deque[VLMCall] = deque(maxlen=config.call_log_size)
+        self._unavailable_until_s = -float("inf")
+        self._unavailable_why = ""
 
     def __repr__(self) -> str:
         key = "set" if self._api_key else "unset"
@@ -310,8 +318,12 @@ class OpenAICompatibleVLM:
         started_unix_s, start = time.time(), time.perf_counter()
         tally = _Tally()
         try:
+            self._check_cooldown()
             result = self._converse(messages, schema, convert, tally)
         except VLMError as error:
+            if isinstance(error, VLMUnavailableError) and error.attempts:
+                self._unavailable_until_s = time.monotonic() + self.config.unavailable_cooldown_s
+                self._unavailable_why = str(error)
             tally.http_attempts += error.attempts
             tally.detail = str(error)
             if self._fallback is None:
@@ -323,6 +335,14 @@ class OpenAICompatibleVLM:
             return result
         self._record(question, started_unix_s, start, "ok", self.source, tally)
         return result
+
+    def _check_cooldown(self) -> None:
+        remaining_s = self._unavailable_until_s - time.monotonic()
+        if remaining_s > 0.0:
+            raise VLMUnavailableError(
+                f"not asked: the server was unavailable {self.config.unavailable_cooldown_s:g} s ago "
+                f"(retrying in {remaining_s:.0f} s): {self._unavailable_why}"
+            )
 
     def _converse(
         self,
