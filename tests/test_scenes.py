@@ -1,0 +1,147 @@
+"""Scene files: schema errors name file/object/field; bundled and random scenes load, settle and hide the target."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pybullet as pb
+import pytest
+
+from drivers.pybullet.scene_builder import settle, spawn_scene, visibility
+from drivers.pybullet.trial import SimTrial
+from visograsp_bt.errors import UserInputError
+from visograsp_bt.scenes.random_scenes import random_packed_scene, random_pile_scene, random_scene_from_name
+from visograsp_bt.scenes.schema import bundled_scene_names, load_scene, parse_scene
+
+GOOD = """\
+name: test
+description: two objects
+target: red cup
+objects:
+  - label: red cup
+    shape: cup
+    size: [0.08, 0.08, 0.10]
+    color: red
+    pattern: plain
+    position: [0.0, 0.0, 0.05]
+    rpy_deg: [0, 0, 0]
+    mass: 0.1
+  - label: blue box
+    shape: box
+    size: [0.05, 0.05, 0.05]
+    color: [0.1, 0.2, 0.9]
+    position: [0.1, 0.1, 0.026]
+"""
+
+MAX_TARGET_VISIBLE_FRACTION = 0.30
+"""The paper's targets are heavily or completely occluded from the initial view."""
+
+GRASPABLE_EXTENT_M = 0.08
+"""An 85 mm parallel gripper needs one extent of at most this."""
+
+
+def test_contract_example_is_accepted() -> None:
+    scene = parse_scene(GOOD, "good.yaml")
+    assert scene.target == "red cup"
+    assert scene.object("blue box").color_name == "mediumblue"
+    assert scene.object("red cup").rgb == (1.0, 0.0, 0.0)
+    assert parse_scene(scene.to_yaml()) == scene
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "expected"),
+    [
+        ("    shape: cup\n", "    shape: [cup\n", ["not valid YAML"]),
+        ("    size: [0.08, 0.08, 0.10]\n", "", ["object 0 ('red cup')", "'size'", "required"]),
+        ("    pattern: plain\n", "    colour: red\n", ["object 0 ('red cup')", "'colour'", "unknown field"]),
+        ("size: [0.08, 0.08, 0.10]", "size: big", ["object 0 ('red cup')", "'size'"]),
+        ("mass: 0.1", "mass: heavy", ["object 0 ('red cup')", "'mass'"]),
+        ("label: blue box", "label: red cup", ["object 1 ('red cup')", "'label'", "duplicate"]),
+        ("target: red cup", "target: green pear", ["'target'", "green pear"]),
+        ("shape: box", "shape: banana", ["object 1 ('blue box')", "'shape'"]),
+        ("color: red", "color: reddish", ["object 0 ('red cup')", "'color'", "reddish"]),
+        ("size: [0.05, 0.05, 0.05]", "size: [0.05, -0.05, 0.05]", ["object 1 ('blue box')", "'size'", "positive"]),
+        ("position: [0.1, 0.1, 0.026]", "position: [0.9, 0.1, 0.026]", ["object 1 ('blue box')", "'position'", "off the table"]),
+        ("description: two objects\n", "description: two objects\nlights: on\n", ["'lights'", "unknown field"]),
+    ],
+)
+def test_bad_scene_files_name_file_object_and_field(tmp_path: Path, old: str, new: str, expected: list[str]) -> None:
+    assert old in GOOD
+    path = tmp_path / "bad_scene.yaml"
+    path.write_text(GOOD.replace(old, new, 1))
+    with pytest.raises(UserInputError) as info:
+        load_scene(path)
+    message = str(info.value)
+    assert str(path) in message
+    for part in expected:
+        assert part in message, message
+
+
+def test_unknown_scene_name_lists_bundled_scenes() -> None:
+    with pytest.raises(UserInputError, match="paper-1-red-cup"):
+        load_scene("no-such-scene")
+
+
+def test_eight_paper_scenes_are_bundled_and_graspable() -> None:
+    names = bundled_scene_names()
+    assert len([n for n in names if n.startswith("paper-")]) == 8
+    for name in names:
+        scene = load_scene(name)
+        assert scene.name == name
+        for obj in scene.objects:
+            assert min(obj.size) <= GRASPABLE_EXTENT_M, (name, obj.label)
+
+
+@pytest.mark.parametrize("name", [f"paper-{i}" for i in range(1, 9)])
+def test_paper_scene_settles_on_the_table_with_the_target_hidden(name: str) -> None:
+    full = next(n for n in bundled_scene_names() if n.startswith(name + "-"))
+    trial = SimTrial.create(load_scene(full), seed=0)
+    try:
+        assert trial.settle_report.at_rest
+        camera = trial.world.camera
+        vis = visibility(trial.world.client_id, trial.spawned, camera.pose(), camera.intrinsics)
+        target = vis[trial.scene.target]
+        assert target.unoccluded_px > 0, "target outside the initial view"
+        assert target.fraction < MAX_TARGET_VISIBLE_FRACTION
+        camera.capture()
+        seen = trial.referee.visible_pixels(camera.last_segmentation().instance_ids)
+        assert seen[trial.scene.target] == target.visible_px
+        assert sum(seen.values()) > 0
+    finally:
+        trial.world.close()
+
+
+@pytest.mark.parametrize("generator", [random_pile_scene, random_packed_scene])
+def test_random_scene_settles_and_targets_the_least_visible_object(generator) -> None:  # type: ignore[no-untyped-def]
+    scene = generator(1, 5)
+    assert generator(1, 5) == scene
+    assert parse_scene(scene.to_yaml()) == scene
+    trial = SimTrial.create(scene, seed=1, hidden_target=True)
+    try:
+        camera = trial.world.camera
+        vis = visibility(trial.world.client_id, trial.spawned, camera.pose(), camera.intrinsics)
+        assert trial.referee.target == trial.scene.target
+        assert vis[trial.scene.target].fraction == min(v.fraction for v in vis.values())
+    finally:
+        trial.world.close()
+
+
+def test_random_scene_names() -> None:
+    assert random_scene_from_name("random-packed:3:4") == random_packed_scene(3, 4)
+    assert random_scene_from_name("paper-1-red-cup") is None
+    with pytest.raises(UserInputError, match="random-pile:SEED"):
+        random_scene_from_name("random-pile:x")
+
+
+def test_object_falling_off_the_table_rejects_the_scene() -> None:
+    text = GOOD.replace("position: [0.1, 0.1, 0.026]", "position: [0.39, 0.0, 0.08]\n    rpy_deg: [0, 40, 0]")
+    text = text.replace("size: [0.05, 0.05, 0.05]", "size: [0.04, 0.04, 0.16]")
+    scene = parse_scene(text, "edge.yaml")
+    client = pb.connect(pb.DIRECT)
+    try:
+        pb.setGravity(0, 0, -9.81, physicsClientId=client)
+        spawned = spawn_scene(client, scene)
+        with pytest.raises(UserInputError, match="'blue box' fell off the table"):
+            settle(client, spawned)
+    finally:
+        pb.disconnect(client)
