@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +14,7 @@ from mcap_protobuf.decoder import DecoderFactory
 from py_trees.common import Status
 
 from visograsp_bt.core.types import GraspSet, OrientedBox, SceneObject
+from visograsp_bt.executive.foxglove_layout import LAYOUT_FILE, layout_json
 from visograsp_bt.executive.observers import TickInfo
 from visograsp_bt.executive.recorder import McapRecorder
 
@@ -112,3 +114,14 @@ def test_json_channels_hold_tree_state_and_vlm(tmp_path: Path) -> None:
     assert by_topic["/bt/scalars"][0]["q_best"] == 0.9
     stats = by_topic["/grasps/stats"][0]
     assert stats["count"] == 5 and stats["best_q"] == 0.9 and stats["best_kappa"] == 40.0
+
+
+def test_shipped_layout_is_current_and_names_recorded_topics(tmp_path: Path) -> None:
+    assert LAYOUT_FILE.read_text(encoding="utf-8") == layout_json()
+    record(tmp_path)
+    with (tmp_path / "run.mcap").open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    recorded = {c.topic for c in summary.channels.values()}
+    referenced = {m.split(".")[0] for m in re.findall(r'"(/[a-z_/]+(?:\.[a-z_]+)?)"', layout_json())}
+    assert referenced and referenced <= recorded
