@@ -271,6 +271,11 @@ def test_grounding_dino_end_to_end(grounding_dir: Path) -> None:
         assert 0.0 <= x0 <= x1 <= IMAGE_HW[1] and 0.0 <= y0 <= y1 <= IMAGE_HW[0]
         assert 0.0 <= detection.score <= 1.0
     assert detector.detect(random_image(), []) == []
+    many = [ObjectDescription(word, "red") for word in WORDS * 3]  # 24 phrases > max_text_len tokens
+    truncated = detector.detect(random_image(), many)
+    # Expect: the phrases that fit the 32-token prompt get boxes (a prefix), the rest are left out
+    assert 0 < len(truncated) < len(many)
+    assert [d.description for d in truncated] == many[: len(truncated)]
     detector.box_threshold = 1.0
     assert detector.detect(random_image(), DESCRIPTIONS) == []
 

@@ -174,6 +174,12 @@ def test_no_authorization_header_without_key(server: ReplayServer, monkeypatch: 
     assert "Authorization" not in server.requests[0]["headers"]
 
 
+def test_structured_output_can_be_switched_off(server: ReplayServer) -> None:
+    server.script = [ScriptedReply(content=DESCRIBE_GOOD)]
+    make_vlm(server.port, structured_output=False).describe(IMAGE, "mug")
+    assert "response_format" not in server.requests[0]["body"]
+
+
 def test_image_is_downscaled_to_max_side(server: ReplayServer) -> None:
     server.script = [ScriptedReply(content=DESCRIBE_GOOD)]
     make_vlm(server.port, max_image_side_px=32).describe(IMAGE, "mug")
