@@ -1,0 +1,175 @@
+"""A non-blocking grasp primitive on the driver protocols: open, pre-grasp, approach, close, lift.
+
+It works with any :class:`drivers.protocols.Arm` and :class:`drivers.protocols.Gripper`, real or
+simulated, and reports only what a real robot knows: the gripper's object-detection status, its width
+and the arm's motion errors. Call :meth:`GraspExecution.update` once per tick; the caller advances time.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.protocols import Arm, Gripper, MotionError, MotionState, World
+from visograsp_bt.core.transforms import Mat4, make_transform
+
+
+class GraspPhase(enum.Enum):
+    """Where a grasp execution stands."""
+
+    IDLE = "idle"
+    PRE_GRASP = "pre-grasp"
+    """Opening the gripper and moving to the pre-grasp pose (both at once)."""
+    APPROACH = "approach"
+    """Straight-line motion along the approach axis to the grasp pose."""
+    CLOSING = "closing"
+    LIFTING = "lifting"
+    DONE = "done"
+    """Finished; see :attr:`GraspExecution.outcome` for whether an object is held."""
+    FAILED = "failed"
+    """A motion failed or was refused; :attr:`GraspExecution.outcome` says why."""
+
+
+@dataclass(frozen=True)
+class GraspExecutionParams:
+    """Tuning of the grasp primitive.
+
+    Attributes:
+        open_margin_m: the gripper opens this much wider than the grasp width (m).
+        pregrasp_backoff_m: the pre-grasp pose lies this far back along the approach axis (m).
+        lift_height_m: height of the final lift, straight up in the world (m).
+        grip_force_n: force limit of the close (N).
+    """
+
+    open_margin_m: float = 0.02
+    pregrasp_backoff_m: float = 0.10
+    lift_height_m: float = 0.15
+    grip_force_n: float = 60.0
+
+
+@dataclass(frozen=True)
+class GraspOutcome:
+    """What the robot knows after a grasp attempt.
+
+    Attributes:
+        held: the gripper reports an object between its fingers at the end.
+        width_m: the gripper opening at the end (m).
+        error: the motion error that ended the attempt (``MotionError.NONE`` when it ran through).
+        message: human-readable detail.
+    """
+
+    held: bool
+    width_m: float
+    error: MotionError = MotionError.NONE
+    message: str = ""
+
+
+class GraspExecution:
+    """The grasp primitive as a small state machine driven by :meth:`update`."""
+
+    def __init__(self, arm: Arm, gripper: Gripper, params: GraspExecutionParams) -> None:
+        self._arm, self._gripper, self._params = arm, gripper, params
+        self._phase = GraspPhase.IDLE
+        self._outcome: GraspOutcome | None = None
+        self._T_world_grasp = np.eye(4)
+
+    @property
+    def phase(self) -> GraspPhase:
+        """The current phase."""
+        return self._phase
+
+    @property
+    def outcome(self) -> GraspOutcome | None:
+        """The result once the phase is DONE or FAILED, else None."""
+        return self._outcome
+
+    def start(self, T_world_grasp: Mat4, width_m: float) -> GraspPhase:
+        """Begin a grasp; fails at once with ``UNREACHABLE`` when the pre-grasp or grasp pose has no IK solution.
+
+        Args:
+            T_world_grasp: the TCP pose at the grasp (x = closing direction, z = approach).
+            width_m: expected object width along x (m); the gripper opens to it plus ``open_margin_m``.
+
+        Returns:
+            The phase after starting (PRE_GRASP or FAILED).
+        """
+        self._outcome = None
+        self._T_world_grasp = np.asarray(T_world_grasp, dtype=float).copy()
+        T_world_pregrasp = self._T_world_grasp @ make_transform(t=[0.0, 0.0, -self._params.pregrasp_backoff_m])
+        for name, T in (("pre-grasp", T_world_pregrasp), ("grasp", self._T_world_grasp)):
+            if self._arm.solve_ik(T) is None:
+                p = np.round(T[:3, 3], 3).tolist()
+                return self._finish(MotionError.UNREACHABLE, f"{name} pose at {p} is unreachable")
+        self._gripper.open(min(width_m + self._params.open_margin_m, self._gripper.max_width_m))
+        return self._begin(GraspPhase.PRE_GRASP, self._arm.move_to_pose(T_world_pregrasp))
+
+    def update(self) -> GraspPhase:
+        """Advance the state machine by one tick (non-blocking) and return the phase."""
+        if self._phase in (GraspPhase.IDLE, GraspPhase.DONE, GraspPhase.FAILED):
+            return self._phase
+        if self._phase is GraspPhase.CLOSING:
+            if not self._gripper.is_moving():
+                T_world_lift = self._arm.tcp_pose()
+                T_world_lift[2, 3] += self._params.lift_height_m
+                return self._begin(GraspPhase.LIFTING, self._arm.move_to_pose(T_world_lift, linear=True))
+            return self._phase
+        state = self._arm.motion_state()
+        if state.error is not MotionError.NONE:
+            return self._finish(state.error, f"{self._phase.value}: {state.message}")
+        if state.active or (self._phase is GraspPhase.PRE_GRASP and self._gripper.is_moving()):
+            return self._phase
+        if self._phase is GraspPhase.PRE_GRASP:
+            return self._begin(GraspPhase.APPROACH, self._arm.move_to_pose(self._T_world_grasp, linear=True))
+        if self._phase is GraspPhase.APPROACH:
+            self._gripper.close(self._params.grip_force_n)
+            self._phase = GraspPhase.CLOSING
+            return self._phase
+        return self._finish(MotionError.NONE, "lifted" if self._gripper.object_held() else "lifted, nothing held")
+
+    def _begin(self, phase: GraspPhase, state: MotionState) -> GraspPhase:
+        if state.error is not MotionError.NONE:
+            return self._finish(state.error, f"{phase.value}: {state.message}")
+        self._phase = phase
+        return phase
+
+    def _finish(self, error: MotionError, message: str) -> GraspPhase:
+        held = self._gripper.object_held()
+        self._outcome = GraspOutcome(held=held, width_m=self._gripper.width_m(), error=error, message=message)
+        self._phase = GraspPhase.DONE if error is MotionError.NONE else GraspPhase.FAILED
+        return self._phase
+
+
+def execute_blocking(
+    world: World,
+    T_world_grasp: Mat4,
+    width_m: float,
+    *,
+    params: GraspExecutionParams,
+    tick_s: float = 0.1,
+    timeout_s: float = 60.0,
+) -> GraspOutcome:
+    """Run a whole grasp, stepping the world between ticks (tests, evaluation scripts).
+
+    Args:
+        world: the world whose arm and gripper execute the grasp.
+        T_world_grasp: TCP pose at the grasp.
+        width_m: expected object width (m).
+        params: primitive tuning.
+        tick_s: world time between updates (s).
+        timeout_s: world time after which the attempt is abandoned with ``MotionError.STOPPED`` (s).
+
+    Returns:
+        The outcome.
+    """
+    execution = GraspExecution(world.arm, world.gripper, params)
+    execution.start(T_world_grasp, width_m)
+    deadline = world.now_s() + timeout_s
+    while execution.update() not in (GraspPhase.DONE, GraspPhase.FAILED):
+        if world.now_s() >= deadline:
+            world.arm.stop()
+            return GraspOutcome(False, world.gripper.width_m(), MotionError.STOPPED, f"timed out after {timeout_s} s")
+        world.step(tick_s)
+    assert execution.outcome is not None
+    return execution.outcome
