@@ -48,7 +48,7 @@ class RetryParams:
     """Parameters of Retry."""
 
     num_failures: int
-    """Child failures tolerated (the child is restarted after each) before Retry fails."""
+    """Retry fails on the child's num_failures-th failure; after each earlier one it restarts the child."""
 
 
 @dataclass(frozen=True)
@@ -146,7 +146,7 @@ BUILTIN_COMPOSITES: tuple[BuiltinEntry, ...] = (
 
 BUILTIN_DECORATORS: tuple[BuiltinEntry, ...] = (
     ("Inverter", _inverter, NoParams, "Swap SUCCESS and FAILURE of the child."),
-    ("Retry", _retry, RetryParams, "Restart a failed child up to num_failures times."),
+    ("Retry", _retry, RetryParams, "Restart a failed child; FAILURE on its num_failures-th failure."),
     ("Repeat", _repeat, RepeatParams, "Restart a succeeded child until num_success successes."),
     ("Timeout", _timeout, TimeoutParams, "FAILURE if the child runs longer than duration_s of run time."),
     ("RateLimit", _rate_limit, RateLimitParams, "Start the child at most once per period_s of run time."),
