@@ -22,6 +22,7 @@ from visograsp_bt.perception.vlm_http import (
     OpenAICompatibleVLM,
     VLMAnswerError,
     VLMModelNotFoundError,
+    VLMRequestError,
     VLMUnavailableError,
 )
 from visograsp_bt.perception.vlm_replay import ReplayServer, ScriptedReply
@@ -286,6 +287,13 @@ def test_wrong_model_name_with_fallback(server: ReplayServer) -> None:
     vlm = make_vlm(server.port, fallback=HeuristicStub(), model="qwen-typo")
     order = vlm.removal_order(IMAGE, "Pringles can", OBJECTS)
     assert order.labels == ("mug",) and "qwen-typo" in order.source and "404" in order.source
+
+
+def test_unsupported_structured_output_is_explained(server: ReplayServer) -> None:
+    server.script = [ScriptedReply(status=400)]
+    with pytest.raises(VLMRequestError, match="set structured_output to false"):
+        make_vlm(server.port).describe(IMAGE, "mug")
+    assert len(server.requests) == 1
 
 
 def test_server_error_then_success(server: ReplayServer) -> None:

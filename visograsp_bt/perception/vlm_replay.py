@@ -25,7 +25,7 @@ class ScriptedReply:
 
     Attributes:
         status: HTTP status; 200 sends a chat completion, 404 a vLLM-style "model does not exist" error,
-            anything else a server error body.
+            400 a "response_format not supported" error, anything else a server error body.
         content: the assistant message text of a 200 reply.
         finish_reason: "stop", or "length" for a truncated answer.
         delay_s: wait before answering (a slow server).
@@ -56,6 +56,10 @@ def _error_body(status: int, model: str) -> dict[str, Any]:
     if status == 404:
         return {
             "error": {"message": f"The model `{model}` does not exist.", "type": "NotFoundError", "code": 404}
+        }
+    if status == 400:
+        return {
+            "error": {"message": "response_format json_schema is not supported", "type": "BadRequestError"}
         }
     return {"error": {"message": "replayed server error", "type": "InternalServerError", "code": status}}
 

@@ -107,7 +107,10 @@ def _final_http_error(error: urllib.error.HTTPError, url: str, model: str, body:
         return VLMRequestError(
             f"HTTP {error.code} from {url}: authentication refused; check the API key environment variable"
         )
-    return VLMRequestError(f"HTTP {error.code} from {url}: {body or error.reason}")
+    hint = ""
+    if "response_format" in body or "json_schema" in body:
+        hint = "; if the server cannot do JSON-schema output, set structured_output to false"
+    return VLMRequestError(f"HTTP {error.code} from {url}: {body or error.reason}{hint}")
 
 
 def _parse_reply(raw: bytes, url: str, attempts: int) -> ChatReply:
