@@ -41,9 +41,12 @@ class RefereeConfig:
         lift_height_m: an object counts as lifted when its centre rose this much over the attempt (m).
         disturb_position_m: an object counts as affected when its centre moved more than this (m) ...
         disturb_angle_deg: ... or it turned more than this (deg).
-        table_contact_force_n: a finger touching the table with more normal force than this collided (N).
-        object_contact_force_n: a finger touching an object it never pinched (both fingers at once) with
-            more normal force than this collided (N); pinched objects are what the gripper closed on.
+        table_contact_force_n: a gripper link pressing on the table with more normal force than this
+            (summed over its contact points) collided (N).
+        object_contact_force_n: a gripper link pressing with more than this on an object the fingers never
+            pinched (touched both at once) collided (N); pinched objects are what the gripper closed on.
+            Lower than the arm's protective stop (``SimArmConfig.protective_stop_force_n``): the referee
+            also counts pushes into neighbours that do not stop the robot.
         max_events: a trial ends when failed grasps, multi-object disturbances or finger collisions reach
             this count (paper §V: four).
     """
@@ -113,6 +116,7 @@ class Referee:
         *,
         robot_body_id: int,
         finger_link_ids: tuple[int, ...],
+        gripper_link_ids: tuple[int, ...] = (),
         config: RefereeConfig | None = None,
     ) -> None:
         """Referee a spawned (settled) scene.
@@ -121,13 +125,16 @@ class Referee:
             client_id: PyBullet physics client.
             spawned: the scene's bodies.
             robot_body_id: body id of the robot.
-            finger_link_ids: link ids of the two fingers (their contacts are watched).
+            finger_link_ids: link ids of the two fingers (an object touched by both is pinched).
+            gripper_link_ids: further gripper links (palm, finger bodies) whose contacts count as
+                collisions too; the fingers are always watched.
             config: thresholds.
         """
         self._client = client_id
         self._spawned = spawned
         self._robot = robot_body_id
         self._fingers = tuple(finger_link_ids)
+        self._watched = frozenset(self._fingers) | frozenset(gripper_link_ids)
         self.config = config or RefereeConfig()
         self._present: dict[str, int] = dict(spawned.body_ids)
         self._snapshot: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {}
@@ -161,19 +168,24 @@ class Referee:
         self._pinched = set()
 
     def watch(self) -> None:
-        """Accumulate finger contacts; call every tick (better: every physics step) of an attempt."""
-        touched: list[set[int]] = []
-        for link in self._fingers:
-            bodies: set[int] = set()
-            for c in pb.getContactPoints(bodyA=self._robot, linkIndexA=link, physicsClientId=self._client):
-                other, force = int(c[2]), float(c[9])
-                if other == self._robot:
-                    continue
-                bodies.add(other)
-                self._contact_force[other] = max(self._contact_force.get(other, 0.0), force)
-            touched.append(bodies)
-        if len(touched) >= 2:
-            self._pinched |= set.intersection(*touched) - {self._spawned.table_id}
+        """Accumulate gripper contacts; call every tick (better: every physics step) of an attempt.
+
+        Normal forces are summed per (link, body) over the contact points of one call, and the largest
+        sum over the attempt is kept per body; a body touched by both fingers in one call is pinched.
+        """
+        per_finger: dict[int, set[int]] = {link: set() for link in self._fingers}
+        sums: dict[tuple[int, int], float] = {}
+        for c in pb.getContactPoints(bodyA=self._robot, physicsClientId=self._client):
+            other, link, force = int(c[2]), int(c[3]), float(c[9])
+            if other == self._robot or link not in self._watched:
+                continue
+            sums[(link, other)] = sums.get((link, other), 0.0) + force
+            if link in per_finger:
+                per_finger[link].add(other)
+        for (_, other), force in sums.items():
+            self._contact_force[other] = max(self._contact_force.get(other, 0.0), force)
+        if len(per_finger) >= 2:
+            self._pinched |= set.intersection(*per_finger.values()) - {self._spawned.table_id}
 
     def _collisions(self) -> tuple[str, ...]:
         out = []

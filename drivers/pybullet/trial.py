@@ -121,6 +121,7 @@ class SimTrial:
                 spawned,
                 robot_body_id=world.robot_body_id,
                 finger_link_ids=world.finger_link_ids,
+                gripper_link_ids=world.gripper_link_ids,
                 config=settings.referee,
             )
         except BaseException:
