@@ -16,7 +16,17 @@ import pytest
 
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.perception.interfaces import KnownObject, ObjectDescription, OccluderAnswer, RemovalOrder
-from visograsp_bt.perception.vlm_answers import AnswerInvalid, aggregate_votes, extract_json, match_label
+from visograsp_bt.perception.vlm_answers import (
+    AnswerInvalid,
+    DescribeAnswer,
+    OccluderExperts,
+    RemovalAnswer,
+    aggregate_votes,
+    extract_json,
+    match_label,
+    parse_answer,
+    to_descriptions,
+)
 from visograsp_bt.perception.vlm_http import (
     HttpVLMConfig,
     OpenAICompatibleVLM,
@@ -397,6 +407,13 @@ def test_json_extraction_and_label_matching() -> None:
     assert extract_json('```json\n{"a": {"b": [1, 2]}}\n```') == {"a": {"b": [1, 2]}}
     with pytest.raises(AnswerInvalid):
         extract_json('{"a": [1, 2')
+    assert extract_json('I count [3] objects: {"a": 1}') == {"a": 1}
+    bare_list = '```json\n[{"label": "mug", "color": "blue", "pattern": null}]\n```'
+    descriptions = to_descriptions(parse_answer(bare_list, DescribeAnswer), "mug", max_objects=5)
+    assert descriptions == [ObjectDescription("mug", "blue", "plain", "")]
+    assert parse_answer('["cracker box", "mug"]', RemovalAnswer).order == ["cracker box", "mug"]
+    with pytest.raises(AnswerInvalid, match="JSON list"):
+        parse_answer('["mug"]', OccluderExperts)
     candidates = ["white bowl", "red can", "blue can"]
     assert match_label("The White Bowl.", candidates) == "white bowl"
     assert match_label("bowl", candidates) == "white bowl"

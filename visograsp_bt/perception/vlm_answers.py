@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import re
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, get_origin
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -40,9 +40,11 @@ class DescribedObject(_Answer):
     """One (l_i, A_c, A_p, A_s) entry as the VLM writes it (Eq. 1)."""
 
     label: str = Field(min_length=1, description="object name, e.g. 'mug'")
-    color: str = Field(default="unknown", description="dominant colour")
-    pattern: str = Field(default="plain", description="texture or print, e.g. 'striped'")
-    relation: str = Field(default="", description="spatial relation to a neighbour, e.g. 'left of the bowl'")
+    color: str | None = Field(default="unknown", description="dominant colour")
+    pattern: str | None = Field(default="plain", description="texture or print, e.g. 'striped'")
+    relation: str | None = Field(
+        default="", description="spatial relation to a neighbour, e.g. 'left of the bowl'"
+    )
 
 
 class DescribeAnswer(_Answer):
@@ -98,14 +100,22 @@ def response_schema(model: type[BaseModel]) -> dict[str, Any]:
     return inline(schema)
 
 
-def extract_json(text: str) -> dict[str, Any]:
-    """The first JSON object in a VLM answer, tolerating code fences and prose around it.
+def _usable(value: Any) -> bool:
+    if isinstance(value, dict):
+        return True
+    if isinstance(value, list) and value:
+        return all(isinstance(v, dict) for v in value) or all(isinstance(v, str) for v in value)
+    return False
+
+
+def extract_json(text: str) -> dict[str, Any] | list[Any]:
+    """The first JSON object (or list of objects / of strings) in a VLM answer, tolerating fences and prose.
 
     Args:
         text: the assistant message content.
 
     Returns:
-        The decoded JSON object.
+        The decoded JSON value.
 
     Raises:
         AnswerInvalid: when no complete JSON object can be decoded.
@@ -115,18 +125,18 @@ def extract_json(text: str) -> dict[str, Any]:
     candidates = [*fenced, text] if fenced else [text]
     decoder = json.JSONDecoder()
     for candidate in candidates:
-        for start in (i for i, char in enumerate(candidate) if char == "{"):
+        for start in (i for i, char in enumerate(candidate) if char in "{["):
             try:
                 value, _ = decoder.raw_decode(candidate, start)
             except json.JSONDecodeError:
                 continue
-            if isinstance(value, dict):
+            if _usable(value):
                 return value
     raise AnswerInvalid("the answer contains no complete JSON object")
 
 
 def parse_answer(text: str, model: type[BaseModel]) -> Any:
-    """Extract and validate one answer.
+    """Extract and validate one answer; a bare JSON list fills the schema's only list field.
 
     Args:
         text: the assistant message content.
@@ -140,6 +150,13 @@ def parse_answer(text: str, model: type[BaseModel]) -> Any:
 
     """
     data = extract_json(text)
+    if isinstance(data, list):
+        list_fields = [
+            name for name, info in model.model_fields.items() if get_origin(info.annotation) is list
+        ]
+        if len(list_fields) != 1:
+            raise AnswerInvalid("the answer is a JSON list, but a JSON object is required")
+        data = {list_fields[0]: data}
     try:
         return model.model_validate(data)
     except ValidationError as error:
@@ -196,9 +213,9 @@ def to_descriptions(answer: DescribeAnswer, target: str, *, max_objects: int) ->
     for item in answer.objects:
         description = ObjectDescription(
             label=item.label.strip(),
-            color=item.color.strip().lower() or "unknown",
-            pattern=item.pattern.strip().lower() or "plain",
-            relation=item.relation.strip(),
+            color=(item.color or "").strip().lower() or "unknown",
+            pattern=(item.pattern or "").strip().lower() or "plain",
+            relation=(item.relation or "").strip(),
         )
         key = (_normalise(description.label), description.color, description.pattern)
         if key not in seen:
