@@ -305,3 +305,10 @@ def test_missing_model_dir_names_the_path(tmp_path: Path) -> None:
         GroundingDinoDetector(str(missing))
     with pytest.raises(UserInputError, match="no config.json"):
         Sam2Segmenter(str(tmp_path))
+
+
+def test_unusable_device_is_a_user_error(sam2_dir: Path) -> None:
+    with pytest.raises(UserInputError, match="cuda:99"):
+        Sam2Segmenter(str(sam2_dir), device="cuda:99")
+    with pytest.raises(UserInputError, match="not a torch device"):
+        GroundingDinoDetector(str(sam2_dir), device="gpu")

@@ -74,6 +74,18 @@ def _checked_dir(model_dir: str, what: str) -> str:
     return str(path)
 
 
+def _checked_device(device: str, what: str) -> torch.device:
+    try:
+        parsed = torch.device(device)
+    except RuntimeError as error:
+        raise UserInputError(f"{what} device {device!r}: not a torch device ({error})") from error
+    if parsed.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if (parsed.index or 0) >= count:
+            raise UserInputError(f"{what} device {device!r}: this machine has {count} CUDA device(s)")
+    return parsed
+
+
 def _load(loader: Any, model_dir: str, what: str) -> Any:
     try:
         return loader.from_pretrained(model_dir, local_files_only=True)
@@ -107,15 +119,16 @@ class GroundingDinoDetector:
             min_box_side_px: boxes thinner than this after clipping are dropped.
 
         Raises:
-            UserInputError: missing folder, missing config.json, unloadable checkpoint, no transformers.
+            UserInputError: bad device, missing folder, missing config.json, unloadable checkpoint, no
+                transformers.
 
         """
+        self._device = _checked_device(device, "Grounding DINO")
         transformers = _transformers()
         directory = _checked_dir(model_dir, "Grounding DINO")
         self._model = _load(transformers.AutoModelForZeroShotObjectDetection, directory, "Grounding DINO")
-        self._model.to(device).eval()
+        self._model.to(self._device).eval()
         self._tokenizer = _load(transformers.AutoTokenizer, directory, "Grounding DINO tokenizer")
-        self._device = device
         self._separator_id = int(self._tokenizer.convert_tokens_to_ids(PHRASE_SEPARATOR))
         self._special_ids = tuple(int(i) for i in self._tokenizer.all_special_ids)
         self._max_text_len = int(self._model.config.max_text_len)
@@ -201,14 +214,15 @@ class Sam2Segmenter:
             min_box_side_px: prompt boxes thinner than this after clipping are dropped as degenerate.
 
         Raises:
-            UserInputError: missing folder, missing config.json, unloadable checkpoint, no transformers.
+            UserInputError: bad device, missing folder, missing config.json, unloadable checkpoint, no
+                transformers.
 
         """
+        self._device = _checked_device(device, "SAM2")
         transformers = _transformers()
         directory = _checked_dir(model_dir, "SAM2")
         self._model = _load(transformers.Sam2Model, directory, "SAM2")
-        self._model.to(device).eval()
-        self._device = device
+        self._model.to(self._device).eval()
         size = self._model.config.vision_config.backbone_config.image_size
         self._input_px = int(size[0] if isinstance(size, list | tuple) else size)
         self.mask_threshold = mask_threshold
