@@ -133,7 +133,9 @@ class Leaf(py_trees.behaviour.Behaviour):
         super().__init__(name=name)
         self.params = self.Params() if params is None else params
         if not isinstance(self.params, self.Params):
-            raise TypeError(f"{type(self).__name__} expects {self.Params.__name__}, got {type(params).__name__}")
+            raise TypeError(
+                f"{type(self).__name__} expects {self.Params.__name__}, got {type(params).__name__}"
+            )
         remap = dict(remap or {})
         reads, writes = self.read_ports(self.params), self.output_ports(self.params)
         unknown = set(remap) - set(reads) - set(writes)

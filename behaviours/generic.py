@@ -157,5 +157,11 @@ class StatusQueue(Leaf):
         return status
 
 
-LEAVES: tuple[type[Leaf], ...] = (CheckBlackboardFlag, SetBlackboard, WaitSimTime, ErrorCodesPresent, StatusQueue)
+LEAVES: tuple[type[Leaf], ...] = (
+    CheckBlackboardFlag,
+    SetBlackboard,
+    WaitSimTime,
+    ErrorCodesPresent,
+    StatusQueue,
+)
 """Leaves registered by :func:`visograsp_bt.executive.registry.default_registry`."""

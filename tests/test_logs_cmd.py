@@ -7,8 +7,8 @@ import json
 from pathlib import Path
 
 import pytest
-from fake_world import FakeWorld
 
+from drivers.fake import FakeWorld
 from visograsp_bt.cli import logs_cmd
 from visograsp_bt.executive.loader import load_tree
 from visograsp_bt.executive.observers import TickLogger
@@ -41,8 +41,14 @@ def run_dir(tmp_path: Path) -> Path:
     tree = load_tree(tree_path)
     outcome = run_tree(tree, FakeWorld(), observers=[TickLogger(out, tree.name), McapRecorder(out)])
     assert outcome.reason is EndReason.SUCCESS
-    RunResult.from_outcome(outcome, scene="fake", tree=str(tree_path), seed=1, target="cup",
-                           events=[{"t_s": 0.3, "kind": "recovered"}]).write(out)
+    RunResult.from_outcome(
+        outcome,
+        scene="fake",
+        tree=str(tree_path),
+        seed=1,
+        target="cup",
+        events=[{"t_s": 0.3, "kind": "recovered"}],
+    ).write(out)
     return out
 
 
@@ -55,10 +61,30 @@ def cli(*argv: str) -> tuple[int, argparse.Namespace]:
 
 def test_result_json_has_the_contract_keys(run_dir: Path) -> None:
     data = json.loads((run_dir / "result.json").read_text())
-    contract = {"scene", "tree", "seed", "target", "final_success", "grasp_attempts", "grasp_successes", "aborted",
-                "abort_reason", "events", "views", "camera_path_m", "sim_time_s", "wall_time_s", "ticks", "vlm_calls"}
+    contract = {
+        "scene",
+        "tree",
+        "seed",
+        "target",
+        "final_success",
+        "grasp_attempts",
+        "grasp_successes",
+        "aborted",
+        "abort_reason",
+        "events",
+        "views",
+        "camera_path_m",
+        "sim_time_s",
+        "wall_time_s",
+        "ticks",
+        "vlm_calls",
+    }
     assert contract <= set(data)
-    assert data["ticks"] == 4 and data["sim_time_s"] == pytest.approx(0.4) and data["end_reason"] == "root succeeded"
+    assert (
+        data["ticks"] == 4
+        and data["sim_time_s"] == pytest.approx(0.4)
+        and data["end_reason"] == "root succeeded"
+    )
 
 
 def test_logs_show_replays_statuses_at_a_tick(run_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -71,7 +97,11 @@ def test_logs_show_replays_statuses_at_a_tick(run_dir: Path, capsys: pytest.Capt
     code, _ = cli("logs", "show", str(run_dir))
     out = capsys.readouterr().out
     # Expect at the last tick: Attempt failed, Recover succeeded, the root succeeded
-    assert "[✕] Attempt (StatusQueue) -- scripted failure" in out and "[✔] Recover" in out and "root SUCCESS" in out
+    assert (
+        "[✕] Attempt (StatusQueue) -- scripted failure" in out
+        and "[✔] Recover" in out
+        and "root SUCCESS" in out
+    )
     assert "recovered: True" in out
 
 
@@ -84,7 +114,9 @@ def test_logs_show_rejects_bad_input(run_dir: Path, capsys: pytest.CaptureFixtur
     assert "not valid JSON" in capsys.readouterr().err
 
 
-def test_logs_summary_lists_topics_counts_and_sim_time_range(run_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_logs_summary_lists_topics_counts_and_sim_time_range(
+    run_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     code, _ = cli("logs", "summary", str(run_dir / "run.mcap"))
     out = capsys.readouterr().out
     assert code == 0

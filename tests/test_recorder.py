@@ -1,4 +1,4 @@
-"""McapRecorder: fake blackboard data in, MCAP read back with mcap + mcap_protobuf: topics, counts, sim times."""
+"""McapRecorder: fake blackboard data in; read back with mcap + mcap_protobuf: topics, counts, sim times."""
 
 from __future__ import annotations
 
@@ -7,16 +7,17 @@ import re
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
-from fake_world import FakeWorld
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 from py_trees.common import Status
 
+from drivers.fake import FakeWorld
 from visograsp_bt.core.types import GraspSet, OrientedBox, SceneObject
 from visograsp_bt.executive.foxglove_layout import LAYOUT_FILE, layout_json
 from visograsp_bt.executive.observers import TickInfo
-from visograsp_bt.executive.recorder import McapRecorder
+from visograsp_bt.executive.recorder import McapRecorder, RecorderParams
 
 TICKS = 6
 PERIOD_S = 0.1
@@ -38,18 +39,24 @@ def fake_blackboard(i: int, world: FakeWorld, rng: np.random.Generator) -> dict[
     objects = [SceneObject(7, "red cup", "red", "plain", "", box, np.zeros((0, 3)))]
     written: dict[str, Any] = {"frame": world.camera.capture(), "fused_grasps": grasps, "q_best": 0.9}
     if i % 2 == 0:
-        written |= {"objects": objects, "target_id": 7, "camera_path": rng.normal(size=(i + 2, 3)),
-                    "field_samples": rng.normal(size=(4, 6))}
+        written |= {
+            "objects": objects,
+            "target_id": 7,
+            "camera_path": rng.normal(size=(i + 2, 3)),
+            "field_samples": rng.normal(size=(4, 6)),
+        }
     if i == 3:
-        written["vlm_log"] = [{"question": "what hides the target?", "answer": "red cup"},
-                              {"question": "removal order?", "answer": ["red cup"]}]
+        written["vlm_log"] = [
+            {"question": "what hides the target?", "answer": "red cup"},
+            {"question": "removal order?", "answer": ["red cup"]},
+        ]
     return written
 
 
-def record(directory: Path) -> None:
+def record(directory: Path, frame_period_s: float = 0.0) -> None:
     world = FakeWorld(start_s=START_S)
     rng = np.random.default_rng(0)
-    recorder = McapRecorder(directory)
+    recorder = McapRecorder(directory, RecorderParams(frame_period_s=frame_period_s))
     for i in range(TICKS):
         written = fake_blackboard(i, world, rng)
         info = TickInfo(i + 1, world.now_s(), 1.0, Status.RUNNING, "Root", (), {}, (), written, written)
@@ -71,9 +78,19 @@ def test_recording_reads_back_with_sim_log_times(tmp_path: Path) -> None:
         for _, channel, message in reader.iter_messages():
             times.setdefault(channel.topic, []).append(message.log_time)
     assert counts == {
-        "/camera/color": TICKS, "/camera/depth": TICKS, "/camera/calibration": 1, "/camera/points": TICKS,
-        "/tf": TICKS, "/grasps": TICKS, "/grasps/stats": TICKS, "/objects": 3, "/vnbv/camera_path": 3,
-        "/vnbv/field": 3, "/vlm": 2, "/tree/state": TICKS, "/bt/scalars": TICKS,
+        "/camera/color": TICKS,
+        "/camera/depth": TICKS,
+        "/camera/calibration": 1,
+        "/camera/points": TICKS,
+        "/tf": TICKS,
+        "/grasps": TICKS,
+        "/grasps/stats": TICKS,
+        "/objects": 3,
+        "/vnbv/camera_path": 3,
+        "/vnbv/field": 3,
+        "/vlm": 2,
+        "/tree/state": TICKS,
+        "/bt/scalars": TICKS,
     }
     sim_ns = [round((START_S + i * PERIOD_S) * 1e9) for i in range(TICKS)]
     assert times["/camera/color"] == sim_ns and times["/tree/state"] == sim_ns
@@ -90,7 +107,10 @@ def test_decoded_messages_carry_the_data(tmp_path: Path) -> None:
         ):
             decoded.setdefault(channel.topic, msg)
     color, depth = decoded["/camera/color"], decoded["/camera/depth"]
-    assert (color.width, color.height, color.encoding) == (64, 48, "rgb8") and len(color.data) == 64 * 48 * 3
+    assert color.format == "jpeg"
+    image = cv2.imdecode(np.frombuffer(color.data, np.uint8), cv2.IMREAD_COLOR)
+    assert image.shape == (48, 64, 3) and abs(int(image.mean()) - 128) <= 2
+    assert (depth.width, depth.height) == (64, 48)
     assert depth.encoding == "32FC1" and np.allclose(np.frombuffer(depth.data, np.float32), 0.4)
     assert color.timestamp.seconds == int(START_S) and color.timestamp.nanos == 0
     entity = decoded["/objects"].entities[0]
@@ -104,8 +124,12 @@ def test_decoded_messages_carry_the_data(tmp_path: Path) -> None:
 def test_json_channels_hold_tree_state_and_vlm(tmp_path: Path) -> None:
     record(tmp_path)
     with (tmp_path / "run.mcap").open("rb") as f:
-        messages = [(c.topic, json.loads(m.data)) for _, c, m in make_reader(f).iter_messages(
-            topics=["/tree/state", "/vlm", "/bt/scalars", "/grasps/stats"])]
+        messages = [
+            (c.topic, json.loads(m.data))
+            for _, c, m in make_reader(f).iter_messages(
+                topics=["/tree/state", "/vlm", "/bt/scalars", "/grasps/stats"]
+            )
+        ]
     by_topic: dict[str, list[dict[str, Any]]] = {}
     for topic, data in messages:
         by_topic.setdefault(topic, []).append(data)
@@ -114,6 +138,18 @@ def test_json_channels_hold_tree_state_and_vlm(tmp_path: Path) -> None:
     assert by_topic["/bt/scalars"][0]["q_best"] == 0.9
     stats = by_topic["/grasps/stats"][0]
     assert stats["count"] == 5 and stats["best_q"] == 0.9 and stats["best_kappa"] == 40.0
+
+
+def test_frame_period_thins_images_but_not_transforms(tmp_path: Path) -> None:
+    record(tmp_path, frame_period_s=0.25)
+    with (tmp_path / "run.mcap").open("rb") as f:
+        times: dict[str, list[int]] = {}
+        for _, channel, message in make_reader(f).iter_messages(topics=["/camera/color", "/tf"]):
+            times.setdefault(channel.topic, []).append(message.log_time)
+    sim_ns = [round((START_S + i * PERIOD_S) * 1e9) for i in range(TICKS)]
+    # Expect: images at t = 2.0 and 2.3 (the first tick >= 0.25 s later); 2.4 and 2.5 are too soon after 2.3
+    assert times["/camera/color"] == [sim_ns[0], sim_ns[3]]
+    assert times["/tf"] == sim_ns
 
 
 def test_shipped_layout_is_current_and_names_recorded_topics(tmp_path: Path) -> None:

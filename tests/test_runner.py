@@ -10,12 +10,12 @@ from typing import Any
 
 import py_trees
 import pytest
-from fake_world import FakeWorld
 from mcap.reader import make_reader
 from py_trees.common import Status
 
 from behaviours.base import ErrorCode, Leaf, Port
 from behaviours.generic import StatusQueue
+from drivers.fake import FakeWorld
 from visograsp_bt.executive.loader import load_tree
 from visograsp_bt.executive.observers import TickInfo, TickLogger, TransitionCounter
 from visograsp_bt.executive.recorder import McapRecorder
@@ -90,8 +90,14 @@ class Collect:
 def test_each_tick_steps_the_world_exactly_one_period(tmp_path: Path) -> None:
     world = FakeWorld(start_s=3.0)
     collect = Collect()
-    outcome = run_tree(load(tmp_path), world, period_s=0.1, max_sim_time_s=1.0, initial_blackboard={"done": False},
-                       observers=[collect])
+    outcome = run_tree(
+        load(tmp_path),
+        world,
+        period_s=0.1,
+        max_sim_time_s=1.0,
+        initial_blackboard={"done": False},
+        observers=[collect],
+    )
     assert [round(i.sim_time_s, 9) for i in collect.infos] == [round(3.0 + 0.1 * k, 9) for k in range(10)]
     assert [i.written for i in collect.infos[:2]] == [{"count": 1}, {"count": 2}]
     assert collect.infos[0].tip == "Root/Count" and collect.infos[0].blackboard["done"] is False
@@ -106,8 +112,12 @@ def test_each_tick_steps_the_world_exactly_one_period(tmp_path: Path) -> None:
 
 def test_stop_condition_ends_run_with_its_message(tmp_path: Path) -> None:
     world = FakeWorld()
-    outcome = run_tree(load(tmp_path), world, initial_blackboard={"done": False},
-                       stop_when=lambda: "trial aborted" if world.now_s() >= 0.5 - 1e-9 else None)
+    outcome = run_tree(
+        load(tmp_path),
+        world,
+        initial_blackboard={"done": False},
+        stop_when=lambda: "trial aborted" if world.now_s() >= 0.5 - 1e-9 else None,
+    )
     assert outcome.reason is EndReason.STOP_CONDITION and outcome.detail == "trial aborted"
     assert outcome.ticks == 5
 
@@ -115,15 +125,21 @@ def test_stop_condition_ends_run_with_its_message(tmp_path: Path) -> None:
 def test_root_success_ends_run(tmp_path: Path) -> None:
     outcome = run_tree(load(tmp_path), FakeWorld(), initial_blackboard={"done": True})
     # Expect: the flag check succeeds on tick 1, so the selector succeeds at once
-    assert outcome.reason is EndReason.SUCCESS and outcome.ticks == 1 and outcome.root_status == Status.SUCCESS
+    assert (
+        outcome.reason is EndReason.SUCCESS and outcome.ticks == 1 and outcome.root_status == Status.SUCCESS
+    )
 
 
 def test_exception_mid_run_stops_arm_and_leaves_logs_readable(tmp_path: Path) -> None:
     world = FakeWorld()
     counter = TransitionCounter()
     logger, recorder = TickLogger(tmp_path / "run"), McapRecorder(tmp_path / "run")
-    outcome = run_tree(load(tmp_path, explode_at="4"), world, initial_blackboard={"done": False},
-                       observers=[logger, recorder, counter])
+    outcome = run_tree(
+        load(tmp_path, explode_at="4"),
+        world,
+        initial_blackboard={"done": False},
+        observers=[logger, recorder, counter],
+    )
     assert outcome.reason is EndReason.EXCEPTION and "driver exploded" in outcome.detail
     assert "RuntimeError" in outcome.traceback
     assert outcome.ticks == 3
@@ -141,14 +157,21 @@ def test_exception_mid_run_stops_arm_and_leaves_logs_readable(tmp_path: Path) ->
 
 def test_pre_empted_motion_leaf_stops_the_arm(tmp_path: Path) -> None:
     world = FakeWorld()
-    # Expect: ticks 1-2 Count runs; the flag is set after tick 2 -> on tick 3 Done succeeds and pre-empts Count
+    # Expect: ticks 1-2 Count runs; the flag is set after tick 2 -> tick 3: Done succeeds, pre-empts Count
     flips = iter([None, "set"])
+
     def flip_flag() -> None:
         if next(flips, None):
             py_trees.blackboard.Blackboard.set("/done", True)
+
     counter = TransitionCounter()
-    outcome = run_tree(load(tmp_path), world, initial_blackboard={"done": False}, observers=[counter],
-                       stop_when=lambda: flip_flag())  # type: ignore[func-returns-value]
+    outcome = run_tree(
+        load(tmp_path),
+        world,
+        initial_blackboard={"done": False},
+        observers=[counter],
+        stop_when=lambda: flip_flag(),
+    )  # type: ignore[func-returns-value]
     assert outcome.reason is EndReason.SUCCESS and outcome.ticks == 3
     assert counter.count("Root/Count", Status.INVALID) == 1
     assert world.arm.stops == 2  # once by the pre-empted leaf, once by the runner at the end
@@ -156,8 +179,10 @@ def test_pre_empted_motion_leaf_stops_the_arm(tmp_path: Path) -> None:
 
 def test_keyboard_interrupt_is_a_clean_end(tmp_path: Path) -> None:
     world = FakeWorld()
+
     def interrupt() -> None:
         raise KeyboardInterrupt
+
     outcome = run_tree(load(tmp_path), world, initial_blackboard={"done": False}, stop_when=interrupt)
     assert outcome.reason is EndReason.INTERRUPTED and outcome.ticks == 1
     assert world.arm.stops >= 1 and world.closed

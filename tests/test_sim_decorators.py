@@ -15,7 +15,7 @@ from visograsp_bt.executive.clock import SimClock
 from visograsp_bt.executive.sim_decorators import BlackboardGuard, RateLimit, SimTimeout
 
 PERIOD_S = 0.1
-R, S, F, I = Status.RUNNING, Status.SUCCESS, Status.FAILURE, Status.INVALID
+R, S, F, INV = Status.RUNNING, Status.SUCCESS, Status.FAILURE, Status.INVALID
 
 
 @pytest.fixture(autouse=True)
@@ -72,7 +72,7 @@ def test_timeout_is_independent_of_wall_time() -> None:
     # Expect: RUNNING for ticks at 0.0 .. 1.9 (20 ticks), FAILURE at t=2.0; wall time plays no part
     statuses = tick(timeout, clock, 21)
     assert statuses == [R] * 20 + [F]
-    assert child.status == I
+    assert child.status == INV
 
 
 def test_rate_limit_starts_child_once_per_period_and_holds_result() -> None:
@@ -121,7 +121,7 @@ def test_guard_stops_child_when_flag_drops() -> None:
     writer.armed = False
     statuses += tick(guard, clock, 1)
     assert statuses == [R, R, F]
-    assert child.status == I
+    assert child.status == INV
     assert guard.feedback_message == "armed != True"
 
 

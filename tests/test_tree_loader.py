@@ -91,15 +91,25 @@ def test_yaml_syntax_error_names_line(tmp_path: Path) -> None:
 
 
 def test_unknown_type_lists_known_types_and_closest_match(tmp_path: Path) -> None:
-    path = write(tmp_path, "t.yaml", """\
+    path = write(
+        tmp_path,
+        "t.yaml",
+        """\
         root:
           Sequence:
             memory: false
             children:
               - CheckBlackbordFlag: {key: x}
-        """)
-    assert_error_at(path, 5, "unknown node type 'CheckBlackbordFlag'", "did you mean 'CheckBlackboardFlag'",
-                    "Known types:", "WaitSimTime")
+        """,
+    )
+    assert_error_at(
+        path,
+        5,
+        "unknown node type 'CheckBlackbordFlag'",
+        "did you mean 'CheckBlackboardFlag'",
+        "Known types:",
+        "WaitSimTime",
+    )
 
 
 def test_missing_and_extra_and_mistyped_parameters(tmp_path: Path) -> None:
@@ -109,14 +119,19 @@ def test_missing_and_extra_and_mistyped_parameters(tmp_path: Path) -> None:
     assert_error_at(extra, 4, "unknown parameter 'speed'", "duration_s")
     typed = write(tmp_path, "w.yaml", "root:\n  WaitSimTime:\n    duration_s: soon\n")
     assert_error_at(typed, 3, "parameter 'duration_s' must be float", "'soon'")
-    bool_for_int = write(tmp_path, "b.yaml", "root:\n  Retry:\n    num_failures: true\n    child: StatusQueue\n")
+    bool_for_int = write(
+        tmp_path, "b.yaml", "root:\n  Retry:\n    num_failures: true\n    child: StatusQueue\n"
+    )
     assert_error_at(bool_for_int, 3, "must be int")
     literal = write(tmp_path, "l.yaml", "root:\n  Parallel:\n    policy: all\n    children: [StatusQueue]\n")
     assert_error_at(literal, 3, "must be one of", "'success_on_all'")
 
 
 def test_unknown_blackboard_key_and_port(tmp_path: Path) -> None:
-    unread = write(tmp_path, "k.yaml", """\
+    unread = write(
+        tmp_path,
+        "k.yaml",
+        """\
         blackboard:
           done: false
         root:
@@ -125,9 +140,12 @@ def test_unknown_blackboard_key_and_port(tmp_path: Path) -> None:
             children:
               - SetBlackboard: {key: grasp_count, value: 1}
               - ErrorCodesPresent: {codes: [NO_GRASP], inputs: {code: grasp_eror}}
-        """)
+        """,
+    )
     assert_error_at(unread, 8, "unknown blackboard key 'grasp_eror'", "port 'code'")
-    port = write(tmp_path, "p.yaml", "root:\n  ErrorCodesPresent:\n    codes: [NO_IK]\n    inputs: {error_code: x}\n")
+    port = write(
+        tmp_path, "p.yaml", "root:\n  ErrorCodesPresent:\n    codes: [NO_IK]\n    inputs: {error_code: x}\n"
+    )
     assert_error_at(port, 4, "inputs names unknown port 'error_code'; ports: code")
     guard = write(tmp_path, "g.yaml", "root:\n  Guard:\n    key: armed\n    child: StatusQueue\n")
     assert_error_at(guard, 2, "unknown blackboard key 'armed'")
@@ -137,9 +155,15 @@ def test_unknown_blackboard_key_and_port(tmp_path: Path) -> None:
 def test_structure_errors(tmp_path: Path) -> None:
     no_child = write(tmp_path, "d.yaml", "root:\n  Inverter:\n    name: Not\n")
     assert_error_at(no_child, 2, "needs exactly one 'child:'")
-    twins = write(tmp_path, "n.yaml", "root:\n  Selector:\n    memory: false\n    children: [StatusQueue, StatusQueue]\n")
+    twins = write(
+        tmp_path,
+        "n.yaml",
+        "root:\n  Selector:\n    memory: false\n    children: [StatusQueue, StatusQueue]\n",
+    )
     assert_error_at(twins, 4, "named 'StatusQueue'", "unique 'name:'")
-    two_keys = write(tmp_path, "two.yaml", "root:\n  Inverter: {child: StatusQueue}\n  Sequence: {memory: true}\n")
+    two_keys = write(
+        tmp_path, "two.yaml", "root:\n  Inverter: {child: StatusQueue}\n  Sequence: {memory: true}\n"
+    )
     assert_error_at(two_keys, 2, "exactly one key (its type)", "['Inverter', 'Sequence']")
     bad_code = write(tmp_path, "c.yaml", "root:\n  ErrorCodesPresent: {codes: [NO_SUCH_CODE]}\n")
     assert_error_at(bad_code, 2, "unknown error code", "NO_GRASP")
@@ -155,18 +179,25 @@ def test_include_cycle_and_missing_include(tmp_path: Path) -> None:
     assert str(info.value) == f"{a}:3: include cycle: b.yaml -> a.yaml -> b.yaml"
     missing = write(tmp_path, "m.yaml", "root:\n  Inverter:\n    child: {include: nowhere.yaml}\n")
     assert_error_at(missing, 3, "included file not found: nowhere.yaml")
-    subtree_cycle = write(tmp_path, "s.yaml", """\
+    subtree_cycle = write(
+        tmp_path,
+        "s.yaml",
+        """\
         subtrees:
           Loop:
             Inverter:
               child: {subtree: Loop}
         root: {subtree: Loop}
-        """)
+        """,
+    )
     assert_error_at(subtree_cycle, 4, "subtree cycle: Loop -> Loop")
 
 
 def test_includes_and_named_subtrees_merge_parameters(tmp_path: Path) -> None:
-    write(tmp_path, "lib.yaml", """\
+    write(
+        tmp_path,
+        "lib.yaml",
+        """\
         # Library of reusable pieces.
         parameters:
           settle_s: 0.1
@@ -174,8 +205,12 @@ def test_includes_and_named_subtrees_merge_parameters(tmp_path: Path) -> None:
         subtrees:
           Settle:
             WaitSimTime: {name: Settle, duration_s: "${settle_s}"}
-        """)
-    main = write(tmp_path, "main.yaml", """\
+        """,
+    )
+    main = write(
+        tmp_path,
+        "main.yaml",
+        """\
         parameters:
           wait_s: 0.2
         subtrees:
@@ -192,7 +227,8 @@ def test_includes_and_named_subtrees_merge_parameters(tmp_path: Path) -> None:
               - subtree: Twice
               - subtree: {ref: Twice, name: AgainTwice}
               - WaitSimTime: {name: Wait, duration_s: "${wait_s}"}
-        """)
+        """,
+    )
     tree = load_tree(main)
     assert tree.parameters == {"wait_s": 0.2, "settle_s": 0.1}  # the including file's default wins
     paths = [leaf.path for leaf in tree.leaves]
@@ -205,14 +241,18 @@ def test_includes_and_named_subtrees_merge_parameters(tmp_path: Path) -> None:
 
 
 def test_remapping_connects_ports_to_keys(tmp_path: Path) -> None:
-    path = write(tmp_path, "r.yaml", """\
+    path = write(
+        tmp_path,
+        "r.yaml",
+        """\
         root:
           Sequence:
             name: Root
             memory: true
             children:
               - StatusQueue: {name: Fails, queue: [FAILURE], outputs: {error_code: first_error}}
-        """)
+        """,
+    )
     tree = load_tree(path)
     assert tree.leaves[0].writes["error_code"] == "first_error"
     assert "first_error" in tree.initial_blackboard and "error_code" not in tree.initial_blackboard
@@ -235,11 +275,15 @@ def test_set_overrides_are_typed_by_the_default(tmp_path: Path) -> None:
         parse_set_args(["wait_s"])
 
 
-def test_tree_show_prints_tree_and_exits_2_on_bad_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_tree_show_prints_tree_and_exits_2_on_bad_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     parser = argparse.ArgumentParser()
     tree_cmd.register(parser.add_subparsers())
     good = write(tmp_path, "small.yaml", VALID)
-    args = parser.parse_args(["tree", "show", str(good), "--set", "wait_s=0.5", "--dot", str(tmp_path / "t.svg")])
+    args = parser.parse_args(
+        ["tree", "show", str(good), "--set", "wait_s=0.5", "--dot", str(tmp_path / "t.svg")]
+    )
     assert args.func(args) == 0
     out = capsys.readouterr().out
     assert "--> Wait" in out and "wait_s = 0.5  (default 0.2)" in out and "reads:  done" in out

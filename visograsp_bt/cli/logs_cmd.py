@@ -68,15 +68,19 @@ def format_run(directory: Path, tick: int | None) -> str:
 def format_tick(state: ReplayedTick) -> str:
     """The tree at one tick as an indented list with status marks and feedback."""
     line = state.line
-    lines = [f"Tick {state.tick} of {state.last_tick} (t = {line['t_s']:.1f} s, {line['wall_ms']:.1f} ms), "
-             f"root {line['status']}, tip {line['tip'] or '-'}"]
+    lines = [
+        f"Tick {state.tick} of {state.last_tick} (t = {line['t_s']:.1f} s, {line['wall_ms']:.1f} ms), "
+        f"root {line['status']}, tip {line['tip'] or '-'}"
+    ]
     for node in state.nodes:
         path = node["path"]
         name = path.rsplit("/", 1)[-1]
         status = state.statuses[path]
         feedback = state.feedback[path]
         suffix = f" -- {feedback}" if feedback and status != "INVALID" else ""
-        lines.append(f"{INDENT * node['depth']}[{STATUS_MARK.get(status, '?')}] {name} ({node['type']}){suffix}")
+        lines.append(
+            f"{INDENT * node['depth']}[{STATUS_MARK.get(status, '?')}] {name} ({node['type']}){suffix}"
+        )
     if line.get("written"):
         lines += ["", "Blackboard keys written in this tick:"]
         lines += [f"  {k}: {v}" for k, v in line["written"].items()]
@@ -90,7 +94,9 @@ def summary_mcap(args: argparse.Namespace) -> int:
     except UserInputError as exc:
         print(f"visograsp: {exc}", file=sys.stderr)
         return 2
-    print(f"{args.file}: {summary.message_count} messages, t = {summary.start_s:.3f} .. {summary.end_s:.3f} s")
+    print(
+        f"{args.file}: {summary.message_count} messages, t = {summary.start_s:.3f} .. {summary.end_s:.3f} s"
+    )
     width = max((len(t.topic) for t in summary.topics), default=0)
     for t in summary.topics:
         print(f"  {t.topic:<{width}}  {t.count:6d}  {t.schema} ({t.encoding})")

@@ -20,12 +20,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     parser = subparsers.add_parser("tree", help="inspect tree files")
     sub = parser.add_subparsers(dest="tree_command", metavar="ACTION")
     sub.required = True
-    show = sub.add_parser("show", help="validate a tree file and print it, its parameters and blackboard keys")
+    show = sub.add_parser(
+        "show", help="validate a tree file and print it, its parameters and blackboard keys"
+    )
     show.add_argument("file", type=Path, help="tree file (YAML, see trees/FORMAT.md)")
-    show.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
-                      help="override a shared parameter (repeatable)")
-    show.add_argument("--provide", action="append", default=[], metavar="KEY",
-                      help="blackboard key the caller writes before the first tick (repeatable)")
+    show.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a shared parameter (repeatable)",
+    )
+    show.add_argument(
+        "--provide",
+        action="append",
+        default=[],
+        metavar="KEY",
+        help="blackboard key the caller writes before the first tick (repeatable)",
+    )
     show.add_argument("--dot", type=Path, metavar="OUT", help="also draw the tree (svg/png/pdf by suffix)")
     show.set_defaults(func=show_tree)
 

@@ -104,7 +104,9 @@ def _parallel(name: str, params: ParallelParams, children: Sequence[Behaviour]) 
         by_name = {c.name: c for c in children}
         missing = [n for n in params.selected if n not in by_name]
         if missing or not params.selected:
-            raise ValueError(f"selected must name children of the parallel; unknown: {missing or '(none given)'}")
+            raise ValueError(
+                f"selected must name children of the parallel; unknown: {missing or '(none given)'}"
+            )
         policy = policies.SuccessOnSelected(
             children=[by_name[n] for n in params.selected], synchronise=params.synchronise
         )

@@ -7,11 +7,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import cv2
 import numpy as np
 from foxglove.messages import (
     ArrowPrimitive,
     CameraCalibration,
     Color,
+    CompressedImage,
     CubePrimitive,
     FrameTransform,
     LinePrimitive,
@@ -85,7 +87,10 @@ def _quat_from_matrix(R: NDArray[np.float64]) -> Quaternion:
 def pose(T: Mat4) -> Pose:
     """A Foxglove pose from a 4x4 transform."""
     t = T[:3, 3]
-    return Pose(position=Vector3(x=float(t[0]), y=float(t[1]), z=float(t[2])), orientation=_quat_from_matrix(T[:3, :3]))
+    return Pose(
+        position=Vector3(x=float(t[0]), y=float(t[1]), z=float(t[2])),
+        orientation=_quat_from_matrix(T[:3, :3]),
+    )
 
 
 def _arrow_poses(starts: NDArray[np.float64], directions: NDArray[np.float64]) -> list[Pose]:
@@ -94,10 +99,16 @@ def _arrow_poses(starts: NDArray[np.float64], directions: NDArray[np.float64]) -
     helper = np.where(np.abs(x[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
     y = np.cross(helper, x)
     y /= np.linalg.norm(y, axis=1, keepdims=True)
-    quats = Rotation.from_matrix(np.stack([x, y, np.cross(x, y)], axis=2)).as_quat() if len(x) else np.zeros((0, 4))
+    quats = (
+        Rotation.from_matrix(np.stack([x, y, np.cross(x, y)], axis=2)).as_quat()
+        if len(x)
+        else np.zeros((0, 4))
+    )
     return [
-        Pose(position=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
-             orientation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))
+        Pose(
+            position=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+            orientation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])),
+        )
         for p, q in zip(starts, quats, strict=True)
     ]
 
@@ -114,20 +125,31 @@ def transform(T_parent_child: Mat4, parent: str, child: str, t_s: float) -> Fram
     )
 
 
-def color_image(frame: RGBDFrame) -> RawImage:
-    """The frame's RGB image (rgb8)."""
-    h, w = frame.color.shape[:2]
-    data = np.ascontiguousarray(frame.color, dtype=np.uint8).tobytes()
-    return RawImage(timestamp=timestamp(frame.stamp_s), frame_id=CAMERA_FRAME, width=w, height=h,
-                    encoding="rgb8", step=3 * w, data=data)
+def jpeg_image(frame: RGBDFrame, quality: int) -> CompressedImage:
+    """The frame's RGB image as JPEG."""
+    ok, data = cv2.imencode(
+        ".jpg", cv2.cvtColor(frame.color, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality]
+    )
+    if not ok:
+        raise ValueError("JPEG encoding of the colour image failed")
+    return CompressedImage(
+        timestamp=timestamp(frame.stamp_s), frame_id=CAMERA_FRAME, data=data.tobytes(), format="jpeg"
+    )
 
 
 def depth_image(frame: RGBDFrame) -> RawImage:
     """The frame's depth image in metres (32FC1)."""
     h, w = frame.depth_m.shape
     data = np.ascontiguousarray(frame.depth_m, dtype=np.float32).tobytes()
-    return RawImage(timestamp=timestamp(frame.stamp_s), frame_id=CAMERA_FRAME, width=w, height=h,
-                    encoding="32FC1", step=4 * w, data=data)
+    return RawImage(
+        timestamp=timestamp(frame.stamp_s),
+        frame_id=CAMERA_FRAME,
+        width=w,
+        height=h,
+        encoding="32FC1",
+        step=4 * w,
+        data=data,
+    )
 
 
 def calibration(frame: RGBDFrame) -> CameraCalibration:
@@ -160,9 +182,18 @@ def point_cloud(frame: RGBDFrame, stride_px: int = CLOUD_STRIDE_PX) -> PointClou
     packed["rgba"][:, 3] = 255
     f32, u8 = PackedElementFieldNumericType.Float32, PackedElementFieldNumericType.Uint8
     fields = [PackedElementField(name=n, offset=4 * i, type=f32) for i, n in enumerate("xyz")]
-    fields += [PackedElementField(name=n, offset=12 + i, type=u8) for i, n in enumerate(("red", "green", "blue", "alpha"))]
-    return PointCloud(timestamp=timestamp(frame.stamp_s), frame_id=WORLD_FRAME, pose=pose(np.eye(4)),
-                      point_stride=16, fields=fields, data=packed.tobytes())
+    fields += [
+        PackedElementField(name=n, offset=12 + i, type=u8)
+        for i, n in enumerate(("red", "green", "blue", "alpha"))
+    ]
+    return PointCloud(
+        timestamp=timestamp(frame.stamp_s),
+        frame_id=WORLD_FRAME,
+        pose=pose(np.eye(4)),
+        point_stride=16,
+        fields=fields,
+        data=packed.tobytes(),
+    )
 
 
 def object_entities(objects: Sequence[SceneObject], target_id: int | None, t_s: float) -> list[SceneEntity]:
@@ -176,13 +207,29 @@ def object_entities(objects: Sequence[SceneObject], target_id: int | None, t_s: 
         top[:3, 3] = (box.center_world[0], box.center_world[1], box.max_z + TEXT_LIFT_M)
         rgba = TARGET_RGBA if obj.object_id == target_id else OBJECT_RGBA
         e = box.extent_m
-        entities.append(SceneEntity(
-            timestamp=timestamp(t_s), frame_id=WORLD_FRAME, id=f"object/{obj.object_id}",
-            cubes=[CubePrimitive(pose=pose(T), size=Vector3(x=float(e[0]), y=float(e[1]), z=float(e[2])),
-                                 color=_color(rgba))],
-            texts=[TextPrimitive(pose=pose(top), billboard=True, font_size=TEXT_SIZE_M, color=_color(TEXT_RGBA),
-                                 text=f"{obj.object_id}: {obj.label} ({obj.n_views} views)")],
-        ))
+        entities.append(
+            SceneEntity(
+                timestamp=timestamp(t_s),
+                frame_id=WORLD_FRAME,
+                id=f"object/{obj.object_id}",
+                cubes=[
+                    CubePrimitive(
+                        pose=pose(T),
+                        size=Vector3(x=float(e[0]), y=float(e[1]), z=float(e[2])),
+                        color=_color(rgba),
+                    )
+                ],
+                texts=[
+                    TextPrimitive(
+                        pose=pose(top),
+                        billboard=True,
+                        font_size=TEXT_SIZE_M,
+                        color=_color(TEXT_RGBA),
+                        text=f"{obj.object_id}: {obj.label} ({obj.n_views} views)",
+                    )
+                ],
+            )
+        )
     return entities
 
 
@@ -196,10 +243,16 @@ def grasp_entity(grasps: GraspSet, t_s: float, max_arrows: int) -> SceneEntity:
         approach = dirs[np.arange(len(order)), best_bin]
         poses = _arrow_poses(grasps.centers[order] - GRASP_ARROW_M * approach, approach)
         for p, q in zip(poses, grasps.quality[order], strict=True):
-            arrows.append(ArrowPrimitive(pose=p,
-                                         shaft_length=GRASP_ARROW_M - ARROW_HEAD_M, shaft_diameter=ARROW_SHAFT_M,
-                                         head_length=ARROW_HEAD_M, head_diameter=2 * ARROW_SHAFT_M,
-                                         color=quality_color(float(q))))
+            arrows.append(
+                ArrowPrimitive(
+                    pose=p,
+                    shaft_length=GRASP_ARROW_M - ARROW_HEAD_M,
+                    shaft_diameter=ARROW_SHAFT_M,
+                    head_length=ARROW_HEAD_M,
+                    head_diameter=2 * ARROW_SHAFT_M,
+                    color=quality_color(float(q)),
+                )
+            )
     return SceneEntity(timestamp=timestamp(t_s), frame_id=WORLD_FRAME, id="grasps", arrows=arrows)
 
 
@@ -211,8 +264,14 @@ def field_entity(samples: NDArray[np.float64], t_s: float) -> SceneEntity:
     keep = lengths > 1e-9
     color = _color(FIELD_RGBA)
     arrows = [
-        ArrowPrimitive(pose=p, shaft_length=float(n), shaft_diameter=ARROW_SHAFT_M / 2, head_length=ARROW_HEAD_M / 2,
-                       head_diameter=ARROW_SHAFT_M, color=color)
+        ArrowPrimitive(
+            pose=p,
+            shaft_length=float(n),
+            shaft_diameter=ARROW_SHAFT_M / 2,
+            head_length=ARROW_HEAD_M / 2,
+            head_diameter=ARROW_SHAFT_M,
+            color=color,
+        )
         for p, n in zip(_arrow_poses(rows[keep, :3], v[keep]), lengths[keep], strict=True)
     ]
     return SceneEntity(timestamp=timestamp(t_s), frame_id=WORLD_FRAME, id="vnbv_field", arrows=arrows)
@@ -220,7 +279,15 @@ def field_entity(samples: NDArray[np.float64], t_s: float) -> SceneEntity:
 
 def path_entity(points: NDArray[np.float64], t_s: float) -> SceneEntity:
     """The camera path (N, 3) as a line strip."""
-    pts = [Point3(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in np.asarray(points, dtype=float).reshape(-1, 3)]
-    line = LinePrimitive(type=LinePrimitiveLineType.LineStrip, pose=pose(np.eye(4)), thickness=PATH_THICKNESS_M,
-                         points=pts, color=_color(PATH_RGBA))
+    pts = [
+        Point3(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+        for p in np.asarray(points, dtype=float).reshape(-1, 3)
+    ]
+    line = LinePrimitive(
+        type=LinePrimitiveLineType.LineStrip,
+        pose=pose(np.eye(4)),
+        thickness=PATH_THICKNESS_M,
+        points=pts,
+        color=_color(PATH_RGBA),
+    )
     return SceneEntity(timestamp=timestamp(t_s), frame_id=WORLD_FRAME, id="camera_path", lines=[line])

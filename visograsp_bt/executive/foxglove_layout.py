@@ -25,50 +25,81 @@ def build_layout() -> fl.Layout:
     """The layout object."""
     color = fl.ImagePanel(
         title="Wrist camera",
-        config=fl.ImageConfig(image_mode=fl.ImageModeConfig(image_topic="/camera/color",
-                                                            calibration_topic="/camera/calibration")),
+        config=fl.ImageConfig(
+            image_mode=fl.ImageModeConfig(
+                image_topic="/camera/color", calibration_topic="/camera/calibration"
+            )
+        ),
     )
-    depth = fl.ImagePanel(title="Depth", config=fl.ImageConfig(image_mode=fl.ImageModeConfig(image_topic="/camera/depth")))
+    depth = fl.ImagePanel(
+        title="Depth", config=fl.ImageConfig(image_mode=fl.ImageModeConfig(image_topic="/camera/depth"))
+    )
     scene = fl.ThreeDeePanel(
         title="Scene",
         config=fl.ThreeDeeConfig(
             follow_tf=WORLD_FRAME,
             fixed_frame=WORLD_FRAME,
-            topics={topic: fl.BaseRendererSceneUpdateTopicSettings(visible=True) for topic in THREE_D_TOPICS[1:]}
+            topics={
+                topic: fl.BaseRendererSceneUpdateTopicSettings(visible=True) for topic in THREE_D_TOPICS[1:]
+            }
             | {THREE_D_TOPICS[0]: fl.BaseRendererPointCloudTopicSettings(visible=True, point_size=3.0)},
         ),
     )
-    tree_state = fl.RawMessagesPanel(title="Tree state", config=fl.RawMessagesConfig(topic_path="/tree/state"))
-    vlm = fl.RawMessagesPanel(title="VLM questions and answers",
-                              config=fl.RawMessagesConfig(topic_path="/vlm", expansion="all"))
+    tree_state = fl.RawMessagesPanel(
+        title="Tree state", config=fl.RawMessagesConfig(topic_path="/tree/state")
+    )
+    vlm = fl.RawMessagesPanel(
+        title="VLM questions and answers", config=fl.RawMessagesConfig(topic_path="/vlm", expansion="all")
+    )
     plot = fl.PlotPanel(
         title="Best grasp: q and kappa",
-        config=fl.PlotConfig(paths=[
-            fl.PlotSeries(value="/grasps/stats.best_q", label="q*"),
-            fl.PlotSeries(value="/grasps/stats.best_kappa", label="kappa*", use_right_y_axis=True),
-        ], show_legend=True),
+        config=fl.PlotConfig(
+            paths=[
+                fl.PlotSeries(value="/grasps/stats.best_q", label="q*"),
+                fl.PlotSeries(value="/grasps/stats.best_kappa", label="kappa*", use_right_y_axis=True),
+            ],
+            show_legend=True,
+        ),
     )
     status = fl.StateTransitionsPanel(
         title="Root status",
-        config=fl.StateTransitionsConfig(paths=[fl.StateTransitionsSeries(value="/tree/state.status", label="root")]),
+        config=fl.StateTransitionsConfig(
+            paths=[fl.StateTransitionsSeries(value="/tree/state.status", label="root")]
+        ),
     )
-    left = fl.SplitContainer(direction="column", items=[
-        fl.SplitItem(proportion=1, content=color),
-        fl.SplitItem(proportion=1, content=depth),
-    ])
-    right = fl.SplitContainer(direction="column", items=[
-        fl.SplitItem(proportion=2, content=fl.TabContainer(tabs=[
-            fl.TabItem(title="Tree", content=tree_state),
-            fl.TabItem(title="VLM", content=vlm),
-        ])),
-        fl.SplitItem(proportion=1, content=plot),
-        fl.SplitItem(proportion=1, content=status),
-    ])
-    return fl.Layout(content=fl.SplitContainer(direction="row", items=[
-        fl.SplitItem(proportion=1, content=left),
-        fl.SplitItem(proportion=2, content=scene),
-        fl.SplitItem(proportion=1, content=right),
-    ]))
+    left = fl.SplitContainer(
+        direction="column",
+        items=[
+            fl.SplitItem(proportion=1, content=color),
+            fl.SplitItem(proportion=1, content=depth),
+        ],
+    )
+    right = fl.SplitContainer(
+        direction="column",
+        items=[
+            fl.SplitItem(
+                proportion=2,
+                content=fl.TabContainer(
+                    tabs=[
+                        fl.TabItem(title="Tree", content=tree_state),
+                        fl.TabItem(title="VLM", content=vlm),
+                    ]
+                ),
+            ),
+            fl.SplitItem(proportion=1, content=plot),
+            fl.SplitItem(proportion=1, content=status),
+        ],
+    )
+    return fl.Layout(
+        content=fl.SplitContainer(
+            direction="row",
+            items=[
+                fl.SplitItem(proportion=1, content=left),
+                fl.SplitItem(proportion=2, content=scene),
+                fl.SplitItem(proportion=1, content=right),
+            ],
+        )
+    )
 
 
 def layout_json() -> str:

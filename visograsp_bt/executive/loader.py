@@ -20,12 +20,12 @@ from typing import Any
 import py_trees
 from py_trees.behaviour import Behaviour
 
-from behaviours.base import ERROR_PORTS, ErrorCode, Leaf
+from behaviours.base import ErrorCode, Leaf
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.builtin_nodes import GUARD_TYPE
 from visograsp_bt.executive.param_types import coerce, parse_override, type_label
 from visograsp_bt.executive.registry import NodeKind, NodeType, Registry, default_registry
-from visograsp_bt.executive.tree_file import NodeDef, TreeFile, TreeFileError, Value, Where, parse_tree_file
+from visograsp_bt.executive.tree_file import NodeDef, TreeFile, Value, Where, parse_tree_file
 
 PARAM_REF = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
 """``${name}`` references to shared parameters."""
@@ -148,7 +148,9 @@ def load_tree(
     )
 
 
-def _apply_overrides(defaults: dict[str, Any], overrides: Mapping[str, str], tree: TreeFile) -> dict[str, Any]:
+def _apply_overrides(
+    defaults: dict[str, Any], overrides: Mapping[str, str], tree: TreeFile
+) -> dict[str, Any]:
     out = dict(defaults)
     for name, text in overrides.items():
         if name not in defaults:
@@ -215,12 +217,16 @@ class _Builder:
         for pname, value in node.params.items():
             if pname not in fields:
                 known = ", ".join(fields) or "none"
-                raise value.where.error(f"{label}: unknown parameter '{pname}'; parameters of {node.type}: {known}")
+                raise value.where.error(
+                    f"{label}: unknown parameter '{pname}'; parameters of {node.type}: {known}"
+                )
         values: dict[str, Any] = {}
         for fname, f in fields.items():
             if fname not in node.params:
                 if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-                    raise node.where.error(f"{label}: missing parameter '{fname}' ({type_label(hints[fname])})")
+                    raise node.where.error(
+                        f"{label}: missing parameter '{fname}' ({type_label(hints[fname])})"
+                    )
                 continue
             raw: Value = node.params[fname]
             value = self.substitute(raw.value, raw.where)
@@ -278,7 +284,9 @@ class _Builder:
                     raise value.where.error(f"{label}: {section} names unknown port '{port}'; ports: {known}")
                 key = self.substitute(value.value, value.where)
                 if not isinstance(key, str) or not KEY_PATTERN.fullmatch(key):
-                    raise value.where.error(f"{label}: {section}.{port}: {key!r} is not a blackboard key name")
+                    raise value.where.error(
+                        f"{label}: {section}.{port}: {key!r} is not a blackboard key name"
+                    )
                 remap[port] = key
                 remap_where[port] = value.where
         leaf = cls(name, params, remap=remap)
@@ -303,7 +311,8 @@ def _check_unique_names(children: list[Behaviour], parent: NodeDef) -> None:
     for child, child_def in zip(children, parent.children or (), strict=True):
         if child.name in seen:
             raise child_def.where.error(
-                f"two children of '{parent.name or parent.type}' are named '{child.name}'; give each a unique 'name:'"
+                f"two children of '{parent.name or parent.type}' are named '{child.name}'; "
+                "give each a unique 'name:'"
             )
         seen.add(child.name)
 
@@ -315,8 +324,8 @@ def _check_reads(builder: _Builder, initial_keys: set[str]) -> None:
             close = difflib.get_close_matches(read.key, sorted(available), n=1)
             hint = f"; did you mean '{close[0]}'?" if close else ""
             raise read.where.error(
-                f"{read.reader}: unknown blackboard key '{read.key}' (port '{read.port}'): no leaf writes it and "
-                f"the initial blackboard does not provide it{hint}"
+                f"{read.reader}: unknown blackboard key '{read.key}' (port '{read.port}'): "
+                f"no leaf writes it and the initial blackboard does not provide it{hint}"
             )
 
 

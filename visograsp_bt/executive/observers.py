@@ -122,7 +122,11 @@ def summarise(value: Any, depth: int = SUMMARY_DEPTH) -> Any:
         return summarise(value.item(), depth)
     if isinstance(value, np.ndarray):
         flat = value.reshape(-1)[:SUMMARY_ITEMS]
-        return {"shape": list(value.shape), "dtype": str(value.dtype), "first": [summarise(v) for v in flat.tolist()]}
+        return {
+            "shape": list(value.shape),
+            "dtype": str(value.dtype),
+            "first": [summarise(v) for v in flat.tolist()],
+        }
     if depth <= 0:
         return f"<{type(value).__name__}>"
     if dataclasses.is_dataclass(value) and not isinstance(value, type):

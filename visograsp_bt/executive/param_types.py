@@ -57,7 +57,9 @@ def coerce(value: Any, tp: Any) -> Any:
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(coerce(v, args[0]) for v in value)
         if args and len(args) != len(value):
-            raise TypeError(f"must be a list of {len(args)} values ({type_label(tp)}), got {_describe(value)}")
+            raise TypeError(
+                f"must be a list of {len(args)} values ({type_label(tp)}), got {_describe(value)}"
+            )
         return tuple(coerce(v, a) for v, a in zip(value, args, strict=True)) if args else tuple(value)
     if tp is float:
         if isinstance(value, int | float) and not isinstance(value, bool):

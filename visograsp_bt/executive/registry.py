@@ -111,7 +111,9 @@ class Registry:
     def suggest(self, name: str) -> list[str]:
         """Closest registered names to a misspelt one (difflib)."""
         by_lower = {n.lower(): n for n in self._types}
-        close = difflib.get_close_matches(name.lower(), list(by_lower), n=MAX_SUGGESTIONS, cutoff=SUGGESTION_CUTOFF)
+        close = difflib.get_close_matches(
+            name.lower(), list(by_lower), n=MAX_SUGGESTIONS, cutoff=SUGGESTION_CUTOFF
+        )
         return [by_lower[c] for c in close]
 
 

@@ -102,8 +102,11 @@ class RunResult:
         except json.JSONDecodeError as exc:
             raise UserInputError(f"{p}:{exc.lineno}: not valid JSON ({exc.msg})") from exc
         names = {f.name for f in dataclasses.fields(cls)}
-        required = {f.name for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING
-                    and f.default_factory is dataclasses.MISSING}
+        required = {
+            f.name
+            for f in dataclasses.fields(cls)
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        }
         missing = sorted(required - set(data))
         if missing:
             raise UserInputError(f"{p}: missing key(s) {missing}")

@@ -129,7 +129,10 @@ def run_tree(
     try:
         Blackboard.storage.clear()
         Blackboard.enable_activity_stream(ACTIVITY_STREAM_SIZE)
-        seed = {**(tree.initial_blackboard if isinstance(tree, LoadedTree) else {}), **(initial_blackboard or {})}
+        seed = {
+            **(tree.initial_blackboard if isinstance(tree, LoadedTree) else {}),
+            **(initial_blackboard or {}),
+        }
         for key, value in seed.items():
             Blackboard.set(_absolute(key), value)
         bt.setup(world=world, clock=clock, **(services or {}))

@@ -158,7 +158,9 @@ class _FileParser:
         sections = self.mapping(top, "the top level")
         for key, (key_node, _) in sections.items():
             if key not in TOP_LEVEL_KEYS:
-                raise self.where(key_node).error(f"unknown top-level key '{key}'; allowed: {', '.join(TOP_LEVEL_KEYS)}")
+                raise self.where(key_node).error(
+                    f"unknown top-level key '{key}'; allowed: {', '.join(TOP_LEVEL_KEYS)}"
+                )
         if "tree" in sections:
             self.tree.name = str(self.scalar(sections["tree"][1]))
         for key in ("parameters", "blackboard"):
@@ -167,7 +169,9 @@ class _FileParser:
                 for name, (name_node, value_node) in self.mapping(sections[key][1], key).items():
                     target[name] = Value(self.plain(value_node), self.where(name_node))
         if "subtrees" in sections:
-            self.subtree_nodes = {k: v for k, (_, v) in self.mapping(sections["subtrees"][1], "subtrees").items()}
+            self.subtree_nodes = {
+                k: v for k, (_, v) in self.mapping(sections["subtrees"][1], "subtrees").items()
+            }
         if "root" in sections:
             self.tree.root = self.node(sections["root"][1])
         return self.tree
@@ -218,7 +222,9 @@ class _FileParser:
         if tag == SUBTREE_KEY:
             return self.subtree_ref(body)
         fields = self.mapping(body, f"node '{tag}'")
-        params = {k: Value(self.plain(v), self.where(kn)) for k, (kn, v) in fields.items() if k not in NODE_FIELDS}
+        params = {
+            k: Value(self.plain(v), self.where(kn)) for k, (kn, v) in fields.items() if k not in NODE_FIELDS
+        }
         name = self.scalar(fields["name"][1]) if "name" in fields else None
         if name is not None and not isinstance(name, str):
             raise self.where(fields["name"][1]).error(f"name must be a string, got {name!r}")
@@ -243,7 +249,9 @@ class _FileParser:
     def remap(self, entry: tuple[yaml.Node, yaml.Node] | None, what: str) -> dict[str, Value]:
         if entry is None:
             return {}
-        return {k: Value(self.scalar(v), self.where(kn)) for k, (kn, v) in self.mapping(entry[1], what).items()}
+        return {
+            k: Value(self.scalar(v), self.where(kn)) for k, (kn, v) in self.mapping(entry[1], what).items()
+        }
 
     def reference(self, body: yaml.Node, main_key: str) -> tuple[dict[str, Any], Where]:
         """``key: value`` or ``key: {main_key: value, name: ..., ...}`` as a dict."""
@@ -264,7 +272,7 @@ class _FileParser:
             known = ", ".join(sorted(self.subtree_nodes)) or "none"
             raise where.error(f"unknown subtree '{name}' in {self.shown}; defined subtrees: {known}")
         if name in self.resolving:
-            cycle = " -> ".join([*self.resolving[self.resolving.index(name):], name])
+            cycle = " -> ".join([*self.resolving[self.resolving.index(name) :], name])
             raise where.error(f"subtree cycle: {cycle}")
         self.resolving.append(name)
         self.subtrees[name] = self.node(self.subtree_nodes[name])
@@ -278,7 +286,7 @@ class _FileParser:
             raise where.error("include needs a file name: 'include: other.yaml'")
         target = (self.path.parent / ref["file"]).resolve()
         if target in self.stack:
-            cycle = " -> ".join(p.name for p in (*self.stack[self.stack.index(target):], target))
+            cycle = " -> ".join(p.name for p in (*self.stack[self.stack.index(target) :], target))
             raise where.error(f"include cycle: {cycle}")
         if not target.is_file():
             raise where.error(f"included file not found: {ref['file']} (looked in {self.path.parent})")

@@ -1,4 +1,4 @@
-"""A fake :class:`drivers.protocols.World` for executive and leaf tests: records commands, no physics."""
+"""A fake :class:`drivers.protocols.World` for tests and benchmarks: records commands, no physics."""
 
 from __future__ import annotations
 
@@ -43,7 +43,9 @@ class FakeArm:
         self._tcp = np.asarray(T_world_tcp, dtype=float).copy()
         return MotionState(active=False, reached=True)
 
-    def command_velocity(self, v_world_mps: NDArray[np.float64], w_world_radps: NDArray[np.float64]) -> MotionState:
+    def command_velocity(
+        self, v_world_mps: NDArray[np.float64], w_world_radps: NDArray[np.float64]
+    ) -> MotionState:
         self.commands.append("command_velocity")
         return MotionState(active=True, reached=False)
 
@@ -82,13 +84,14 @@ class FakeGripper:
 class FakeCamera:
     """Camera returning a flat grey frame at a fixed depth from the initial view."""
 
-    def __init__(self, world: FakeWorld) -> None:
+    def __init__(self, world: FakeWorld, image_size: tuple[int, int] = FAKE_IMAGE_SIZE) -> None:
         self._world = world
-        self.intrinsics = CameraIntrinsics.femto_mega(*FAKE_IMAGE_SIZE)
+        self._size = image_size
+        self.intrinsics = CameraIntrinsics.femto_mega(*image_size)
         self.seq = 0
 
     def capture(self) -> RGBDFrame:
-        w, h = FAKE_IMAGE_SIZE
+        w, h = self._size
         self.seq += 1
         return RGBDFrame(
             color=np.full((h, w, 3), 128, dtype=np.uint8),
@@ -101,12 +104,17 @@ class FakeCamera:
 
 
 class FakeWorld:
-    """World with a sim clock that moves only in :meth:`step`; records every step and ``close``."""
+    """World with a sim clock that moves only in :meth:`step`; records every step and ``close``.
 
-    def __init__(self, start_s: float = 0.0) -> None:
+    Args:
+        start_s: clock at construction (s).
+        image_size: camera image width, height (px).
+    """
+
+    def __init__(self, start_s: float = 0.0, image_size: tuple[int, int] = FAKE_IMAGE_SIZE) -> None:
         self.arm = FakeArm()
         self.gripper = FakeGripper()
-        self.camera = FakeCamera(self)
+        self.camera = FakeCamera(self, image_size)
         self._t = start_s
         self.steps: list[float] = []
         self.closed = False
