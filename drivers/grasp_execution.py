@@ -15,6 +15,9 @@ import numpy as np
 from drivers.protocols import Arm, Gripper, MotionError, MotionState, World
 from visograsp_bt.core.transforms import Mat4, make_transform
 
+T_FLIP = make_transform(np.diag([-1.0, -1.0, 1.0]))
+"""Rotation by 180 deg about the approach axis: the same parallel-jaw grasp with the fingers swapped."""
+
 
 class GraspPhase(enum.Enum):
     """Where a grasp execution stands."""
@@ -41,12 +44,15 @@ class GraspExecutionParams:
         pregrasp_backoff_m: the pre-grasp pose lies this far back along the approach axis (m).
         lift_height_m: height of the final lift, straight up in the world (m).
         grip_force_n: force limit of the close (N).
+        allow_flip: the jaws are symmetric, so the grasp may also be executed rotated by 180 deg about
+            the approach axis; the variant whose pre-grasp joints lie closer to the current ones is used.
     """
 
     open_margin_m: float = 0.02
     pregrasp_backoff_m: float = 0.10
     lift_height_m: float = 0.15
     grip_force_n: float = 60.0
+    allow_flip: bool = True
 
 
 @dataclass(frozen=True)
@@ -86,7 +92,7 @@ class GraspExecution:
         return self._outcome
 
     def start(self, T_world_grasp: Mat4, width_m: float) -> GraspPhase:
-        """Begin a grasp; fails at once with ``UNREACHABLE`` when the pre-grasp or grasp pose has no IK solution.
+        """Begin a grasp; fails at once with ``UNREACHABLE`` when the pre-grasp or the grasp pose has no IK solution.
 
         Args:
             T_world_grasp: the TCP pose at the grasp (x = closing direction, z = approach).
@@ -96,12 +102,22 @@ class GraspExecution:
             The phase after starting (PRE_GRASP or FAILED).
         """
         self._outcome = None
-        self._T_world_grasp = np.asarray(T_world_grasp, dtype=float).copy()
-        T_world_pregrasp = self._T_world_grasp @ make_transform(t=[0.0, 0.0, -self._params.pregrasp_backoff_m])
-        for name, T in (("pre-grasp", T_world_pregrasp), ("grasp", self._T_world_grasp)):
-            if self._arm.solve_ik(T) is None:
-                p = np.round(T[:3, 3], 3).tolist()
-                return self._finish(MotionError.UNREACHABLE, f"{name} pose at {p} is unreachable")
+        T_grasp = np.asarray(T_world_grasp, dtype=float)
+        variants = (T_grasp, T_grasp @ T_FLIP) if self._params.allow_flip else (T_grasp,)
+        q_now = self._arm.joint_state().positions
+        best: tuple[float, Mat4, Mat4] | None = None
+        for T in variants:
+            T_pre = T @ make_transform(t=[0.0, 0.0, -self._params.pregrasp_backoff_m])
+            q_pre = self._arm.solve_ik(T_pre)
+            if q_pre is None or self._arm.solve_ik(T) is None:
+                continue
+            cost = float(np.max(np.abs(q_pre - q_now)))
+            if best is None or cost < best[0]:
+                best = (cost, T, T_pre)
+        if best is None:
+            p = np.round(T_grasp[:3, 3], 3).tolist()
+            return self._finish(MotionError.UNREACHABLE, f"grasp or pre-grasp pose at {p} is unreachable")
+        _, self._T_world_grasp, T_world_pregrasp = best
         self._gripper.open(min(width_m + self._params.open_margin_m, self._gripper.max_width_m))
         return self._begin(GraspPhase.PRE_GRASP, self._arm.move_to_pose(T_world_pregrasp))
 

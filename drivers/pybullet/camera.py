@@ -26,7 +26,8 @@ class SimCameraConfig:
         height_px: image height.
         near_m: near clipping plane (m).
         far_m: far clipping plane (m); farther surfaces read as invalid depth.
-        renderer: "tiny" (TinyRenderer) or "egl" (EGL plugin), see ``benchmarks/bench_sim.py``.
+        renderer: "tiny" (TinyRenderer) or "egl" (EGL plugin), measured by ``python -m benchmarks.sim_robot``; TinyRenderer is the default: as fast
+            as software EGL at 320x240, no system OpenGL library needed, and identical pixels on every machine.
         depth_noise: add the VGN-style depth noise (off by default for determinism of tests).
         noise: the noise parameters.
     """

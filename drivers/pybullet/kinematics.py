@@ -19,11 +19,12 @@ from drivers.pybullet.assets.ur10e_2f85 import (
     DH_D_M,
     FLANGE_TO_TCP_M,
 )
-from visograsp_bt.core.transforms import Mat4, make_transform
+from visograsp_bt.core.transforms import Mat3, Mat4, make_transform
 
 JOINT_LOWER_RAD = -np.asarray(ARM_JOINT_LIMIT_RAD)
 JOINT_UPPER_RAD = np.asarray(ARM_JOINT_LIMIT_RAD)
 T_FLANGE_TCP = make_transform(t=[0.0, 0.0, FLANGE_TO_TCP_M])
+NEAR_PI_RAD = np.pi - 1e-3
 
 
 def _dh(theta: float, i: int) -> Mat4:
@@ -54,23 +55,35 @@ def forward_kinematics(q: NDArray[np.float64], T_world_base: Mat4) -> Mat4:
     return joint_frames(q, T_world_base)[-1]
 
 
+def _jacobian_from_frames(frames: list[Mat4]) -> NDArray[np.float64]:
+    axes = np.array([f[:3, 2] for f in frames[:6]])
+    lever = frames[-1][:3, 3] - np.array([f[:3, 3] for f in frames[:6]])
+    linear = np.column_stack([  # axes x lever, written out: np.cross dominates the solve time otherwise
+        axes[:, 1] * lever[:, 2] - axes[:, 2] * lever[:, 1],
+        axes[:, 2] * lever[:, 0] - axes[:, 0] * lever[:, 2],
+        axes[:, 0] * lever[:, 1] - axes[:, 1] * lever[:, 0],
+    ])
+    return np.vstack([linear.T, axes.T])
+
+
 def jacobian(q: NDArray[np.float64], T_world_base: Mat4) -> NDArray[np.float64]:
     """Geometric 6x6 Jacobian of the TCP in the world frame: rows (v, w), columns joints."""
-    frames = joint_frames(q, T_world_base)
-    p_tcp = frames[-1][:3, 3]
-    J = np.zeros((6, 6))
-    for i in range(6):
-        z = frames[i][:3, 2]
-        J[:3, i] = np.cross(z, p_tcp - frames[i][:3, 3])
-        J[3:, i] = z
-    return J
+    return _jacobian_from_frames(joint_frames(q, T_world_base))
+
+
+def _rotvec(R: Mat3) -> NDArray[np.float64]:
+    """Rotation vector of R (log map); scipy handles the angles near pi where the skew part vanishes."""
+    c = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    angle = float(np.arccos(c))
+    if angle > NEAR_PI_RAD:
+        return Rotation.from_matrix(R).as_rotvec()
+    skew = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / 2.0
+    return skew * (angle / np.sin(angle)) if angle > 1e-9 else skew
 
 
 def pose_error(T_target: Mat4, T_actual: Mat4) -> NDArray[np.float64]:
     """6-vector (position error m, rotation vector rad) from actual to target, world frame."""
-    dp = T_target[:3, 3] - T_actual[:3, 3]
-    dr = Rotation.from_matrix(T_target[:3, :3] @ T_actual[:3, :3].T).as_rotvec()
-    return np.concatenate([dp, dr])
+    return np.concatenate([T_target[:3, 3] - T_actual[:3, 3], _rotvec(T_target[:3, :3] @ T_actual[:3, :3].T)])
 
 
 def damped_pinv_step(J: NDArray[np.float64], err: NDArray[np.float64], damping: float) -> NDArray[np.float64]:
@@ -95,6 +108,9 @@ class DlsParams:
         position_tolerance_m: convergence threshold on the position error.
         rotation_tolerance_rad: convergence threshold on the rotation error.
         max_step_rad: largest joint change per iteration (keeps the linearisation valid).
+        stall_window: the solve gives up when the error norm shrank by less than ``stall_ratio`` over
+            this many iterations (an unreachable pose: the error settles at a local minimum).
+        stall_ratio: see ``stall_window``.
     """
 
     damping: float = 0.02
@@ -102,6 +118,8 @@ class DlsParams:
     position_tolerance_m: float = 1e-5
     rotation_tolerance_rad: float = 1e-5
     max_step_rad: float = 0.3
+    stall_window: int = 10
+    stall_ratio: float = 0.9
 
 
 def refine_ik(
@@ -119,11 +137,16 @@ def refine_ik(
         The refined joint positions (the caller verifies the remaining error).
     """
     q = np.clip(np.asarray(q_seed, dtype=float).copy(), JOINT_LOWER_RAD, JOINT_UPPER_RAD)
-    for _ in range(params.max_iterations):
-        err = pose_error(T_world_tcp, forward_kinematics(q, T_world_base))
+    history: list[float] = []
+    for k in range(params.max_iterations):
+        frames = joint_frames(q, T_world_base)
+        err = pose_error(T_world_tcp, frames[-1])
         if np.linalg.norm(err[:3]) < params.position_tolerance_m and np.linalg.norm(err[3:]) < params.rotation_tolerance_rad:
             break
-        dq = damped_pinv_step(jacobian(q, T_world_base), err, params.damping)
+        history.append(float(np.linalg.norm(err)))
+        if k >= params.stall_window and history[-1] > params.stall_ratio * history[-1 - params.stall_window]:
+            break
+        dq = damped_pinv_step(_jacobian_from_frames(frames), err, params.damping)
         scale = max(1.0, float(np.max(np.abs(dq))) / params.max_step_rad)
         q = np.clip(q + dq / scale, JOINT_LOWER_RAD, JOINT_UPPER_RAD)
     return q

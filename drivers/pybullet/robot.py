@@ -186,9 +186,10 @@ class SimArm:
     def solve_ik(self, T_world_tcp: Mat4, q_seed: NDArray[np.float64] | None = None) -> NDArray[np.float64] | None:
         """Joint positions within the limits that put the TCP at ``T_world_tcp``, or None.
 
-        PyBullet's IK gives an initial guess from each seed (the current joints first, then
-        ``ik_seeds_rad``), damped least squares refines it, and a solution is accepted only if its
-        forward kinematics lies within ``ik_position_tolerance_m`` / ``ik_rotation_tolerance_rad``.
+        For each seed (the current joints first, then ``ik_seeds_rad``) damped least squares starts from
+        the seed itself (which keeps the arm in its current branch) and then from PyBullet's IK solution;
+        a solution is accepted only if its forward kinematics lies within ``ik_position_tolerance_m`` /
+        ``ik_rotation_tolerance_rad``.
 
         Args:
             T_world_tcp: target TCP pose.
@@ -199,7 +200,7 @@ class SimArm:
         """
         first = self.joint_state().positions if q_seed is None else np.asarray(q_seed, dtype=float)
         for seed in (first, *map(np.asarray, self._config.ik_seeds_rad)):
-            for q0 in (self._pybullet_ik(T_world_tcp, seed), seed):
+            for q0 in (seed, self._pybullet_ik(T_world_tcp, seed)):
                 q = refine_ik(T_world_tcp, wrap_near(q0, first), self._T_world_base, params=self._config.dls)
                 if self._ik_ok(T_world_tcp, q):
                     return wrap_near(q, first)

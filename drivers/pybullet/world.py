@@ -7,6 +7,7 @@ loader through :attr:`SimWorld.client_id`). Only :meth:`SimWorld.step` advances 
 
 from __future__ import annotations
 
+import pkgutil
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -83,6 +84,8 @@ class SimWorld:
             deterministicOverlappingPairs=1,
             physicsClientId=self.client_id,
         )
+        if config.camera.renderer == "egl":
+            self._load_egl_plugin()
         self.T_world_base = make_transform(rpy_deg_to_matrix([0.0, 0.0, config.base_yaw_deg]), config.base_position_world)
         self.robot_body_id = self._load_robot()
         links = {pb.getJointInfo(self.robot_body_id, j, physicsClientId=self.client_id)[12].decode(): j
@@ -110,6 +113,15 @@ class SimWorld:
             self.client_id, self.robot_body_id, links[CAMERA_LINK], config=config.camera, clock=self.now_s, rng=self.rng
         )
         self.teleport_to_joints(np.asarray(config.home_joints_rad))
+
+    def _load_egl_plugin(self) -> None:
+        """Load PyBullet's EGL renderer plugin (hardware OpenGL, or software Mesa where no GPU is present)."""
+        loader = pkgutil.get_loader("eglRenderer")
+        plugin = -1 if loader is None else pb.loadPlugin(
+            loader.get_filename(), "_eglRendererPlugin", physicsClientId=self.client_id  # type: ignore[attr-defined]
+        )
+        if plugin < 0:
+            raise RuntimeError("renderer 'egl' requested but PyBullet's eglRenderer plugin could not be loaded")
 
     def _load_robot(self) -> int:
         with tempfile.TemporaryDirectory() as tmp:
