@@ -25,6 +25,8 @@ class CheckBlackboardFlag(Leaf):
 
     @dataclass(frozen=True)
     class Params:
+        """Parameters of CheckBlackboardFlag."""
+
         key: str
         """Blackboard key to compare (it is the leaf's only input port)."""
         value: Any = True
@@ -52,6 +54,8 @@ class SetBlackboard(Leaf):
 
     @dataclass(frozen=True)
     class Params:
+        """Parameters of SetBlackboard."""
+
         key: str
         """Blackboard key to write (it is the leaf's only output port besides the error ports)."""
         value: Any = None
@@ -76,6 +80,8 @@ class WaitSimTime(Leaf):
 
     @dataclass(frozen=True)
     class Params:
+        """Parameters of WaitSimTime."""
+
         duration_s: float
         """How long to wait (s of run time)."""
 
@@ -106,6 +112,8 @@ class ErrorCodesPresent(Leaf):
 
     @dataclass(frozen=True)
     class Params:
+        """Parameters of ErrorCodesPresent."""
+
         codes: tuple[str, ...]
         """ErrorCode names that mean SUCCESS, e.g. [NO_GRASP, NO_IK]."""
 
@@ -132,6 +140,8 @@ class StatusQueue(Leaf):
 
     @dataclass(frozen=True)
     class Params:
+        """Parameters of StatusQueue."""
+
         queue: tuple[str, ...] = ()
         """Statuses (SUCCESS, FAILURE, RUNNING) returned on the first ticks of the run."""
         eventually: str = "SUCCESS"

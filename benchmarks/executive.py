@@ -4,7 +4,8 @@ Run from the repository root: ``.venv/bin/python -m benchmarks.executive``. A on
 100 ticks against the fake world; every tick the leaf writes what a full perception tick writes: a
 640x480 RGB-D frame, 10 objects, 2,000 fused grasps (19 bins), 100 field samples and the camera path.
 Each configuration (no observer, TickLogger, McapRecorder, both) runs in a fresh folder. Figures:
-median/p90 wall ms of the tree tick and of the observers per tick, and observer CPU ms per tick.
+median/p90 wall ms of the tree tick and of the observers per tick, CPU ms per tick of the whole loop
+(tree, observers, world step; compare with ``none`` for the observers' CPU cost), bytes written per tick.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from behaviours.base import Leaf, Port
 from drivers.fake import FakeWorld
 from drivers.protocols import World
 from visograsp_bt.core.types import GraspSet, OrientedBox, SceneObject
-from visograsp_bt.executive.observers import Observer, TickLogger
+from visograsp_bt.executive.observers import TickLogger
 from visograsp_bt.executive.recorder import McapRecorder
 from visograsp_bt.executive.runner import run_tree
 
@@ -50,6 +51,8 @@ class PublishFakePerception(Leaf):
 
     @dataclass(frozen=True)
     class Params:
+        """Parameters of PublishFakePerception."""
+
         seed: int = 0
         """Random seed of the fake data."""
 
@@ -91,26 +94,12 @@ class PublishFakePerception(Leaf):
         return self.running("publishing")
 
 
-class CpuTimed:
-    """Wraps an observer and sums its CPU time."""
-
-    def __init__(self, inner: Observer) -> None:
-        self.inner = inner
-        self.cpu_s = 0.0
-
-    def on_tick(self, info: Any) -> None:
-        t0 = time.process_time()
-        self.inner.on_tick(info)
-        self.cpu_s += time.process_time() - t0
-
-    def close(self) -> None:
-        self.inner.close()
-
-
 def measure(name: str, make: Any) -> dict[str, float]:
+    """Run the benchmark tree with the observers ``make(folder)`` returns; figures prefixed by ``name``."""
     with tempfile.TemporaryDirectory() as tmp:
-        observers = [CpuTimed(o) for o in make(Path(tmp))]
+        observers = make(Path(tmp))
         leaf = PublishFakePerception("Publish")
+        cpu0 = time.process_time()
         outcome = run_tree(
             leaf,
             FakeWorld(image_size=IMAGE_SIZE),
@@ -118,13 +107,14 @@ def measure(name: str, make: Any) -> dict[str, float]:
             max_sim_time_s=TICKS * PERIOD_S,
             observers=observers,
         )
+        cpu_ms = 1e3 * (time.process_time() - cpu0) / outcome.ticks
         size = sum(f.stat().st_size for f in Path(tmp).iterdir())
     obs = np.array(outcome.observer_wall_ms)
     return {
         f"{name}_tick_ms_median": round(float(np.median(outcome.tick_wall_ms)), 3),
         f"{name}_observer_ms_median": round(float(np.median(obs)), 3),
         f"{name}_observer_ms_p90": round(float(np.percentile(obs, 90)), 3),
-        f"{name}_observer_cpu_ms_per_tick": round(1e3 * sum(o.cpu_s for o in observers) / outcome.ticks, 3),
+        f"{name}_run_cpu_ms_per_tick": round(cpu_ms, 3),
         f"{name}_bytes_per_tick": int(size / outcome.ticks),
     }
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -18,6 +19,7 @@ from behaviours.generic import StatusQueue
 from drivers.fake import FakeWorld
 from visograsp_bt.executive.loader import load_tree
 from visograsp_bt.executive.observers import TickInfo, TickLogger, TransitionCounter
+from visograsp_bt.executive.progress import ProgressPrinter
 from visograsp_bt.executive.recorder import McapRecorder
 from visograsp_bt.executive.registry import default_registry
 from visograsp_bt.executive.runner import EndReason, run_tree
@@ -31,6 +33,8 @@ class CountUp(Leaf):
 
     @dataclass(frozen=True)
     class Params:
+        """Parameters of CountUp."""
+
         explode_at: int = 0
         """Tick on which update raises (0: never)."""
 
@@ -192,3 +196,18 @@ def test_bare_root_and_failure_reason() -> None:
     root = StatusQueue("Fails", StatusQueue.Params(queue=("RUNNING",), eventually="FAILURE"))
     outcome = run_tree(root, FakeWorld(), initial_blackboard={"error_code": ErrorCode.NONE, "error_msg": ""})
     assert outcome.reason is EndReason.FAILURE and outcome.ticks == 2 and outcome.detail == "scripted failure"
+
+
+def test_progress_printer_prints_only_changes(tmp_path: Path) -> None:
+    stream = io.StringIO()
+    world = FakeWorld()
+    run_tree(
+        load(tmp_path),
+        world,
+        max_sim_time_s=0.5,
+        initial_blackboard={"done": False},
+        observers=[ProgressPrinter(keys=("done",), stream=stream)],
+    )
+    lines = stream.getvalue().splitlines()
+    # Expect: one line at tick 1 (branch Root, done=False); nothing changes afterwards
+    assert len(lines) == 1 and "tick     1" in lines[0] and "RUNNING" in lines[0] and "done=False" in lines[0]

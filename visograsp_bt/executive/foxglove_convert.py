@@ -75,13 +75,21 @@ def _color(rgba: Sequence[float]) -> Color:
 
 def quality_color(q: float) -> Color:
     """Red (q = 0) through yellow to green (q = 1)."""
-    q = float(np.clip(q, 0.0, 1.0))
+    q = min(1.0, max(0.0, float(q)))
     return Color(r=min(1.0, 2.0 * (1.0 - q)), g=min(1.0, 2.0 * q), b=0.0, a=1.0)
+
+
+IDENTITY_QUAT = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
 
 
 def _quat_from_matrix(R: NDArray[np.float64]) -> Quaternion:
     x, y, z, w = Rotation.from_matrix(R).as_quat()
     return Quaternion(x=float(x), y=float(y), z=float(z), w=float(w))
+
+
+def position_pose(p: NDArray[np.float64]) -> Pose:
+    """A Foxglove pose at a position with the identity orientation."""
+    return Pose(position=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])), orientation=IDENTITY_QUAT)
 
 
 def pose(T: Mat4) -> Pose:
@@ -189,7 +197,7 @@ def point_cloud(frame: RGBDFrame, stride_px: int = CLOUD_STRIDE_PX) -> PointClou
     return PointCloud(
         timestamp=timestamp(frame.stamp_s),
         frame_id=WORLD_FRAME,
-        pose=pose(np.eye(4)),
+        pose=position_pose(np.zeros(3)),
         point_stride=16,
         fields=fields,
         data=packed.tobytes(),
@@ -203,8 +211,7 @@ def object_entities(objects: Sequence[SceneObject], target_id: int | None, t_s: 
         box = obj.box
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = box.R_world_box, box.center_world
-        top = np.eye(4)
-        top[:3, 3] = (box.center_world[0], box.center_world[1], box.max_z + TEXT_LIFT_M)
+        top = np.array([box.center_world[0], box.center_world[1], box.max_z + TEXT_LIFT_M])
         rgba = TARGET_RGBA if obj.object_id == target_id else OBJECT_RGBA
         e = box.extent_m
         entities.append(
@@ -221,7 +228,7 @@ def object_entities(objects: Sequence[SceneObject], target_id: int | None, t_s: 
                 ],
                 texts=[
                     TextPrimitive(
-                        pose=pose(top),
+                        pose=position_pose(top),
                         billboard=True,
                         font_size=TEXT_SIZE_M,
                         color=_color(TEXT_RGBA),
@@ -285,7 +292,7 @@ def path_entity(points: NDArray[np.float64], t_s: float) -> SceneEntity:
     ]
     line = LinePrimitive(
         type=LinePrimitiveLineType.LineStrip,
-        pose=pose(np.eye(4)),
+        pose=position_pose(np.zeros(3)),
         thickness=PATH_THICKNESS_M,
         points=pts,
         color=_color(PATH_RGBA),
