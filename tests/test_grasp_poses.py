@@ -22,7 +22,7 @@ def one_grasp(mu=(1.0, 0.0, 0.0), scores=None, width=0.04) -> GraspSet:
 @pytest.mark.parametrize("bin_index", [0, 3, 5])
 def test_pose_is_orthonormal_right_handed_and_centred(mu, bin_index) -> None:
     g = one_grasp(mu=tuple(np.asarray(mu) / np.linalg.norm(mu)))
-    gripper = GripperModel()
+    gripper = GripperModel(tcp_depth_m=0.01)
     pose = grasp_pose(g, 0, bin_index, gripper=gripper)
     R = pose.T_world_grasp[:3, :3]
     np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
@@ -32,8 +32,8 @@ def test_pose_is_orthonormal_right_handed_and_centred(mu, bin_index) -> None:
     np.testing.assert_allclose(R[:, 2], approach, atol=1e-12)
     np.testing.assert_allclose(R[:, 1], np.cross(R[:, 2], R[:, 0]), atol=1e-12)
     center = g.contacts[0] + 0.5 * g.widths[0] * g.baseline_mu[0]
-    np.testing.assert_allclose(pose.T_world_grasp[:3, 3], center + gripper.tip_past_contact_m * approach, atol=1e-12)
-    assert pose.width_m == pytest.approx(min(gripper.stroke_m, 0.04 + gripper.width_margin_m))
+    np.testing.assert_allclose(pose.T_world_grasp[:3, 3], center + gripper.tcp_depth_m * approach, atol=1e-12)
+    assert pose.width_m == pytest.approx(0.04)
     assert pose.quality == pytest.approx(0.7) and pose.kappa == pytest.approx(30.0)
 
 

@@ -17,6 +17,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "visograsp_bt.cli.logs_cmd",
     "visograsp_bt.cli.vlm_cmd",
     "visograsp_bt.cli.field_cmd",
+    "visograsp_bt.cli.grasps_cmd",
 )
 """Sub-command modules, in the order ``visograsp --help`` lists them."""
 

@@ -370,8 +370,21 @@ class GraspBuffer:
             ids[better] = obj.object_id
         self._object[:n] = ids
 
+    def ranked_indices(self, object_id: int | None = None) -> NDArray[np.int64]:
+        """Rows of :meth:`grasps` with an approachable bin, by quality (ties: higher kappa), best first.
+
+        Args:
+            object_id: restrict to this object of O'; None considers every grasp.
+        """
+        n = self._n
+        ok = self._delta[:n].max(axis=1, initial=0.0) > 0.0
+        if object_id is not None:
+            ok &= self._object[:n] == object_id
+        idx = np.flatnonzero(ok)
+        return idx[np.lexsort((-self._kappa[idx], -self._q_mean[idx]))]
+
     def best_grasp(self, object_id: int | None = None) -> BestGrasp | None:
-        """The highest-quality grasp (ties: higher kappa) with an approachable bin, on ``object_id``.
+        """The highest-quality grasp (criterion i of §IV-D) with an approachable bin, on ``object_id``.
 
         Args:
             object_id: restrict to this object of O'; None considers every grasp.
@@ -379,14 +392,10 @@ class GraspBuffer:
         Returns:
             The grasp and its evidence, or None when the object has no approachable grasp.
         """
-        n = self._n
-        ok = self._delta[:n].max(axis=1, initial=0.0) > 0.0
-        if object_id is not None:
-            ok &= self._object[:n] == object_id
-        if not np.any(ok):
+        ranked = self.ranked_indices(object_id)
+        if len(ranked) == 0:
             return None
-        idx = np.flatnonzero(ok)
-        i = int(idx[np.lexsort((-self._kappa[idx], -self._q_mean[idx]))[0]])
+        i = int(ranked[0])
         return BestGrasp(
             grasp=self.grasps().take(np.array([i])),
             quality=float(self._q_mean[i]),

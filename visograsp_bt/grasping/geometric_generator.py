@@ -228,44 +228,68 @@ class GeometricGraspGenerator:
         p = self.params
         g = p.gripper
         K = p.num_bins
-        opening = np.minimum(g.stroke_m, width + g.width_margin_m)
+        half_open = 0.5 * np.minimum(g.stroke_m, width + g.width_margin_m)
         center = c + 0.5 * width[:, None] * mu
-        tcp_back = g.finger_length_m + g.palm_thickness_m
         r = approach_reference(mu)
         s = np.cross(mu, r)
         theta = 2.0 * np.pi * np.arange(K) / K
-        cos_t, sin_t = np.cos(theta), np.sin(theta)
-        reach = float(np.sqrt((0.5 * g.stroke_m + g.finger_thickness_m) ** 2 + tcp_back**2 + (0.5 * g.palm_width_m) ** 2))
-        qi, pj = _pairs(tree, center, reach)
+        cos_t, sin_t = np.cos(theta).astype(np.float32), np.sin(theta).astype(np.float32)
+        qi, pj = _pairs(tree, center, g.reach_m() + abs(g.tcp_depth_m))
         rel = points[pj] - center[qi]
         x = np.abs(np.einsum("ij,ij->i", rel, mu[qi]))
         ru = np.einsum("ij,ij->i", rel, r[qi])
         rs = np.einsum("ij,ij->i", rel, s[qi])
-        half_open = 0.5 * opening[qi]
-        # Only points beside the fingers, or between them but behind the fingertips, can touch the gripper.
-        rho = np.hypot(ru, rs)
-        near = (x <= half_open + g.finger_thickness_m) & ((x >= half_open) | (rho >= g.finger_length_m - g.tip_past_contact_m))
-        qi, slab = qi[near], (x >= half_open)[near]
+        ho = half_open[qi]
+        cam_c, cam_h = g.camera_center_m, g.camera_half_extents_m
+        # Between the fingers only the palm and the camera, which lie behind the palm face, can be hit.
+        behind_face = np.hypot(ru, rs) >= -(g.palm_face_m + g.tcp_depth_m)
+        near = (x <= np.maximum(ho + g.finger_thickness_m, max(g.palm_half_x_m, abs(cam_c[0]) + cam_h[0]))) & (
+            (x >= ho) | behind_face
+        )
+        qi, x, ho = qi[near], x[near, None], ho[near, None]
         ru, rs = ru[near, None].astype(np.float32), rs[near, None].astype(np.float32)
-        cos32, sin32 = cos_t.astype(np.float32), sin_t.astype(np.float32)
-        along = ru * cos32 + rs * sin32
-        lat = np.abs(rs * cos32 - ru * sin32)
-        tip = g.tip_past_contact_m
-        # Fingers span along in [tip - finger_length, tip] on the slab; the palm lies behind them.
-        in_reach = (along <= tip) & (along >= tip - tcp_back)
-        lat_limit = np.where(along >= tip - g.finger_length_m,
-                             np.where(slab, 0.5 * g.finger_width_m, -1.0)[:, None], 0.5 * g.palm_width_m)
-        hit_q, hit_k = np.nonzero(in_reach & (lat <= lat_limit))
+        z = ru * cos_t + rs * sin_t - np.float32(g.tcp_depth_m)
+        y = ru * sin_t - rs * cos_t
+        slab = (x >= ho) & (x <= ho + g.finger_thickness_m)
+        finger = slab & (np.abs(y) <= 0.5 * g.finger_width_m) & (z <= g.tip_m) & (z >= g.palm_face_m)
+        palm = (x <= g.palm_half_x_m) & (np.abs(y) <= g.palm_half_y_m) & (z < g.palm_face_m) & (
+            z >= g.palm_face_m - g.palm_checked_depth_m
+        )
+        camera = (np.abs(x - cam_c[0]) <= cam_h[0]) & (np.abs(y - cam_c[1]) <= cam_h[1]) & (
+            np.abs(z - cam_c[2]) <= cam_h[2]
+        )
+        hit_q, hit_k = np.nonzero(finger | palm | camera)
         hits = np.bincount(qi[hit_q] * K + hit_k, minlength=len(c) * K).reshape(len(c), K)
-        # Table: lowest corner of the fingers and the palm for every bin.
+        return ((hits == 0) & self._above_table(center, mu, r, s, half_open, cos_t, sin_t)).astype(np.float64)
+
+    def _above_table(
+        self,
+        center: NDArray[np.float64],
+        mu: NDArray[np.float64],
+        r: NDArray[np.float64],
+        s: NDArray[np.float64],
+        half_open: NDArray[np.float64],
+        cos_t: NDArray[np.float32],
+        sin_t: NDArray[np.float32],
+    ) -> NDArray[np.bool_]:
+        """(N, K) whether fingers, palm and camera stay above the table for every approach bin."""
+        p = self.params
+        g = p.gripper
         a = cos_t[None, :, None] * r[:, None, :] + sin_t[None, :, None] * s[:, None, :]
-        y = np.cross(a, mu[:, None, :])
-        tcp_z = center[:, 2:3] + g.tip_past_contact_m * a[..., 2]
-        x_out = 0.5 * opening[:, None] + g.finger_thickness_m
-        mu_z = np.abs(mu[:, 2:3])
-        finger_low = tcp_z - x_out * mu_z - np.maximum(0.0, g.finger_length_m * a[..., 2]) \
-            - 0.5 * g.finger_width_m * np.abs(y[..., 2])
-        palm_low = tcp_z - x_out * mu_z - np.maximum(g.finger_length_m * a[..., 2], tcp_back * a[..., 2]) \
-            - 0.5 * g.palm_width_m * np.abs(y[..., 2])
-        table_ok = np.minimum(finger_low, palm_low) > p.cloud.table_z_m + p.table_clearance_m
-        return ((hits == 0) & table_ok).astype(np.float64)
+        az = a[..., 2]
+        yz = np.cross(a, mu[:, None, :])[..., 2]
+        bz = np.abs(mu[:, 2:3])
+        tcp_z = center[:, 2:3] + g.tcp_depth_m * az
+
+        def lowest(x0: NDArray[np.float64] | float, y0: float, z0: float, h: tuple[float, float, float]) -> NDArray[np.float64]:
+            return tcp_z - np.abs(x0) * bz + y0 * yz + z0 * az - (h[0] * bz + h[1] * np.abs(yz) + h[2] * np.abs(az))
+
+        finger_x = (half_open + 0.5 * g.finger_thickness_m)[:, None]
+        finger_h = (0.5 * g.finger_thickness_m, 0.5 * g.finger_width_m, 0.5 * g.finger_length_m)
+        palm_h = (g.palm_half_x_m, g.palm_half_y_m, 0.5 * g.palm_checked_depth_m)
+        low = np.minimum.reduce([
+            lowest(finger_x, 0.0, 0.5 * (g.tip_m + g.palm_face_m), finger_h),
+            lowest(0.0, 0.0, g.palm_face_m - 0.5 * g.palm_checked_depth_m, palm_h),
+            lowest(g.camera_center_m[0], g.camera_center_m[1], g.camera_center_m[2], g.camera_half_extents_m),
+        ])
+        return low > p.cloud.table_z_m + p.table_clearance_m

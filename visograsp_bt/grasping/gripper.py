@@ -1,4 +1,8 @@
-"""The parallel-jaw gripper as grasp planning sees it: stroke and a box model of fingers and palm."""
+"""The parallel-jaw gripper as grasp planning sees it: stroke and a box model of fingers, palm, camera.
+
+The numbers follow the simulated UR10e + Robotiq 2F-85 cell (``drivers/pybullet/assets/ur10e_2f85.py``);
+grasp planning must not import drivers, so they are repeated here as documented defaults.
+"""
 
 from __future__ import annotations
 
@@ -10,23 +14,28 @@ ROBOTIQ_2F85_STROKE_M = 0.085
 
 @dataclass(frozen=True)
 class GripperModel:
-    """Boxes of a Robotiq 2F-85-like gripper in the grasp frame (x = closing, z = approach).
+    """Boxes of a Robotiq 2F-85-like gripper in the grasp (TCP) frame: x = closing, z = approach.
 
-    The tool centre point (TCP, the grasp frame's origin) lies between the fingertips. Each finger is a
-    box outside the closing width, from the tips back to ``finger_length_m`` against the approach;
-    the palm is a box behind the fingers.
+    The TCP lies between the fingers in the middle of the finger pads. Each finger is a box outside
+    the pre-shape opening, from its tip back to the palm face; the palm and the wrist camera are boxes
+    behind the fingers. Only the first ``palm_checked_depth_m`` of the palm is checked for collisions.
 
     Attributes:
         stroke_m: largest opening (m).
         min_width_m: smallest object width worth grasping (m).
-        width_margin_m: extra opening beyond the measured width when pre-shaping (m).
+        width_margin_m: the pre-shape opening exceeds the object width by this (m); matches the grasp
+            primitive's ``open_margin_m``.
         finger_thickness_m: finger size along the closing direction (m).
         finger_width_m: finger size along the grasp frame's y (m).
-        finger_length_m: finger length along the approach (m).
-        palm_thickness_m: palm size along the approach (m).
-        palm_width_m: palm size along the grasp frame's y (m).
-        tip_past_contact_m: how far the fingertips go past the contact line along the approach, so the
-            contacts lie on the pads rather than on the tip edge (m).
+        finger_length_m: palm face to fingertip along the approach (m).
+        pad_depth_m: depth of the pads back from the tip; the TCP lies at their middle (m).
+        palm_half_x_m: palm half extent along the closing direction (m).
+        palm_half_y_m: palm half extent along y (m).
+        palm_checked_depth_m: depth of the palm behind its face that is collision-checked (m).
+        camera_center_m: centre of the wrist camera housing in the TCP frame (m).
+        camera_half_extents_m: half extents of the housing along the TCP axes (m).
+        tcp_depth_m: the TCP sits this far beyond the grasp centre along the approach (m); 0 puts the
+            contacts in the middle of the pads.
     """
 
     stroke_m: float = ROBOTIQ_2F85_STROKE_M
@@ -34,11 +43,34 @@ class GripperModel:
     width_margin_m: float = 0.02
     finger_thickness_m: float = 0.012
     finger_width_m: float = 0.022
-    finger_length_m: float = 0.047
-    palm_thickness_m: float = 0.04
-    palm_width_m: float = 0.07
-    tip_past_contact_m: float = 0.015
+    finger_length_m: float = 0.06
+    pad_depth_m: float = 0.04
+    palm_half_x_m: float = 0.06
+    palm_half_y_m: float = 0.035
+    palm_checked_depth_m: float = 0.05
+    camera_center_m: tuple[float, float, float] = (0.0, 0.075, -0.08)
+    camera_half_extents_m: tuple[float, float, float] = (0.0575, 0.02, 0.0325)
+    tcp_depth_m: float = 0.0
+
+    @property
+    def tip_m(self) -> float:
+        """Fingertips' coordinate along the approach in the TCP frame (m)."""
+        return 0.5 * self.pad_depth_m
+
+    @property
+    def palm_face_m(self) -> float:
+        """Palm face's coordinate along the approach in the TCP frame (m)."""
+        return self.tip_m - self.finger_length_m
 
     def opening_m(self, width_m: float) -> float:
         """Pre-shape opening for an object of ``width_m``: the width plus margin, at most the stroke."""
         return min(self.stroke_m, width_m + self.width_margin_m)
+
+    def reach_m(self) -> float:
+        """Radius around the TCP that contains every checked box (m)."""
+        cx, cy, cz = self.camera_center_m
+        hx, hy, hz = self.camera_half_extents_m
+        x = max(0.5 * self.stroke_m + self.finger_thickness_m, self.palm_half_x_m, abs(cx) + hx)
+        y = max(0.5 * self.finger_width_m, self.palm_half_y_m, abs(cy) + hy)
+        z = max(self.tip_m, -(self.palm_face_m - self.palm_checked_depth_m), abs(cz) + hz)
+        return float((x * x + y * y + z * z) ** 0.5)

@@ -17,7 +17,8 @@ class CloudParams:
     """How the depth image becomes a surface cloud.
 
     Attributes:
-        stride_px: keep every n-th pixel in both directions (2 turns 640x480 into 320x240).
+        grid_width_px: the image is subsampled by the integer stride that brings its width closest to
+            this (640x480 -> every 2nd pixel; 320x240 -> every pixel).
         table_z_m: height of the table plane in the world frame (the table top is z = 0).
         table_margin_m: points lower than the table plus this are the table (m).
         max_height_m: points higher than this above the table are ignored (m).
@@ -27,7 +28,7 @@ class CloudParams:
         normal_window_px: side of the (subsampled) pixel window over which normals are averaged.
     """
 
-    stride_px: int = 2
+    grid_width_px: int = 320
     table_z_m: float = 0.0
     table_margin_m: float = 0.004
     max_height_m: float = 0.4
@@ -87,7 +88,7 @@ def surface_cloud(frame: RGBDFrame, *, params: CloudParams = CloudParams()) -> S
     Returns:
         The surface cloud in the world frame.
     """
-    s = params.stride_px
+    s = max(1, round(frame.intrinsics.width / params.grid_width_px))
     z = np.nan_to_num(frame.depth_m[::s, ::s].astype(np.float32), nan=0.0)
     pts = _ray_grid(frame.intrinsics, s) * z[..., None]
     R = frame.T_world_camera[:3, :3].astype(np.float32)

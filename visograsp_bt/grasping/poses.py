@@ -34,8 +34,8 @@ def grasp_pose(
 ) -> GraspPose:
     """The gripper pose of grasp ``index`` approached along bin ``bin_index``.
 
-    The grasp centre is t = c + (w/2) mu; the TCP (between the fingertips) sits
-    ``gripper.tip_past_contact_m`` beyond it along the approach, so the contacts lie on the pads.
+    The grasp centre is t = c + (w/2) mu; the TCP (between the fingers, in the middle of the pads)
+    sits ``gripper.tcp_depth_m`` beyond it along the approach.
 
     Args:
         grasps: the grasp set (world frame).
@@ -45,16 +45,17 @@ def grasp_pose(
         object_id: object of O' the grasp belongs to.
 
     Returns:
-        The pose with the opening width to pre-shape, q and kappa.
+        The pose with the estimated object width w (the grasp primitive adds its opening margin),
+        q and kappa.
     """
     x = grasps.baseline_mu[index] / np.linalg.norm(grasps.baseline_mu[index])
     z = approach_directions(x[None, :], grasps.approach_scores.shape[1])[0, bin_index]
     y = np.cross(z, x)
     center = grasps.contacts[index] + 0.5 * grasps.widths[index] * x
-    tcp = center + gripper.tip_past_contact_m * z
+    tcp = center + gripper.tcp_depth_m * z
     return GraspPose(
         T_world_grasp=make_transform(np.column_stack([x, y, z]), tcp),
-        width_m=gripper.opening_m(float(grasps.widths[index])),
+        width_m=float(grasps.widths[index]),
         quality=float(grasps.quality[index]),
         kappa=float(grasps.kappa[index]),
         object_id=object_id,
