@@ -1,4 +1,4 @@
-"""Which wrist-camera views on the hemispheres around the table can the arm reach? (prints JSON)
+"""Which wrist-camera views on the hemispheres around the table can the arm reach (prints JSON).
 
 Run: ``.venv/bin/python -m benchmarks.reachability [--base-x -0.75 ...]``. For each robot base position
 it tries, for view centres within ``CENTRE_RADIUS_M`` of the table centre, camera poses from
@@ -49,8 +49,12 @@ def _touches_table(world: SimWorld, table: int, q: np.ndarray) -> bool:
 def reachability(base_x_m: float) -> dict[str, object]:
     """Reachable fractions of the view grid for a base at ``(base_x_m, 0, 0)``."""
     world = SimWorld(replace(SimWorldConfig(), base_position_world=(base_x_m, 0.0, 0.0)), seed=0)
-    col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=TABLE_HALF_EXTENTS_M, physicsClientId=world.client_id)
-    table = pb.createMultiBody(0, col, -1, basePosition=[0, 0, -TABLE_HALF_EXTENTS_M[2]], physicsClientId=world.client_id)
+    col = pb.createCollisionShape(
+        pb.GEOM_BOX, halfExtents=TABLE_HALF_EXTENTS_M, physicsClientId=world.client_id
+    )
+    table = pb.createMultiBody(
+        0, col, -1, basePosition=[0, 0, -TABLE_HALF_EXTENTS_M[2]], physicsClientId=world.client_id
+    )
     home = np.asarray(world.config.home_joints_rad)
     by_el: dict[float, list[bool]] = {e: [] for e in ELEVATIONS_DEG}
     by_az: dict[float, list[bool]] = {a: [] for a in AZIMUTHS_DEG}

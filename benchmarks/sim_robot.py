@@ -44,16 +44,22 @@ def _median_ms(fn: Callable[[], object], repeats: int) -> float:
 def _pile(world: SimWorld, seed: int) -> None:
     c, rng = world.client_id, np.random.default_rng(seed)
     col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[0.4, 0.4, 0.02], physicsClientId=c)
-    vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[0.4, 0.4, 0.02], rgbaColor=[0.8, 0.7, 0.5, 1], physicsClientId=c)
+    vis = pb.createVisualShape(
+        pb.GEOM_BOX, halfExtents=[0.4, 0.4, 0.02], rgbaColor=[0.8, 0.7, 0.5, 1], physicsClientId=c
+    )
     pb.createMultiBody(0, col, vis, basePosition=[0, 0, -0.02], physicsClientId=c)
     for i in range(NUM_OBJECTS):
         rgba = [*rng.uniform(0.1, 1.0, 3), 1.0]
         if i % 3 == 0:
             col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[0.025, 0.03, 0.02], physicsClientId=c)
-            vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[0.025, 0.03, 0.02], rgbaColor=rgba, physicsClientId=c)
+            vis = pb.createVisualShape(
+                pb.GEOM_BOX, halfExtents=[0.025, 0.03, 0.02], rgbaColor=rgba, physicsClientId=c
+            )
         elif i % 3 == 1:
             col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=0.03, height=0.08, physicsClientId=c)
-            vis = pb.createVisualShape(pb.GEOM_CYLINDER, radius=0.03, length=0.08, rgbaColor=rgba, physicsClientId=c)
+            vis = pb.createVisualShape(
+                pb.GEOM_CYLINDER, radius=0.03, length=0.08, rgbaColor=rgba, physicsClientId=c
+            )
         else:
             col = pb.createCollisionShape(pb.GEOM_SPHERE, radius=0.03, physicsClientId=c)
             vis = pb.createVisualShape(pb.GEOM_SPHERE, radius=0.03, rgbaColor=rgba, physicsClientId=c)
@@ -71,8 +77,13 @@ def render_costs() -> list[dict[str, object]]:
             world = SimWorld(replace(SimWorldConfig(), camera=cam), seed=0)
             _pile(world, seed=0)
             world.camera.capture()
-            rows.append({"renderer": renderer, "resolution": f"{w}x{h}",
-                         "capture_ms": _median_ms(world.camera.capture, RENDER_REPEATS)})
+            rows.append(
+                {
+                    "renderer": renderer,
+                    "resolution": f"{w}x{h}",
+                    "capture_ms": _median_ms(world.camera.capture, RENDER_REPEATS),
+                }
+            )
             world.close()
     return rows
 
@@ -82,8 +93,12 @@ def arm_costs() -> dict[str, object]:
     world = SimWorld(SimWorldConfig(), seed=0)
     _pile(world, seed=0)
     rng = np.random.default_rng(0)
-    poses = [world.camera_pose_to_tcp(view_on_sphere([0, 0, 0.05], rng.uniform(0.3, 0.5), rng.uniform(30, 89),
-                                                     rng.uniform(90, 270))) for _ in range(IK_SAMPLES)]
+    poses = [
+        world.camera_pose_to_tcp(
+            view_on_sphere([0, 0, 0.05], rng.uniform(0.3, 0.5), rng.uniform(30, 89), rng.uniform(90, 270))
+        )
+        for _ in range(IK_SAMPLES)
+    ]
     ik_ms = [_median_ms(lambda T=T: world.arm.solve_ik(T), 1) for T in poses]
     idle = _median_ms(lambda: world.step(TICK_S), TICK_REPEATS)
     world.arm.move_to_joints(world.arm.joint_state().positions + 0.5)
@@ -101,11 +116,19 @@ def arm_costs() -> dict[str, object]:
     T_grasp = make_transform(np.column_stack([x, np.cross(z, x), z]), [0, 0, 0.025])
     t0, sim0 = time.perf_counter(), world.now_s()
     outcome = execute_blocking(world, T_grasp, 0.05, params=GraspExecutionParams())
-    grasp = {"wall_s": round(time.perf_counter() - t0, 2), "sim_s": round(world.now_s() - sim0, 2), "held": outcome.held}
+    grasp = {
+        "wall_s": round(time.perf_counter() - t0, 2),
+        "sim_s": round(world.now_s() - sim0, 2),
+        "held": outcome.held,
+    }
     world.close()
     return {
-        "ik_median_ms": round(float(np.median(ik_ms)), 2), "ik_max_ms": round(float(np.max(ik_ms)), 2),
-        "tick_idle_ms": idle, "tick_joint_move_ms": moving, "tick_velocity_ms": velocity, "grasp": grasp,
+        "ik_median_ms": round(float(np.median(ik_ms)), 2),
+        "ik_max_ms": round(float(np.max(ik_ms)), 2),
+        "tick_idle_ms": idle,
+        "tick_joint_move_ms": moving,
+        "tick_velocity_ms": velocity,
+        "grasp": grasp,
     }
 
 

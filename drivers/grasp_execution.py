@@ -46,6 +46,7 @@ class GraspExecutionParams:
         grip_force_n: force limit of the close (N).
         allow_flip: the jaws are symmetric, so the grasp may also be executed rotated by 180 deg about
             the approach axis; the variant whose pre-grasp joints lie closer to the current ones is used.
+
     """
 
     open_margin_m: float = 0.02
@@ -64,6 +65,7 @@ class GraspOutcome:
         width_m: the gripper opening at the end (m).
         error: the motion error that ended the attempt (``MotionError.NONE`` when it ran through).
         message: human-readable detail.
+
     """
 
     held: bool
@@ -92,7 +94,7 @@ class GraspExecution:
         return self._outcome
 
     def start(self, T_world_grasp: Mat4, width_m: float) -> GraspPhase:
-        """Begin a grasp; fails at once with ``UNREACHABLE`` when the pre-grasp or the grasp pose has no IK solution.
+        """Begin a grasp; fails at once with ``UNREACHABLE`` when the (pre-)grasp pose has no IK solution.
 
         Args:
             T_world_grasp: the TCP pose at the grasp (x = closing direction, z = approach).
@@ -100,6 +102,7 @@ class GraspExecution:
 
         Returns:
             The phase after starting (PRE_GRASP or FAILED).
+
         """
         self._outcome = None
         T_grasp = np.asarray(T_world_grasp, dtype=float)
@@ -142,7 +145,9 @@ class GraspExecution:
             self._gripper.close(self._params.grip_force_n)
             self._phase = GraspPhase.CLOSING
             return self._phase
-        return self._finish(MotionError.NONE, "lifted" if self._gripper.object_held() else "lifted, nothing held")
+        return self._finish(
+            MotionError.NONE, "lifted" if self._gripper.object_held() else "lifted, nothing held"
+        )
 
     def _begin(self, phase: GraspPhase, state: MotionState) -> GraspPhase:
         if state.error is not MotionError.NONE:
@@ -178,6 +183,7 @@ def execute_blocking(
 
     Returns:
         The outcome.
+
     """
     execution = GraspExecution(world.arm, world.gripper, params)
     execution.start(T_world_grasp, width_m)
@@ -185,7 +191,9 @@ def execute_blocking(
     while execution.update() not in (GraspPhase.DONE, GraspPhase.FAILED):
         if world.now_s() >= deadline:
             world.arm.stop()
-            return GraspOutcome(False, world.gripper.width_m(), MotionError.STOPPED, f"timed out after {timeout_s} s")
+            return GraspOutcome(
+                False, world.gripper.width_m(), MotionError.STOPPED, f"timed out after {timeout_s} s"
+            )
         world.step(tick_s)
     assert execution.outcome is not None
     return execution.outcome

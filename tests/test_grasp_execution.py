@@ -42,10 +42,19 @@ def _spawn(w: SimWorld, shape: str, mass_kg: float, xy: tuple[float, float]) -> 
     if shape == "box":
         col, height = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[0.025] * 3, physicsClientId=c), 0.05
     else:
-        col, height = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=0.03, height=0.1, physicsClientId=c), 0.1
+        col, height = (
+            pb.createCollisionShape(pb.GEOM_CYLINDER, radius=0.03, height=0.1, physicsClientId=c),
+            0.1,
+        )
     body = pb.createMultiBody(mass_kg, col, -1, basePosition=[xy[0], xy[1], height / 2], physicsClientId=c)
-    pb.changeDynamics(body, -1, lateralFriction=OBJECT_LATERAL_FRICTION, spinningFriction=OBJECT_SPINNING_FRICTION,
-                      rollingFriction=OBJECT_ROLLING_FRICTION, physicsClientId=c)
+    pb.changeDynamics(
+        body,
+        -1,
+        lateralFriction=OBJECT_LATERAL_FRICTION,
+        spinningFriction=OBJECT_SPINNING_FRICTION,
+        rollingFriction=OBJECT_ROLLING_FRICTION,
+        physicsClientId=c,
+    )
     return body, height
 
 
@@ -55,15 +64,18 @@ def _top_down(p: list[float], yaw_rad: float = 0.0) -> np.ndarray:
     return make_transform(np.column_stack([x, np.cross(z, x), z]), p)
 
 
-@pytest.mark.parametrize(("shape", "mass_kg", "width_m"), [("box", 0.1, 0.05), ("box", 0.5, 0.05),
-                                                           ("cylinder", 0.2, 0.06), ("cylinder", 0.5, 0.06)])
+@pytest.mark.parametrize(
+    ("shape", "mass_kg", "width_m"),
+    [("box", 0.1, 0.05), ("box", 0.5, 0.05), ("cylinder", 0.2, 0.06), ("cylinder", 0.5, 0.06)],
+)
 def test_grasp_lifts_an_isolated_object(world: SimWorld, shape: str, mass_kg: float, width_m: float) -> None:
     body, height = _spawn(world, shape, mass_kg, (0.05, 0.05))
     world.step(SETTLE_S)
     z0 = pb.getBasePositionAndOrientation(body, physicsClientId=world.client_id)[0][2]
     grasp_z = max(height / 2, height - TCP_TO_PALM_M + PALM_CLEARANCE_M)
-    outcome = execute_blocking(world, _top_down([0.05, 0.05, grasp_z], yaw_rad=np.pi / 2), width_m,
-                               params=GraspExecutionParams())
+    outcome = execute_blocking(
+        world, _top_down([0.05, 0.05, grasp_z], yaw_rad=np.pi / 2), width_m, params=GraspExecutionParams()
+    )
     assert outcome.error is MotionError.NONE, outcome.message
     assert outcome.held and abs(outcome.width_m - width_m) < 3e-3
     z1 = pb.getBasePositionAndOrientation(body, physicsClientId=world.client_id)[0][2]
@@ -85,6 +97,7 @@ def test_unreachable_pregrasp_fails_at_once(world: SimWorld) -> None:
 def test_fingers_hitting_an_object_stop_the_approach(world: SimWorld) -> None:
     _spawn(world, "box", 0.1, (0.05, 0.05))
     world.step(SETTLE_S)
-    outcome = execute_blocking(world, _top_down([0.05, 0.05, 0.025]), 0.01,
-                               params=GraspExecutionParams(open_margin_m=0.0))
+    outcome = execute_blocking(
+        world, _top_down([0.05, 0.05, 0.025]), 0.01, params=GraspExecutionParams(open_margin_m=0.0)
+    )
     assert outcome.error is MotionError.COLLISION and "approach" in outcome.message and not outcome.held

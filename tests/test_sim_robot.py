@@ -49,7 +49,9 @@ def _top_down(p: list[float], yaw_rad: float = 0.0) -> np.ndarray:
 
 def test_world_satisfies_the_protocols(world: SimWorld) -> None:
     assert isinstance(world, World)
-    assert isinstance(world.arm, Arm) and isinstance(world.gripper, Gripper) and isinstance(world.camera, Camera)
+    assert (
+        isinstance(world.arm, Arm) and isinstance(world.gripper, Gripper) and isinstance(world.camera, Camera)
+    )
 
 
 def test_numpy_kinematics_match_pybullet_link_frames(world: SimWorld) -> None:
@@ -57,10 +59,18 @@ def test_numpy_kinematics_match_pybullet_link_frames(world: SimWorld) -> None:
     for _ in range(5):
         q = rng.uniform(-np.pi, np.pi, 6)
         world.teleport_to_joints(q)
-        tcp = pb.getLinkState(world.robot_body_id, world.arm._tcp_link, computeForwardKinematics=True,
-                              physicsClientId=world.client_id)
-        np.testing.assert_allclose(from_pos_quat(tcp[4], tcp[5]), forward_kinematics(q, world.T_world_base), atol=1e-5)
-        np.testing.assert_allclose(world.camera.pose(), world.arm.tcp_pose() @ world.arm.T_tcp_camera, atol=1e-5)
+        tcp = pb.getLinkState(
+            world.robot_body_id,
+            world.arm._tcp_link,
+            computeForwardKinematics=True,
+            physicsClientId=world.client_id,
+        )
+        np.testing.assert_allclose(
+            from_pos_quat(tcp[4], tcp[5]), forward_kinematics(q, world.T_world_base), atol=1e-5
+        )
+        np.testing.assert_allclose(
+            world.camera.pose(), world.arm.tcp_pose() @ world.arm.T_tcp_camera, atol=1e-5
+        )
 
 
 @pytest.mark.parametrize(
@@ -100,7 +110,9 @@ def test_ruckig_move_reaches_joint_target(world: SimWorld) -> None:
     _run_until_idle(world)
     state = world.arm.motion_state()
     assert state.reached and state.error is MotionError.NONE
-    np.testing.assert_allclose(world.arm.joint_state().positions, q_target, atol=world.config.arm.reach_tolerance_rad)
+    np.testing.assert_allclose(
+        world.arm.joint_state().positions, q_target, atol=world.config.arm.reach_tolerance_rad
+    )
 
 
 def test_pose_move_and_linear_move_follow_a_straight_line(world: SimWorld) -> None:
@@ -178,12 +190,16 @@ def test_camera_frame_stamp_pose_and_segmentation(world: SimWorld) -> None:
     assert frame.stamp_s == pytest.approx(0.5) and frame.seq == 1 and seg.seq == 1
     np.testing.assert_allclose(frame.T_world_camera, world.arm.tcp_pose() @ world.arm.T_tcp_camera, atol=1e-6)
     assert (seg.instance_ids == box).sum() > 300
-    assert set(np.unique(seg.instance_ids)) == {NO_INSTANCE, box} and seg.metadata == {box: {"label": "red box"}}
+    assert set(np.unique(seg.instance_ids)) == {NO_INSTANCE, box} and seg.metadata == {
+        box: {"label": "red box"}
+    }
     assert world.camera.capture().seq == 2
 
 
 def _noisy_run(seed: int) -> tuple[np.ndarray, np.ndarray]:
-    cfg = replace(SimWorldConfig(), camera=replace(SimCameraConfig(), depth_noise=True, width_px=80, height_px=60))
+    cfg = replace(
+        SimWorldConfig(), camera=replace(SimCameraConfig(), depth_noise=True, width_px=80, height_px=60)
+    )
     w = SimWorld(cfg, seed=seed)
     try:
         _add_table(w)

@@ -26,10 +26,12 @@ class SimCameraConfig:
         height_px: image height.
         near_m: near clipping plane (m).
         far_m: far clipping plane (m); farther surfaces read as invalid depth.
-        renderer: "tiny" (TinyRenderer) or "egl" (EGL plugin), measured by ``python -m benchmarks.sim_robot``; TinyRenderer is the default: as fast
-            as software EGL at 320x240, no system OpenGL library needed, and identical pixels on every machine.
+        renderer: "tiny" (TinyRenderer) or "egl" (EGL plugin); measured by ``python -m benchmarks.sim_robot``.
+            TinyRenderer is the default: about as fast as software EGL at 320x240, needs no system OpenGL
+            library, and gives the same pixels on every machine.
         depth_noise: add the VGN-style depth noise (off by default for determinism of tests).
         noise: the noise parameters.
+
     """
 
     width_px: int = 320
@@ -63,8 +65,15 @@ class SimCamera:
             config: resolution, renderer, noise.
             clock: sim time now (s), used as the frame stamp.
             rng: random generator for the depth noise.
+
         """
-        self._client, self._body, self._link, self._clock, self._rng = client_id, body_id, camera_link_id, clock, rng
+        self._client, self._body, self._link, self._clock, self._rng = (
+            client_id,
+            body_id,
+            camera_link_id,
+            clock,
+            rng,
+        )
         self._config = config
         self._intrinsics = CameraIntrinsics.femto_mega(config.width_px, config.height_px)
         self._settings = RenderSettings(near_m=config.near_m, far_m=config.far_m, renderer=config.renderer)
@@ -81,11 +90,13 @@ class SimCamera:
 
     def pose(self) -> Mat4:
         """``T_world_camera`` of the optical frame now."""
-        state = pb.getLinkState(self._body, self._link, computeForwardKinematics=True, physicsClientId=self._client)
+        state = pb.getLinkState(
+            self._body, self._link, computeForwardKinematics=True, physicsClientId=self._client
+        )
         return from_pos_quat(state[4], state[5])
 
     def set_instance_metadata(self, metadata: dict[int, dict[str, str]]) -> None:
-        """Register the scene objects: body id -> label, color, pattern, shape (called by the scene loader)."""
+        """Register the scene objects: body id -> label, color, pattern, shape (set by the scene loader)."""
         self._metadata = {int(k): dict(v) for k, v in metadata.items()}
 
     def capture(self) -> RGBDFrame:
@@ -98,7 +109,9 @@ class SimCamera:
         known = np.isin(body_ids, np.fromiter(self._metadata, dtype=np.int32, count=len(self._metadata)))
         ids = np.where(known, body_ids, NO_INSTANCE).astype(np.int32)
         present = {int(i) for i in np.unique(ids) if i != NO_INSTANCE}
-        self._segmentation = InstanceSegmentation(ids, {i: dict(self._metadata[i]) for i in present}, seq=self._seq)
+        self._segmentation = InstanceSegmentation(
+            ids, {i: dict(self._metadata[i]) for i in present}, seq=self._seq
+        )
         return RGBDFrame(color, depth_m, self._intrinsics, T_world_camera, self._clock(), self._seq)
 
     def last_segmentation(self) -> InstanceSegmentation:

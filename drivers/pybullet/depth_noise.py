@@ -23,6 +23,7 @@ class DepthNoiseParams:
         gamma_scale: scale theta of the gamma factor.
         gp_sigma_m: standard deviation of the correlated Gaussian noise (m).
         gp_rescale_factor: the Gaussian field is sampled on a grid this many times coarser than the image.
+
     """
 
     gamma_shape: float = 1000.0
@@ -43,6 +44,7 @@ def apply_depth_noise(
 
     Returns:
         The noisy depth image (float32).
+
     """
     h, w = depth_m.shape
     valid = depth_m > 0

@@ -1,4 +1,4 @@
-"""``SimGripper``: a Robotiq 2F-85-like parallel-jaw gripper behind the :class:`drivers.protocols.Gripper` protocol.
+"""``SimGripper``: a Robotiq 2F-85-like parallel-jaw gripper behind :class:`drivers.protocols.Gripper`.
 
 Both prismatic fingers are position-controlled to the same half-opening with the force limit as their
 motor force (the 2F-85's linkage keeps its fingers symmetric; commanding both alike does the same here).
@@ -28,6 +28,7 @@ class SimGripperConfig:
         pad_lateral_friction: Coulomb friction coefficient of the finger pads.
         pad_spinning_friction: torsional friction of the pads (keeps cylinders from spinning out, m).
         pad_rolling_friction: rolling friction of the pads (m).
+
     """
 
     open_force_n: float = 40.0
@@ -43,7 +44,9 @@ class SimGripperConfig:
 class SimGripper:
     """The simulated gripper; satisfies :class:`drivers.protocols.Gripper`."""
 
-    def __init__(self, client_id: int, body_id: int, finger_joint_ids: tuple[int, int], *, config: SimGripperConfig) -> None:
+    def __init__(
+        self, client_id: int, body_id: int, finger_joint_ids: tuple[int, int], *, config: SimGripperConfig
+    ) -> None:
         """Wrap the finger joints of a loaded robot and give the pads their friction.
 
         Args:
@@ -51,6 +54,7 @@ class SimGripper:
             body_id: the robot body.
             finger_joint_ids: joint (= child link) indices of the two fingers.
             config: gripper settings.
+
         """
         self._client, self._body, self._fingers, self._config = client_id, body_id, finger_joint_ids, config
         for j in finger_joint_ids:
@@ -90,7 +94,9 @@ class SimGripper:
 
     def width_m(self) -> float:
         """Current distance between the finger pads (m)."""
-        return float(sum(s[0] for s in pb.getJointStates(self._body, self._fingers, physicsClientId=self._client)))
+        return float(
+            sum(s[0] for s in pb.getJointStates(self._body, self._fingers, physicsClientId=self._client))
+        )
 
     def is_moving(self) -> bool:
         """Whether the fingers moved within the last ``still_substeps`` physics steps."""

@@ -58,11 +58,13 @@ def forward_kinematics(q: NDArray[np.float64], T_world_base: Mat4) -> Mat4:
 def _jacobian_from_frames(frames: list[Mat4]) -> NDArray[np.float64]:
     axes = np.array([f[:3, 2] for f in frames[:6]])
     lever = frames[-1][:3, 3] - np.array([f[:3, 3] for f in frames[:6]])
-    linear = np.column_stack([  # axes x lever, written out: np.cross dominates the solve time otherwise
-        axes[:, 1] * lever[:, 2] - axes[:, 2] * lever[:, 1],
-        axes[:, 2] * lever[:, 0] - axes[:, 0] * lever[:, 2],
-        axes[:, 0] * lever[:, 1] - axes[:, 1] * lever[:, 0],
-    ])
+    linear = np.column_stack(
+        [  # axes x lever, written out: np.cross dominates the solve time otherwise
+            axes[:, 1] * lever[:, 2] - axes[:, 2] * lever[:, 1],
+            axes[:, 2] * lever[:, 0] - axes[:, 0] * lever[:, 2],
+            axes[:, 0] * lever[:, 1] - axes[:, 1] * lever[:, 0],
+        ]
+    )
     return np.vstack([linear.T, axes.T])
 
 
@@ -111,6 +113,7 @@ class DlsParams:
         stall_window: the solve gives up when the error norm shrank by less than ``stall_ratio`` over
             this many iterations (an unreachable pose: the error settles at a local minimum).
         stall_ratio: see ``stall_window``.
+
     """
 
     damping: float = 0.02
@@ -135,13 +138,17 @@ def refine_ik(
 
     Returns:
         The refined joint positions (the caller verifies the remaining error).
+
     """
     q = np.clip(np.asarray(q_seed, dtype=float).copy(), JOINT_LOWER_RAD, JOINT_UPPER_RAD)
     history: list[float] = []
     for k in range(params.max_iterations):
         frames = joint_frames(q, T_world_base)
         err = pose_error(T_world_tcp, frames[-1])
-        if np.linalg.norm(err[:3]) < params.position_tolerance_m and np.linalg.norm(err[3:]) < params.rotation_tolerance_rad:
+        if (
+            np.linalg.norm(err[:3]) < params.position_tolerance_m
+            and np.linalg.norm(err[3:]) < params.rotation_tolerance_rad
+        ):
             break
         history.append(float(np.linalg.norm(err)))
         if k >= params.stall_window and history[-1] > params.stall_ratio * history[-1 - params.stall_window]:

@@ -18,7 +18,11 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
 from drivers.protocols import MotionError, MotionState
-from drivers.pybullet.assets.ur10e_2f85 import ARM_MAX_EFFORT_NM, ARM_MAX_VELOCITY_RADPS, CAMERA_OFFSET_IN_TCP_M
+from drivers.pybullet.assets.ur10e_2f85 import (
+    ARM_MAX_EFFORT_NM,
+    ARM_MAX_VELOCITY_RADPS,
+    CAMERA_OFFSET_IN_TCP_M,
+)
 from drivers.pybullet.kinematics import (
     JOINT_LOWER_RAD,
     JOINT_UPPER_RAD,
@@ -28,13 +32,19 @@ from drivers.pybullet.kinematics import (
     refine_ik,
     wrap_near,
 )
-from drivers.pybullet.trajectory import JointLimits, JointTrajectory, PathTrajectory, StopTrajectory, TrajectoryError
+from drivers.pybullet.trajectory import (
+    JointLimits,
+    JointTrajectory,
+    PathTrajectory,
+    StopTrajectory,
+    TrajectoryError,
+)
 from drivers.pybullet.twist import TwistLimits, joint_velocity_for_twist
 from visograsp_bt.core.transforms import Mat4, make_transform, rotation_angle_rad, to_pos_quat
 from visograsp_bt.core.types import JointState
 
 HOME_JOINTS_RAD = (-0.456, -1.814, 2.576, -3.065, -1.254, -0.334)
-"""The paper's initial view: camera at 45 deg elevation, 0.4 m from the table centre, from the robot's side."""
+"""The paper's initial view: camera at 45 deg elevation, 0.4 m from the table centre, robot's side."""
 
 T_TCP_CAMERA = make_transform(t=CAMERA_OFFSET_IN_TCP_M)
 """Hand-eye transform of the wrist camera: optical axes parallel to the TCP axes, offset beside the palm."""
@@ -69,6 +79,7 @@ class SimArmConfig:
             the motion with ``MotionError.COLLISION`` (N), as a real UR's protective stop does.
         position_gain: PyBullet position-control gain of the joint motors.
         velocity_gain: PyBullet velocity-control gain of the joint motors.
+
     """
 
     velocity_scale: float = 0.5
@@ -137,6 +148,7 @@ class SimArm:
             clock: sim time now (s).
             exempt_links: links whose contacts do not trigger the protective stop right now (the finger
                 pads while the gripper closes on or holds an object).
+
         """
         self._client, self._body, self._joints, self._tcp_link = client_id, body_id, joint_ids, tcp_link_id
         self._T_world_base = T_world_base
@@ -148,7 +160,8 @@ class SimArm:
         self._ws_max = np.asarray(config.workspace_max_world)
         self._num_dofs = pb.getNumJoints(body_id, physicsClientId=client_id)
         self._dof_joints = [
-            j for j in range(self._num_dofs)
+            j
+            for j in range(self._num_dofs)
             if pb.getJointInfo(body_id, j, physicsClientId=client_id)[2] != pb.JOINT_FIXED
         ]
         q = self.joint_state().positions
@@ -183,7 +196,9 @@ class SimArm:
         """``T_world_tcp`` from the measured joints."""
         return forward_kinematics(self.joint_state().positions, self._T_world_base)
 
-    def solve_ik(self, T_world_tcp: Mat4, q_seed: NDArray[np.float64] | None = None) -> NDArray[np.float64] | None:
+    def solve_ik(
+        self, T_world_tcp: Mat4, q_seed: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64] | None:
         """Joint positions within the limits that put the TCP at ``T_world_tcp``, or None.
 
         For each seed (the current joints first, then ``ik_seeds_rad``) damped least squares starts from
@@ -197,6 +212,7 @@ class SimArm:
 
         Returns:
             Joint positions (rad), or None when no seed converges.
+
         """
         first = self.joint_state().positions if q_seed is None else np.asarray(q_seed, dtype=float)
         for seed in (first, *map(np.asarray, self._config.ik_seeds_rad)):
@@ -210,7 +226,9 @@ class SimArm:
         """Start a jerk-limited move to ``q_target``; refused with ``JOINT_LIMIT`` outside the limits."""
         q = np.asarray(q_target, dtype=float)
         if np.any(q < JOINT_LOWER_RAD) or np.any(q > JOINT_UPPER_RAD):
-            return self._refuse(MotionError.JOINT_LIMIT, f"joint target {np.round(q, 3).tolist()} outside the limits")
+            return self._refuse(
+                MotionError.JOINT_LIMIT, f"joint target {np.round(q, 3).tolist()} outside the limits"
+            )
         try:
             traj = JointTrajectory(self._start_sample(), q, self._limits)
         except TrajectoryError as exc:
@@ -221,29 +239,46 @@ class SimArm:
         """Start a move of the TCP to ``T_world_tcp``: joint-space, or along a straight line if ``linear``."""
         p = T_world_tcp[:3, 3]
         if np.any(p < self._ws_min) or np.any(p > self._ws_max):
-            return self._refuse(MotionError.OUTSIDE_WORKSPACE, f"TCP target {np.round(p, 3).tolist()} outside the workspace box")
+            return self._refuse(
+                MotionError.OUTSIDE_WORKSPACE,
+                f"TCP target {np.round(p, 3).tolist()} outside the workspace box",
+            )
         if not linear:
             q = self.solve_ik(T_world_tcp)
             if q is None:
-                return self._refuse(MotionError.UNREACHABLE, f"no IK solution for TCP at {np.round(p, 3).tolist()}")
+                return self._refuse(
+                    MotionError.UNREACHABLE, f"no IK solution for TCP at {np.round(p, 3).tolist()}"
+                )
             return self.move_to_joints(q)
         q_path, message = self._line_ik(T_world_tcp)
         if q_path is None:
             return self._refuse(MotionError.UNREACHABLE, message)
         c = self._config
         length = max(float(np.linalg.norm(p - self.tcp_pose()[:3, 3])), 1e-6)
-        length = max(length, c.linear_rotation_radius_m * rotation_angle_rad(self.tcp_pose()[:3, :3], T_world_tcp[:3, :3]))
-        limits = (c.linear_speed_mps / length, c.linear_acceleration_mps2 / length, c.linear_jerk_mps3 / length)
+        length = max(
+            length,
+            c.linear_rotation_radius_m * rotation_angle_rad(self.tcp_pose()[:3, :3], T_world_tcp[:3, :3]),
+        )
+        limits = (
+            c.linear_speed_mps / length,
+            c.linear_acceleration_mps2 / length,
+            c.linear_jerk_mps3 / length,
+        )
         try:
             traj = PathTrajectory(q_path, self._limits, path_limits=limits)
         except TrajectoryError as exc:
             return self._refuse(MotionError.TRAJECTORY, str(exc))
         return self._start(traj, "moving along a line")
 
-    def command_velocity(self, v_world_mps: NDArray[np.float64], w_world_radps: NDArray[np.float64]) -> MotionState:
-        """Follow a TCP twist (world frame) until the next command; clipped at joint limits and the workspace."""
+    def command_velocity(
+        self, v_world_mps: NDArray[np.float64], w_world_radps: NDArray[np.float64]
+    ) -> MotionState:
+        """Follow a TCP twist (world frame) until the next command, clipped at joint limits and workspace."""
         self._traj, self._stopping = None, False
-        self._twist = (np.asarray(v_world_mps, dtype=float).copy(), np.asarray(w_world_radps, dtype=float).copy())
+        self._twist = (
+            np.asarray(v_world_mps, dtype=float).copy(),
+            np.asarray(w_world_radps, dtype=float).copy(),
+        )
         self._state = self._velocity_state(self._setpoint, dt_s=0.0)[1]
         return self._state
 
@@ -308,7 +343,9 @@ class SimArm:
         err = float(np.max(np.abs(self.joint_state().positions - self._traj.target)))
         if self._stopping:
             self._hold(self._traj.target)
-            self._state = MotionState(active=False, reached=False, error=MotionError.STOPPED, message="stopped on request")
+            self._state = MotionState(
+                active=False, reached=False, error=MotionError.STOPPED, message="stopped on request"
+            )
         elif err <= self._config.reach_tolerance_rad:
             self._hold(self._traj.target)
             self._state = MotionState(active=False, reached=True, message="target reached")
@@ -321,9 +358,16 @@ class SimArm:
         assert self._twist is not None
         q, qd, _ = setpoint
         qd_new, error, message = joint_velocity_for_twist(
-            q, qd, self._twist[0], self._twist[1], self._T_world_base,
-            limits=self._config.twist, ws_min=self._ws_min, ws_max=self._ws_max,
-            max_velocity=self._limits.max_velocity, dt_s=dt_s,
+            q,
+            qd,
+            self._twist[0],
+            self._twist[1],
+            self._T_world_base,
+            limits=self._config.twist,
+            ws_min=self._ws_min,
+            ws_max=self._ws_max,
+            max_velocity=self._limits.max_velocity,
+            dt_s=dt_s,
         )
         qdd = (qd_new - qd) / dt_s if dt_s > 0 else np.zeros(6)
         state = MotionState(active=True, reached=False, error=error, message=message)
@@ -353,7 +397,10 @@ class SimArm:
         current = np.zeros(n)
         current[:6] = seed
         q = pb.calculateInverseKinematics(
-            self._body, self._tcp_link, pos.tolist(), quat.tolist(),
+            self._body,
+            self._tcp_link,
+            pos.tolist(),
+            quat.tolist(),
             currentPositions=current.tolist(),
             maxNumIterations=self._config.pybullet_ik_iterations,
             physicsClientId=self._client,
@@ -365,7 +412,8 @@ class SimArm:
         return bool(
             np.linalg.norm(err[:3]) <= self._config.ik_position_tolerance_m
             and np.linalg.norm(err[3:]) <= self._config.ik_rotation_tolerance_rad
-            and np.all(q >= JOINT_LOWER_RAD) and np.all(q <= JOINT_UPPER_RAD)
+            and np.all(q >= JOINT_LOWER_RAD)
+            and np.all(q <= JOINT_UPPER_RAD)
         )
 
     def _line_ik(self, T_goal: Mat4) -> tuple[NDArray[np.float64] | None, str]:
@@ -383,7 +431,10 @@ class SimArm:
             q_next = refine_ik(T, path[-1], self._T_world_base, params=c.dls)
             if not self._ik_ok(T, q_next) or np.max(np.abs(q_next - path[-1])) > c.linear_max_joint_step_rad:
                 p = np.round(T[:3, 3], 3).tolist()
-                return None, f"straight line to {np.round(T_goal[:3, 3], 3).tolist()} leaves the reachable set at {p}"
+                return (
+                    None,
+                    f"straight line to {np.round(T_goal[:3, 3], 3).tolist()} leaves the reachable set at {p}",
+                )
             path.append(q_next)
         return np.asarray(path), ""
 

@@ -42,7 +42,9 @@ def _solve(inp: InputParameter, dofs: int) -> Trajectory:
 def _input(start: Sample, limits: JointLimits) -> InputParameter:
     dofs = len(start[0])
     inp = InputParameter(dofs)
-    inp.current_position, inp.current_velocity, inp.current_acceleration = (list(map(float, a)) for a in start)
+    inp.current_position, inp.current_velocity, inp.current_acceleration = (
+        list(map(float, a)) for a in start
+    )
     inp.target_velocity = [0.0] * dofs
     inp.target_acceleration = [0.0] * dofs
     inp.max_velocity = list(map(float, limits.max_velocity))
@@ -88,7 +90,7 @@ class StopTrajectory(_RuckigTrajectory):
 
 
 class PathTrajectory:
-    """Follow joint positions pre-solved along a path, timed by a 1-DoF jerk-limited profile on ``s`` in [0, 1].
+    """Joint positions pre-solved along a path, timed by a 1-DoF jerk-limited profile on ``s`` in [0, 1].
 
     Between the samples the joints are interpolated linearly, so a dense sampling of a straight Cartesian
     line keeps the TCP on the line to within the sampling's chord error.
@@ -104,6 +106,7 @@ class PathTrajectory:
             limits: joint limits; the profile on ``s`` respects them at every segment.
             path_limits: (velocity, acceleration, jerk) limits on ``s`` itself (1/s, 1/s^2, 1/s^3), e.g. a
                 Cartesian speed divided by the path length.
+
         """
         self._q_path = np.asarray(q_path, dtype=float)
         self._n = len(self._q_path) - 1

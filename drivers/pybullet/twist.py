@@ -8,7 +8,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from drivers.protocols import MotionError
-from drivers.pybullet.kinematics import JOINT_LOWER_RAD, JOINT_UPPER_RAD, damped_pinv_step, forward_kinematics, jacobian
+from drivers.pybullet.kinematics import (
+    JOINT_LOWER_RAD,
+    JOINT_UPPER_RAD,
+    damped_pinv_step,
+    forward_kinematics,
+    jacobian,
+)
 from visograsp_bt.core.transforms import Mat4
 
 
@@ -24,6 +30,7 @@ class TwistLimits:
         lookahead_s: the workspace and joint limits are checked this far ahead (s), so the arm slows down
             to stop at a boundary instead of crossing it.
         joint_limit_margin_rad: the arm stops this far inside the joint limits (rad).
+
     """
 
     max_linear_speed_mps: float = 0.25
@@ -74,6 +81,7 @@ def joint_velocity_for_twist(
     Returns:
         ``(joint velocities, error, message)``; ``error`` is ``OUTSIDE_WORKSPACE`` or ``JOINT_LIMIT``
         when the command was clipped, ``NONE`` otherwise.
+
     """
     v = _cap(np.asarray(v_world_mps, dtype=float), limits.max_linear_speed_mps)
     w = _cap(np.asarray(w_world_radps, dtype=float), limits.max_angular_speed_radps)

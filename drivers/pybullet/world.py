@@ -50,6 +50,7 @@ class SimWorldConfig:
         arm: arm settings.
         gripper: gripper settings.
         camera: wrist camera settings.
+
     """
 
     base_position_world: tuple[float, float, float] = (-0.75, 0.0, 0.0)
@@ -70,6 +71,7 @@ class SimWorld:
             config: world settings.
             seed: seeds the world's random generator (depth noise); the same seed and the same commands
                 give the same run.
+
         """
         self.config = config
         self.rng = np.random.default_rng(seed)
@@ -86,12 +88,18 @@ class SimWorld:
         )
         if config.camera.renderer == "egl":
             self._load_egl_plugin()
-        self.T_world_base = make_transform(rpy_deg_to_matrix([0.0, 0.0, config.base_yaw_deg]), config.base_position_world)
+        self.T_world_base = make_transform(
+            rpy_deg_to_matrix([0.0, 0.0, config.base_yaw_deg]), config.base_position_world
+        )
         self.robot_body_id = self._load_robot()
-        links = {pb.getJointInfo(self.robot_body_id, j, physicsClientId=self.client_id)[12].decode(): j
-                 for j in range(pb.getNumJoints(self.robot_body_id, physicsClientId=self.client_id))}
-        joints = {pb.getJointInfo(self.robot_body_id, j, physicsClientId=self.client_id)[1].decode(): j
-                  for j in range(pb.getNumJoints(self.robot_body_id, physicsClientId=self.client_id))}
+        links = {
+            pb.getJointInfo(self.robot_body_id, j, physicsClientId=self.client_id)[12].decode(): j
+            for j in range(pb.getNumJoints(self.robot_body_id, physicsClientId=self.client_id))
+        }
+        joints = {
+            pb.getJointInfo(self.robot_body_id, j, physicsClientId=self.client_id)[1].decode(): j
+            for j in range(pb.getNumJoints(self.robot_body_id, physicsClientId=self.client_id))
+        }
         self.arm_joint_ids = tuple(joints[n] for n in ARM_JOINT_NAMES)
         self.finger_link_ids = tuple(links[n] for n in FINGER_LINKS)
         self.gripper_link_ids = tuple(links[n] for n in GRIPPER_LINKS)
@@ -110,18 +118,31 @@ class SimWorld:
             exempt_links=lambda: finger_links if self.gripper.closing else frozenset(),
         )
         self.camera = SimCamera(
-            self.client_id, self.robot_body_id, links[CAMERA_LINK], config=config.camera, clock=self.now_s, rng=self.rng
+            self.client_id,
+            self.robot_body_id,
+            links[CAMERA_LINK],
+            config=config.camera,
+            clock=self.now_s,
+            rng=self.rng,
         )
         self.teleport_to_joints(np.asarray(config.home_joints_rad))
 
     def _load_egl_plugin(self) -> None:
         """Load PyBullet's EGL renderer plugin (hardware OpenGL, or software Mesa where no GPU is present)."""
         loader = pkgutil.get_loader("eglRenderer")
-        plugin = -1 if loader is None else pb.loadPlugin(
-            loader.get_filename(), "_eglRendererPlugin", physicsClientId=self.client_id  # type: ignore[attr-defined]
+        plugin = (
+            -1
+            if loader is None
+            else pb.loadPlugin(
+                loader.get_filename(),
+                "_eglRendererPlugin",
+                physicsClientId=self.client_id,  # type: ignore[attr-defined]
+            )
         )
         if plugin < 0:
-            raise RuntimeError("renderer 'egl' requested but PyBullet's eglRenderer plugin could not be loaded")
+            raise RuntimeError(
+                "renderer 'egl' requested but PyBullet's eglRenderer plugin could not be loaded"
+            )
 
     def _load_robot(self) -> int:
         with tempfile.TemporaryDirectory() as tmp:

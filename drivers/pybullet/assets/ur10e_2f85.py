@@ -67,7 +67,7 @@ CAMERA_OFFSET_IN_TCP_M = (0.0, 0.075, -0.08)
 """Optical centre of the wrist camera in the TCP frame (m): beside the palm, behind the fingertips, so the
 fingers stay outside the image. The optical axes are parallel to the TCP axes (x = closing, z = approach)."""
 CAMERA_BODY_HALF_EXTENTS_M = (0.0575, 0.02, 0.0325)
-"""Femto Mega-like housing half extents in the optical frame (m); the housing lies behind the optical centre."""
+"""Femto Mega-like housing half extents in the optical frame (m); it lies behind the optical centre."""
 CAMERA_MASS_KG = 0.3
 MARKER_MASS_KG = 1e-4
 """Mass of frame-only links such as the TCP (PyBullet gives a link without inertia 1 kg)."""
@@ -83,11 +83,17 @@ _ARM_COLOR = "0.65 0.7 0.75 1"
 _DARK_COLOR = "0.15 0.15 0.15 1"
 
 
-def _origin(xyz: tuple[float, float, float] = (0.0, 0.0, 0.0), rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> str:
-    return f'<origin xyz="{xyz[0]:.6f} {xyz[1]:.6f} {xyz[2]:.6f}" rpy="{rpy[0]:.6f} {rpy[1]:.6f} {rpy[2]:.6f}"/>'
+def _origin(
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0), rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+) -> str:
+    return (
+        f'<origin xyz="{xyz[0]:.6f} {xyz[1]:.6f} {xyz[2]:.6f}" rpy="{rpy[0]:.6f} {rpy[1]:.6f} {rpy[2]:.6f}"/>'
+    )
 
 
-def _inertial(mass_kg: float, xyz: tuple[float, float, float], half_extents: tuple[float, float, float]) -> str:
+def _inertial(
+    mass_kg: float, xyz: tuple[float, float, float], half_extents: tuple[float, float, float]
+) -> str:
     hx, hy, hz = (2 * h for h in half_extents)
     ixx = mass_kg * (hy**2 + hz**2) / 12
     iyy = mass_kg * (hx**2 + hz**2) / 12
@@ -110,7 +116,9 @@ def _box(half: tuple[float, float, float], xyz: tuple[float, float, float], colo
     return _shape(f'<box size="{2 * half[0]:.6f} {2 * half[1]:.6f} {2 * half[2]:.6f}"/>', _origin(xyz), color)
 
 
-def _cylinder(radius: float, length: float, xyz: tuple[float, float, float], rpy: tuple[float, float, float]) -> str:
+def _cylinder(
+    radius: float, length: float, xyz: tuple[float, float, float], rpy: tuple[float, float, float]
+) -> str:
     return _shape(f'<cylinder radius="{radius}" length="{length:.6f}"/>', _origin(xyz, rpy), _ARM_COLOR)
 
 
@@ -135,14 +143,18 @@ def _arm_joint(i: int) -> str:
         origin = _origin((DH_A_M[i - 1], 0.0, DH_D_M[i - 1]), (DH_ALPHA_RAD[i - 1], 0.0, 0.0))
     lim = ARM_JOINT_LIMIT_RAD[i]
     return (
-        f'<joint name="{ARM_JOINT_NAMES[i]}" type="revolute"><parent link="{parent}"/><child link="link_{i + 1}"/>'
+        f'<joint name="{ARM_JOINT_NAMES[i]}" type="revolute">'
+        f'<parent link="{parent}"/><child link="link_{i + 1}"/>'
         f'{origin}<axis xyz="0 0 1"/><limit lower="{-lim:.6f}" upper="{lim:.6f}" '
         f'effort="{ARM_MAX_EFFORT_NM[i]}" velocity="{ARM_MAX_VELOCITY_RADPS[i]}"/></joint>'
     )
 
 
 def _fixed(name: str, parent: str, child: str, xyz: tuple[float, float, float]) -> str:
-    return f'<joint name="{name}" type="fixed"><parent link="{parent}"/><child link="{child}"/>{_origin(xyz)}</joint>'
+    return (
+        f'<joint name="{name}" type="fixed"><parent link="{parent}"/><child link="{child}"/>'
+        f"{_origin(xyz)}</joint>"
+    )
 
 
 def _finger(sign: float, joint: str, link: str) -> str:
@@ -150,7 +162,8 @@ def _finger(sign: float, joint: str, link: str) -> str:
     half = (FINGER_THICKNESS_M / 2, FINGER_WIDTH_M / 2, FINGER_LENGTH_M / 2)
     centre = (sign * FINGER_THICKNESS_M / 2, 0.0, FINGER_LENGTH_M / 2)
     return (
-        f'<link name="{link}">{_inertial(FINGER_MASS_KG, centre, half)}{_box(half, centre, _DARK_COLOR)}</link>'
+        f'<link name="{link}">{_inertial(FINGER_MASS_KG, centre, half)}'
+        f"{_box(half, centre, _DARK_COLOR)}</link>"
         f'<joint name="{joint}" type="prismatic"><parent link="gripper_body"/><child link="{link}"/>'
         f'{_origin((0.0, 0.0, GRIPPER_BODY_LENGTH_M))}<axis xyz="{sign:.0f} 0 0"/>'
         f'<limit lower="0" upper="{MAX_OPENING_M / 2}" effort="{FINGER_MAX_FORCE_N}" '
@@ -166,11 +179,14 @@ def urdf_text() -> str:
     )
     arm = "".join(_arm_link(i) + _arm_joint(i) for i in range(6))
     flange = (
-        f'<link name="gripper_body">{_inertial(GRIPPER_BODY_MASS_KG, (0, 0, GRIPPER_BODY_LENGTH_M / 2), GRIPPER_BODY_HALF_EXTENTS_M)}'
+        f'<link name="gripper_body">'
+        f"{_inertial(GRIPPER_BODY_MASS_KG, (0, 0, GRIPPER_BODY_LENGTH_M / 2), GRIPPER_BODY_HALF_EXTENTS_M)}"
         f"{_box(GRIPPER_BODY_HALF_EXTENTS_M, (0.0, 0.0, GRIPPER_BODY_LENGTH_M / 2), _DARK_COLOR)}</link>"
         + _fixed("flange", "link_6", "gripper_body", (0.0, 0.0, DH_D_M[5]))
     )
-    fingers = _finger(1.0, FINGER_JOINTS[0], FINGER_LINKS[0]) + _finger(-1.0, FINGER_JOINTS[1], FINGER_LINKS[1])
+    fingers = _finger(1.0, FINGER_JOINTS[0], FINGER_LINKS[0]) + _finger(
+        -1.0, FINGER_JOINTS[1], FINGER_LINKS[1]
+    )
     tcp = f'<link name="{TCP_LINK}">{_inertial(MARKER_MASS_KG, (0, 0, 0), (0.001,) * 3)}</link>'
     tcp += _fixed("tcp_joint", "gripper_body", TCP_LINK, (0.0, 0.0, FLANGE_TO_TCP_M))
     cam = CAMERA_OFFSET_IN_TCP_M
