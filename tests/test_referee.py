@@ -1,4 +1,4 @@
-"""The trial referee: lifted objects, multi-object disturbances, finger collisions, restore, the paper's abort rule."""
+"""The trial referee: lifted objects, disturbances, finger collisions, restore, the paper's abort rule."""
 
 from __future__ import annotations
 
@@ -100,13 +100,17 @@ def test_four_failed_grasps_abort_the_trial(trial: SimTrial) -> None:
 def test_finger_pushing_an_unpinched_object_is_a_collision(trial: SimTrial) -> None:
     ref: Referee = trial.referee
     client = trial.world.client_id
-    tips = [np.array(pb.getLinkState(trial.world.robot_body_id, f, physicsClientId=client)[0])
-            for f in trial.world.finger_link_ids]
+    tips = [
+        np.array(pb.getLinkState(trial.world.robot_body_id, f, physicsClientId=client)[0])
+        for f in trial.world.finger_link_ids
+    ]
     outward = (tips[0] - tips[1]) / np.linalg.norm(tips[0] - tips[1])
     ref.begin_attempt()
     # the 50 mm box overlaps the outside of one finger by about 1 cm: a push, not a pinch
     body = trial.spawned.body_ids["blue box"]
-    pb.resetBasePositionAndOrientation(body, (tips[0] + 0.02 * outward).tolist(), (0, 0, 0, 1), physicsClientId=client)
+    pb.resetBasePositionAndOrientation(
+        body, (tips[0] + 0.02 * outward).tolist(), (0, 0, 0, 1), physicsClientId=client
+    )
     pb.stepSimulation(physicsClientId=client)
     ref.watch()
     record = ref.end_attempt(held_by_gripper=False)
@@ -117,11 +121,15 @@ def test_finger_pushing_an_unpinched_object_is_a_collision(trial: SimTrial) -> N
 def test_object_between_both_fingers_is_pinched_not_collided(trial: SimTrial) -> None:
     ref = trial.referee
     client = trial.world.client_id
-    tips = [np.array(pb.getLinkState(trial.world.robot_body_id, f, physicsClientId=client)[0])
-            for f in trial.world.finger_link_ids]
+    tips = [
+        np.array(pb.getLinkState(trial.world.robot_body_id, f, physicsClientId=client)[0])
+        for f in trial.world.finger_link_ids
+    ]
     ref.begin_attempt()
     body = trial.spawned.body_ids["green can"]
-    pb.resetBasePositionAndOrientation(body, ((tips[0] + tips[1]) / 2).tolist(), (0, 0, 0, 1), physicsClientId=client)
+    pb.resetBasePositionAndOrientation(
+        body, ((tips[0] + tips[1]) / 2).tolist(), (0, 0, 0, 1), physicsClientId=client
+    )
     pb.stepSimulation(physicsClientId=client)
     ref.watch()
     record = ref.end_attempt(held_by_gripper=False)

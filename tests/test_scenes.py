@@ -1,4 +1,4 @@
-"""Scene files: schema errors name file/object/field; bundled and random scenes load, settle and hide the target."""
+"""Scene files: schema errors name file/object/field; bundled and random scenes settle, the target hidden."""
 
 from __future__ import annotations
 
@@ -60,12 +60,26 @@ def test_contract_example_is_accepted() -> None:
         ("target: red cup", "target: green pear", ["'target'", "green pear"]),
         ("shape: box", "shape: banana", ["object 1 ('blue box')", "'shape'"]),
         ("color: red", "color: reddish", ["object 0 ('red cup')", "'color'", "reddish"]),
-        ("size: [0.05, 0.05, 0.05]", "size: [0.05, -0.05, 0.05]", ["object 1 ('blue box')", "'size'", "positive"]),
-        ("position: [0.1, 0.1, 0.026]", "position: [0.9, 0.1, 0.026]", ["object 1 ('blue box')", "'position'", "off the table"]),
-        ("description: two objects\n", "description: two objects\nlights: on\n", ["'lights'", "unknown field"]),
+        (
+            "size: [0.05, 0.05, 0.05]",
+            "size: [0.05, -0.05, 0.05]",
+            ["object 1 ('blue box')", "'size'", "positive"],
+        ),
+        (
+            "position: [0.1, 0.1, 0.026]",
+            "position: [0.9, 0.1, 0.026]",
+            ["object 1 ('blue box')", "'position'", "off the table"],
+        ),
+        (
+            "description: two objects\n",
+            "description: two objects\nlights: on\n",
+            ["'lights'", "unknown field"],
+        ),
     ],
 )
-def test_bad_scene_files_name_file_object_and_field(tmp_path: Path, old: str, new: str, expected: list[str]) -> None:
+def test_bad_scene_files_name_file_object_and_field(
+    tmp_path: Path, old: str, new: str, expected: list[str]
+) -> None:
     assert old in GOOD
     path = tmp_path / "bad_scene.yaml"
     path.write_text(GOOD.replace(old, new, 1))

@@ -33,6 +33,7 @@ class ContactSettings:
             random piles rolled off the table in 5 of 12 seeds, with 0.004 in none of 24).
         restitution: bounciness (0: none).
         table_lateral_friction: Coulomb friction coefficient of the table top.
+
     """
 
     lateral_friction: float = 0.9
@@ -57,6 +58,7 @@ class ShapeSettings:
         solid_density_kg_m3: default density of solid objects (tennis ball ~ 370, fruit ~ 900).
         container_areal_density_kg_m2: default mass per wall area of cups and bowls (~2.5 mm plastic).
         mesh_resolution: points per circle of generated convex meshes.
+
     """
 
     table_thickness_m: float = 0.05
@@ -79,6 +81,7 @@ def create_table(client_id: int, *, contact: ContactSettings, shape: ShapeSettin
 
     Returns:
         The table's body id.
+
     """
     half = [TABLE_SIZE_M[0] / 2.0, TABLE_SIZE_M[1] / 2.0, shape.table_thickness_m / 2.0]
     col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client_id)
@@ -87,7 +90,10 @@ def create_table(client_id: int, *, contact: ContactSettings, shape: ShapeSettin
         0.0, col, vis, basePosition=[0.0, 0.0, -shape.table_thickness_m / 2.0], physicsClientId=client_id
     )
     pb.changeDynamics(
-        body, -1, lateralFriction=contact.table_lateral_friction, restitution=contact.restitution,
+        body,
+        -1,
+        lateralFriction=contact.table_lateral_friction,
+        restitution=contact.restitution,
         physicsClientId=client_id,
     )
     return body
@@ -102,6 +108,7 @@ def create_drop_box(client_id: int, side_m: float, *, shape: ShapeSettings) -> l
 
     Returns:
         The wall body ids (remove them with ``pybullet.removeBody`` once the pile has settled).
+
     """
     t, h = shape.table_thickness_m, DROP_BOX_WALL_HEIGHT_M
     walls = []
@@ -154,13 +161,17 @@ def _solid_points(spec: ObjectSpec, n: int) -> NDArray[np.float64]:
     if spec.shape == "ellipsoid":
         phi = np.linspace(0.0, np.pi, n // 2 + 1)
         t, p = np.meshgrid(theta, phi)
-        pts = np.column_stack([(np.sin(p) * np.cos(t)).ravel(), (np.sin(p) * np.sin(t)).ravel(), np.cos(p).ravel()])
+        pts = np.column_stack(
+            [(np.sin(p) * np.cos(t)).ravel(), (np.sin(p) * np.sin(t)).ravel(), np.cos(p).ravel()]
+        )
         return np.unique(np.round(pts * [a, b, c], 9), axis=0)
     ring = np.column_stack([a * np.cos(theta), b * np.sin(theta)])
     return np.vstack([np.column_stack([ring, np.full(n, -c)]), np.column_stack([ring, np.full(n, c)])])
 
 
-def _solid_shapes(client_id: int, spec: ObjectSpec, rgba: list[float], shape: ShapeSettings) -> tuple[int, int]:
+def _solid_shapes(
+    client_id: int, spec: ObjectSpec, rgba: list[float], shape: ShapeSettings
+) -> tuple[int, int]:
     """Collision and visual shape ids of a solid object."""
     sx, sy, sz = spec.size
     circular = abs(sx - sy) < 1e-9
@@ -185,7 +196,9 @@ def _solid_shapes(client_id: int, spec: ObjectSpec, rgba: list[float], shape: Sh
     verts, tris, normals = _convex_mesh(_solid_points(spec, shape.mesh_resolution))
     return (
         pb.createCollisionShape(pb.GEOM_MESH, vertices=verts, **kw),
-        pb.createVisualShape(pb.GEOM_MESH, vertices=verts, indices=tris, normals=normals, rgbaColor=rgba, **kw),
+        pb.createVisualShape(
+            pb.GEOM_MESH, vertices=verts, indices=tris, normals=normals, rgbaColor=rgba, **kw
+        ),
     )
 
 
@@ -221,12 +234,16 @@ def container_parts(spec: ObjectSpec, shape: ShapeSettings) -> tuple[float, list
         tilt = float(np.arctan2(lean, h))
         mid = (top[i] + bottom[i]) / 2.0
         quat = Rotation.from_euler("ZY", [yaw, tilt]).as_quat()
-        parts.append(_Part((t / 2.0, chord / 2.0, slant / 2.0), (float(mid[0]), float(mid[1]), 0.0), tuple(quat)))
+        parts.append(
+            _Part((t / 2.0, chord / 2.0, slant / 2.0), (float(mid[0]), float(mid[1]), 0.0), tuple(quat))
+        )
     base_radius = float(min(a, b) * ratio)
     return base_radius, parts
 
 
-def _container_shapes(client_id: int, spec: ObjectSpec, rgba: list[float], shape: ShapeSettings) -> tuple[int, int]:
+def _container_shapes(
+    client_id: int, spec: ObjectSpec, rgba: list[float], shape: ShapeSettings
+) -> tuple[int, int]:
     """Collision and visual compound shapes of a cup or bowl."""
     base_radius, walls = container_parts(spec, shape)
     h = spec.size[2]
@@ -237,22 +254,32 @@ def _container_shapes(client_id: int, spec: ObjectSpec, rgba: list[float], shape
     halves = [[0.0, 0.0, 0.0]] + [list(w.half_extents) for w in walls]
     positions = [[0.0, 0.0, base_z]] + [list(w.position) for w in walls]
     quats = [[0.0, 0.0, 0.0, 1.0]] + [list(w.quat_xyzw) for w in walls]
-    # meshScales must be given even without meshes: pybullet 3.2.7 crashes in createVisualShapeArray otherwise.
+    # meshScales must be given even without meshes: pybullet 3.2.7 crashes in createVisualShapeArray
+    # otherwise.
     kw = {"physicsClientId": client_id, "meshScales": [[1.0, 1.0, 1.0]] * len(types)}
     col = pb.createCollisionShapeArray(
-        shapeTypes=types, radii=radii, halfExtents=halves, lengths=lengths,
-        collisionFramePositions=positions, collisionFrameOrientations=quats, **kw,
+        shapeTypes=types,
+        radii=radii,
+        halfExtents=halves,
+        lengths=lengths,
+        collisionFramePositions=positions,
+        collisionFrameOrientations=quats,
+        **kw,
     )
     vis = pb.createVisualShapeArray(
-        shapeTypes=types, radii=radii, halfExtents=halves, lengths=lengths, rgbaColors=[rgba] * len(types),
-        visualFramePositions=positions, visualFrameOrientations=quats, **kw,
+        shapeTypes=types,
+        radii=radii,
+        halfExtents=halves,
+        lengths=lengths,
+        rgbaColors=[rgba] * len(types),
+        visualFramePositions=positions,
+        visualFrameOrientations=quats,
+        **kw,
     )
     return col, vis
 
 
-def create_object(
-    client_id: int, spec: ObjectSpec, *, contact: ContactSettings, shape: ShapeSettings
-) -> int:
+def create_object(client_id: int, spec: ObjectSpec, *, contact: ContactSettings, shape: ShapeSettings) -> int:
     """Create the dynamic body of one scene object at its file pose.
 
     Args:
@@ -263,6 +290,7 @@ def create_object(
 
     Returns:
         The body id.
+
     """
     rgba = [*spec.rgb, 1.0]
     if spec.is_container:
@@ -280,7 +308,8 @@ def create_object(
         physicsClientId=client_id,
     )
     pb.changeDynamics(
-        body, -1,
+        body,
+        -1,
         lateralFriction=contact.lateral_friction,
         spinningFriction=contact.spinning_friction,
         rollingFriction=contact.rolling_friction,

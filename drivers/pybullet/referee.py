@@ -49,6 +49,7 @@ class RefereeConfig:
             also counts pushes into neighbours that do not stop the robot.
         max_events: a trial ends when failed grasps, multi-object disturbances or finger collisions reach
             this count (paper §V: four).
+
     """
 
     lift_height_m: float = 0.05
@@ -71,6 +72,7 @@ class AttemptRecord:
         grasped: the object picked up (held, exactly one object lifted), or None.
         finger_collisions: labels (or "table") the fingers collided with during the attempt.
         target_grasped: the target was picked up cleanly (no other object affected, no collision).
+
     """
 
     index: int
@@ -129,6 +131,7 @@ class Referee:
             gripper_link_ids: further gripper links (palm, finger bodies) whose contacts count as
                 collisions too; the fingers are always watched.
             config: thresholds.
+
         """
         self._client = client_id
         self._spawned = spawned
@@ -206,6 +209,7 @@ class Referee:
 
         Returns:
             The record, also appended to :attr:`records`; the counters are updated.
+
         """
         lifted, affected = [], []
         for label, (pos0, quat0) in self._snapshot.items():
@@ -253,6 +257,7 @@ class Referee:
 
         Returns:
             The removed label, or None when the attempt picked nothing up.
+
         """
         if record.grasped is None or record.grasped not in self._present:
             return None
@@ -269,6 +274,7 @@ class Referee:
 
         Returns:
             "target held", "removed <label>" or "restored".
+
         """
         if record.target_grasped:
             return "target held"

@@ -1,8 +1,9 @@
 """Put a scene file into a PyBullet world: spawn the table and objects, settle them, measure visibility.
 
 The initial view of every trial looks at the *workspace centre*: the mean xy of the objects' file
-positions, at :data:`WORKSPACE_CENTER_HEIGHT_M` above the table. The experimenter sets the clutter up there; it says nothing
-about where the target is, so the decision logic may use it like a real robot's configured workspace.
+positions, at :data:`WORKSPACE_CENTER_HEIGHT_M` above the table. The experimenter sets the clutter up
+there; it says nothing about where the target is, so the decision logic may use it like a real robot's
+configured workspace.
 """
 
 from __future__ import annotations
@@ -12,7 +13,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as pb
 
-from drivers.pybullet.objects import ContactSettings, ShapeSettings, create_drop_box, create_object, create_table
+from drivers.pybullet.objects import (
+    ContactSettings,
+    ShapeSettings,
+    create_drop_box,
+    create_object,
+    create_table,
+)
 from drivers.pybullet.rendering import RenderSettings, render
 from visograsp_bt.core.transforms import Mat4
 from visograsp_bt.core.types import CameraIntrinsics
@@ -38,6 +45,7 @@ class SpawnedScene:
         scene: the scene file they came from.
         table_id: body id of the table.
         body_ids: object label -> body id, in file order.
+
     """
 
     scene: Scene
@@ -80,6 +88,7 @@ class SettleSettings:
         rest_time_s: ... for this long counts as at rest.
         off_table_margin_m: an object whose centre is below the table top by more than this, or outside
             the table's footprint, fell off.
+
     """
 
     max_time_s: float = 3.0
@@ -97,6 +106,7 @@ class SettleReport:
         sim_time_s: simulated time spent settling.
         at_rest: every object came to rest within ``max_time_s``.
         max_displacement_m: label -> distance from the file position to the settled position (m).
+
     """
 
     sim_time_s: float
@@ -121,6 +131,7 @@ def spawn_scene(
 
     Returns:
         The spawned bodies.
+
     """
     contact = contact or ContactSettings()
     shape = shape or ShapeSettings()
@@ -176,10 +187,13 @@ def settle(client_id: int, spawned: SpawnedScene, *, settings: SettleSettings | 
 
     Raises:
         UserInputError: an object fell off the table (the scene file is unusable as written).
+
     """
     settings = settings or SettleSettings()
-    start = {label: np.array(pb.getBasePositionAndOrientation(b, physicsClientId=client_id)[0])
-             for label, b in spawned.body_ids.items()}
+    start = {
+        label: np.array(pb.getBasePositionAndOrientation(b, physicsClientId=client_id)[0])
+        for label, b in spawned.body_ids.items()
+    }
     t = 0.0
     if spawned.scene.drop_box_m is not None:
         walls = create_drop_box(client_id, spawned.scene.drop_box_m, shape=ShapeSettings())
@@ -190,11 +204,15 @@ def settle(client_id: int, spawned: SpawnedScene, *, settings: SettleSettings | 
     fallen = off_table_labels(client_id, spawned, settings.off_table_margin_m)
     if fallen:
         raise UserInputError(
-            f"scene '{spawned.scene.name}': object(s) {', '.join(repr(f) for f in fallen)} fell off the table "
-            "while the scene settled; move them (field 'position') onto the table"
+            f"scene '{spawned.scene.name}': object(s) {', '.join(repr(f) for f in fallen)} "
+            "fell off the table while the scene settled; move them (field 'position') onto the table"
         )
     moved = {
-        label: float(np.linalg.norm(np.array(pb.getBasePositionAndOrientation(b, physicsClientId=client_id)[0]) - start[label]))
+        label: float(
+            np.linalg.norm(
+                np.array(pb.getBasePositionAndOrientation(b, physicsClientId=client_id)[0]) - start[label]
+            )
+        )
         for label, b in spawned.body_ids.items()
     }
     return SettleReport(sim_time_s=t + t_free, at_rest=at_rest, max_displacement_m=moved)
@@ -218,6 +236,7 @@ class Visibility:
     Attributes:
         visible_px: pixels of the object in the full scene's segmentation.
         unoccluded_px: pixels it would cover with every other object removed.
+
     """
 
     visible_px: int
@@ -225,7 +244,7 @@ class Visibility:
 
     @property
     def fraction(self) -> float:
-        """visible / unoccluded (0 when it is outside the image altogether)."""
+        """Visible / unoccluded (0 when it is outside the image altogether)."""
         return self.visible_px / self.unoccluded_px if self.unoccluded_px else 0.0
 
 
@@ -250,11 +269,15 @@ def visibility(
 
     Returns:
         Label -> visibility.
+
     """
     settings = render_settings or RenderSettings()
     _, _, ids = render(client_id, T_world_camera, intrinsics, settings)
     states = {
-        b: (pb.getBasePositionAndOrientation(b, physicsClientId=client_id), pb.getBaseVelocity(b, physicsClientId=client_id))
+        b: (
+            pb.getBasePositionAndOrientation(b, physicsClientId=client_id),
+            pb.getBaseVelocity(b, physicsClientId=client_id),
+        )
         for b in spawned.body_ids.values()
     }
     out: dict[str, Visibility] = {}
@@ -265,7 +288,9 @@ def visibility(
             (pos, quat), _ = states[body]
             pb.resetBasePositionAndOrientation(body, pos, quat, physicsClientId=client_id)
             _, _, alone = render(client_id, T_world_camera, intrinsics, settings)
-            pb.resetBasePositionAndOrientation(body, PARKING_POSITION_M, (0, 0, 0, 1), physicsClientId=client_id)
+            pb.resetBasePositionAndOrientation(
+                body, PARKING_POSITION_M, (0, 0, 0, 1), physicsClientId=client_id
+            )
             out[label] = Visibility(int(np.count_nonzero(ids == body)), int(np.count_nonzero(alone == body)))
     finally:
         for b, ((pos, quat), (v, w)) in states.items():

@@ -39,6 +39,7 @@ class InitialViewSettings:
         elevation_deg: elevation above the horizontal (paper: 45 deg).
         azimuth_deg: azimuth about world z (180: from the robot's -x side).
         jitter_deg: uniform jitter (+-) of elevation and azimuth, drawn from the trial seed (deg).
+
     """
 
     radius_m: float = INITIAL_VIEW_RADIUS_M
@@ -67,6 +68,7 @@ class SimTrial:
         referee: the ground-truth referee (for the trial runner and evaluation only).
         settle_report: how the scene settled.
         T_world_camera_initial: the initial camera pose.
+
     """
 
     scene: Scene
@@ -100,6 +102,7 @@ class SimTrial:
 
         Raises:
             UserInputError: an object fell off the table while settling, or the initial view is out of reach.
+
         """
         settings = settings or TrialSettings()
         world = SimWorld(world_config or SimWorldConfig(), seed)
@@ -112,7 +115,9 @@ class SimTrial:
             spawned = spawn_scene(world.client_id, scene)
             report = settle(world.client_id, spawned, settings=settings.settle)
             if hidden_target:
-                label = choose_hidden_target(world.client_id, spawned, world.camera.pose(), world.camera.intrinsics)
+                label = choose_hidden_target(
+                    world.client_id, spawned, world.camera.pose(), world.camera.intrinsics
+                )
                 scene = scene.with_target(label)
                 spawned = SpawnedScene(scene=scene, table_id=spawned.table_id, body_ids=spawned.body_ids)
             world.camera.set_instance_metadata(spawned.instance_metadata())
@@ -133,4 +138,6 @@ class SimTrial:
 def initial_camera_pose(scene: Scene, view: InitialViewSettings, rng: np.random.Generator) -> Mat4:
     """The jittered initial ``T_world_camera`` looking at the scene's workspace centre."""
     d_el, d_az = rng.uniform(-view.jitter_deg, view.jitter_deg, size=2)
-    return view_on_sphere(workspace_center(scene), view.radius_m, view.elevation_deg + d_el, view.azimuth_deg + d_az)
+    return view_on_sphere(
+        workspace_center(scene), view.radius_m, view.elevation_deg + d_el, view.azimuth_deg + d_az
+    )

@@ -39,9 +39,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     parser = subparsers.add_parser("scene", help="look at or generate a scene")
     sub = parser.add_subparsers(dest="scene_command", metavar="ACTION")
     sub.required = True
-    show = sub.add_parser("show", help="settle a scene and write the initial wrist view (color, depth, segmentation)")
-    show.add_argument("scene", help="bundled name, scene file, or random-pile:SEED[:N] / random-packed:SEED[:N]")
-    show.add_argument("--out", type=Path, required=True, help="directory for color.png, depth.png, segmentation.png")
+    show = sub.add_parser(
+        "show", help="settle a scene and write the initial wrist view (color, depth, segmentation)"
+    )
+    show.add_argument(
+        "scene", help="bundled name, scene file, or random-pile:SEED[:N] / random-packed:SEED[:N]"
+    )
+    show.add_argument(
+        "--out", type=Path, required=True, help="directory for color.png, depth.png, segmentation.png"
+    )
     show.add_argument("--seed", type=int, default=0, help="trial seed (initial-view jitter)")
     show.add_argument("--width", type=int, default=SHOW_WIDTH_PX, help="image width (px)")
     show.add_argument("--height", type=int, default=SHOW_HEIGHT_PX, help="image height (px)")
@@ -97,7 +103,9 @@ def depth_image(depth_m: NDArray[np.float32]) -> NDArray[np.uint8]:
 
 def segmentation_image(instance_ids: NDArray[np.int32]) -> NDArray[np.uint8]:
     """One random (seeded) colour per instance, background black; BGR for cv2."""
-    palette = np.random.default_rng(SEGMENTATION_SEED).integers(60, 256, size=(int(instance_ids.max()) + 2, 3))
+    palette = np.random.default_rng(SEGMENTATION_SEED).integers(
+        60, 256, size=(int(instance_ids.max()) + 2, 3)
+    )
     out = np.zeros((*instance_ids.shape, 3), dtype=np.uint8)
     mask = instance_ids >= 0
     out[mask] = palette[instance_ids[mask]].astype(np.uint8)
@@ -139,12 +147,20 @@ def show_scene(args: argparse.Namespace) -> int:
     for obj in scene.objects:
         c = boxes[obj.label].center_world
         mark = " (target)" if obj.label == scene.target else ""
-        table.add_row(f"{obj.label}{mark}", obj.shape, obj.color_name, f"{c[0]:+.2f} {c[1]:+.2f} {c[2]:+.2f}",
-                      str(pixels[obj.label]), f"{100.0 * vis[obj.label].fraction:.0f}")
+        table.add_row(
+            f"{obj.label}{mark}",
+            obj.shape,
+            obj.color_name,
+            f"{c[0]:+.2f} {c[1]:+.2f} {c[2]:+.2f}",
+            str(pixels[obj.label]),
+            f"{100.0 * vis[obj.label].fraction:.0f}",
+        )
     _console().print(table)
     report = trial.settle_report
-    print(f"settled in {report.sim_time_s:.2f} s sim time (at rest: {report.at_rest}); "
-          f"images {args.width}x{args.height} written to {args.out}")
+    print(
+        f"settled in {report.sim_time_s:.2f} s sim time (at rest: {report.at_rest}); "
+        f"images {args.width}x{args.height} written to {args.out}"
+    )
     return 0
 
 
@@ -162,7 +178,10 @@ def generate_scene(args: argparse.Namespace) -> int:
         return 2
     trial.world.close()
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    header = f"# Random {args.kind} scene (seed {args.seed}); target: the object least visible from the initial view.\n"
+    header = (
+        f"# Random {args.kind} scene (seed {args.seed}); "
+        "target: the object least visible from the initial view.\n"
+    )
     args.out.write_text(header + trial.scene.to_yaml(), encoding="utf-8")
     print(f"wrote {args.out} (target '{trial.scene.target}', {len(trial.scene.objects)} objects)")
     return 0

@@ -78,12 +78,14 @@ def _hex_to_rgb(code: str) -> tuple[float, float, float]:
     return (int(code[1:3], 16) / 255.0, int(code[3:5], 16) / 255.0, int(code[5:7], 16) / 255.0)
 
 
-CSS_COLORS: dict[str, tuple[float, float, float]] = {name: _hex_to_rgb(code) for name, code in CSS_COLORS_HEX.items()}
+CSS_COLORS: dict[str, tuple[float, float, float]] = {
+    name: _hex_to_rgb(code) for name, code in CSS_COLORS_HEX.items()
+}
 """CSS colour name -> (r, g, b) in 0..1."""
 
 
 def normalize_color_name(name: str) -> str:
-    """The table key for a user-written name: lower case, spaces and hyphens removed ("Dark Red" -> "darkred")."""
+    """Table key of a user-written name: lower case, no spaces or hyphens ("Dark Red" -> "darkred")."""
     return name.lower().replace(" ", "").replace("-", "").replace("_", "")
 
 

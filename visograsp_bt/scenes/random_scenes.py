@@ -31,6 +31,7 @@ class Prototype:
         size_min: smallest extents (x, y, z).
         size_max: largest extents (x, y, z).
         round_xy: x and y extents are equal (cups, cans, balls).
+
     """
 
     noun: str
@@ -81,6 +82,7 @@ class RandomSceneSettings:
         packed_gap_m: gap between neighbouring packed footprints (m).
         packed_tries: placement attempts per packed object before the region counts as full.
         density_kg_m3: density for the objects' masses (m^3 of their bounding box, times a fill factor).
+
     """
 
     pile_radius_m: float = 0.06
@@ -93,7 +95,9 @@ class RandomSceneSettings:
     density_kg_m3: float = 300.0
 
 
-def _sample_object(rng: np.random.Generator, prototypes: list[Prototype], used: set[str]) -> tuple[Prototype, str, str, list[float]]:
+def _sample_object(
+    rng: np.random.Generator, prototypes: list[Prototype], used: set[str]
+) -> tuple[Prototype, str, str, list[float]]:
     proto = prototypes[int(rng.integers(len(prototypes)))]
     words = [w for w in COLOR_WORDS if f"{w} {proto.noun}" not in used]
     word = words[int(rng.integers(len(words)))]
@@ -119,6 +123,7 @@ def random_pile_scene(seed: int, n_objects: int = 6, *, settings: RandomSceneSet
 
     Returns:
         The scene (target: a placeholder, see the module docstring).
+
     """
     settings = settings or RandomSceneSettings()
     rng = np.random.default_rng(seed)
@@ -130,10 +135,23 @@ def random_pile_scene(seed: int, n_objects: int = 6, *, settings: RandomSceneSet
         used.add(label)
         radius = 0.5 * float(np.linalg.norm(size))  # bounding sphere: any orientation fits the drop slot
         r, phi = settings.pile_radius_m * np.sqrt(rng.uniform()), rng.uniform(0.0, 2.0 * np.pi)
-        position = [round(float(r * np.cos(phi)), 4), round(float(r * np.sin(phi)), 4), round(bottom + radius, 4)]
+        position = [
+            round(float(r * np.cos(phi)), 4),
+            round(float(r * np.sin(phi)), 4),
+            round(bottom + radius, 4),
+        ]
         rpy = [round(float(a), 1) for a in rng.uniform(-180.0, 180.0, size=3)]
-        objects.append(ObjectSpec(label=label, shape=proto.shape, size=size, color=color, position=position,
-                                  rpy_deg=rpy, mass=_mass(size, settings)))
+        objects.append(
+            ObjectSpec(
+                label=label,
+                shape=proto.shape,
+                size=size,
+                color=color,
+                position=position,
+                rpy_deg=rpy,
+                mass=_mass(size, settings),
+            )
+        )
         bottom += 2.0 * radius + settings.pile_drop_gap_m
     return Scene(
         name=f"random-pile-{seed}-{n_objects}",
@@ -144,7 +162,9 @@ def random_pile_scene(seed: int, n_objects: int = 6, *, settings: RandomSceneSet
     )
 
 
-def random_packed_scene(seed: int, n_objects: int = 6, *, settings: RandomSceneSettings | None = None) -> Scene:
+def random_packed_scene(
+    seed: int, n_objects: int = 6, *, settings: RandomSceneSettings | None = None
+) -> Scene:
     """Upright objects packed next to each other around the origin.
 
     Each new object touches (up to ``packed_gap_m``) a random object already placed, in a random
@@ -157,6 +177,7 @@ def random_packed_scene(seed: int, n_objects: int = 6, *, settings: RandomSceneS
 
     Returns:
         The scene (target: a placeholder, see the module docstring).
+
     """
     settings = settings or RandomSceneSettings()
     rng = np.random.default_rng(seed)
@@ -174,9 +195,13 @@ def random_packed_scene(seed: int, n_objects: int = 6, *, settings: RandomSceneS
             else:
                 anchor, r_anchor = centres[int(rng.integers(len(centres)))]
                 phi = rng.uniform(0.0, 2.0 * np.pi)
-                xy = anchor + (r_anchor + radius + settings.packed_gap_m) * np.array([np.cos(phi), np.sin(phi)])
+                xy = anchor + (r_anchor + radius + settings.packed_gap_m) * np.array(
+                    [np.cos(phi), np.sin(phi)]
+                )
             inside = np.all(np.abs(xy) + radius <= half_region)
-            free = all(np.linalg.norm(xy - c) >= r + radius + settings.packed_gap_m - 1e-9 for c, r in centres)
+            free = all(
+                np.linalg.norm(xy - c) >= r + radius + settings.packed_gap_m - 1e-9 for c, r in centres
+            )
             if inside and free:
                 break
         else:
@@ -185,8 +210,17 @@ def random_packed_scene(seed: int, n_objects: int = 6, *, settings: RandomSceneS
         centres.append((xy, radius))
         yaw = round(float(rng.uniform(-180.0, 180.0)), 1)
         position = [round(float(xy[0]), 4), round(float(xy[1]), 4), round(size[2] / 2.0 + 0.001, 4)]
-        objects.append(ObjectSpec(label=label, shape=proto.shape, size=size, color=color, position=position,
-                                  rpy_deg=[0.0, 0.0, yaw], mass=_mass(size, settings)))
+        objects.append(
+            ObjectSpec(
+                label=label,
+                shape=proto.shape,
+                size=size,
+                color=color,
+                position=position,
+                rpy_deg=[0.0, 0.0, yaw],
+                mass=_mass(size, settings),
+            )
+        )
     return Scene(
         name=f"random-packed-{seed}-{n_objects}",
         description=f"Random packed scene of {len(objects)} upright objects (seed {seed})",
@@ -210,12 +244,15 @@ def random_scene_from_name(name: str) -> Scene | None:
 
     Raises:
         UserInputError: the prefix matches but the seed or count is not a non-negative integer.
+
     """
     kind, _, rest = name.partition(":")
     if kind not in RANDOM_SCENE_KINDS or not rest:
         return None
     parts = rest.split(":")
     if len(parts) > 2 or not all(p.isdigit() for p in parts) or (len(parts) == 2 and int(parts[1]) < 1):
-        raise UserInputError(f"random scene '{name}': expected {kind}:SEED or {kind}:SEED:N_OBJECTS (integers, N >= 1)")
+        raise UserInputError(
+            f"random scene '{name}': expected {kind}:SEED or {kind}:SEED:N_OBJECTS (integers, N >= 1)"
+        )
     n = int(parts[1]) if len(parts) == 2 else DEFAULT_RANDOM_OBJECTS
     return RANDOM_SCENE_KINDS[kind](int(parts[0]), n)

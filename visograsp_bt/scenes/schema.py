@@ -41,7 +41,9 @@ class ObjectSpec(BaseModel):
     label: Annotated[str, Field(strict=True, min_length=1)]
     shape: Shape
     size: Vec3Field
-    color: Annotated[str, Field(strict=True)] | Annotated[list[StrictFloat], Field(min_length=3, max_length=3)]
+    color: (
+        Annotated[str, Field(strict=True)] | Annotated[list[StrictFloat], Field(min_length=3, max_length=3)]
+    )
     pattern: Pattern = "plain"
     position: Vec3Field
     rpy_deg: Vec3Field = Field(default_factory=lambda: [0.0, 0.0, 0.0])
@@ -59,7 +61,9 @@ class ObjectSpec(BaseModel):
     def _known_color(cls, v: str | list[float]) -> str | list[float]:
         if isinstance(v, str):
             if css_rgb(v) is None:
-                raise ValueError(f"unknown colour name '{v}' (use a CSS colour name such as 'red' or [r, g, b])")
+                raise ValueError(
+                    f"unknown colour name '{v}' (use a CSS colour name such as 'red' or [r, g, b])"
+                )
             return normalize_color_name(v)
         if any(c < 0.0 or c > 1.0 for c in v):
             raise ValueError(f"rgb components must lie in 0..1, got {v}")
@@ -68,8 +72,12 @@ class ObjectSpec(BaseModel):
     @model_validator(mode="after")
     def _shape_extents(self) -> ObjectSpec:
         sx, sy, sz = self.size
-        if self.shape == "sphere" and (abs(sx - sy) > SPHERE_EXTENT_TOLERANCE_M or abs(sx - sz) > SPHERE_EXTENT_TOLERANCE_M):
-            raise ValueError(f"field 'size': a sphere needs three equal extents, got {self.size} (use 'ellipsoid')")
+        if self.shape == "sphere" and (
+            abs(sx - sy) > SPHERE_EXTENT_TOLERANCE_M or abs(sx - sz) > SPHERE_EXTENT_TOLERANCE_M
+        ):
+            raise ValueError(
+                f"field 'size': a sphere needs three equal extents, got {self.size} (use 'ellipsoid')"
+            )
         return self
 
     @property
@@ -112,7 +120,8 @@ class Scene(BaseModel):
         for i, obj in enumerate(self.objects):
             if obj.label in seen:
                 raise ValueError(
-                    f"object {i} ('{obj.label}'), field 'label': duplicate label, already used by object {seen[obj.label]}"
+                    f"object {i} ('{obj.label}'), field 'label': duplicate label, "
+                    f"already used by object {seen[obj.label]}"
                 )
             seen[obj.label] = i
             x, y, z = obj.position
@@ -122,7 +131,9 @@ class Scene(BaseModel):
                     f"(|x| <= {half_x}, |y| <= {half_y}, z >= 0 m)"
                 )
         if self.target not in seen:
-            raise ValueError(f"field 'target': '{self.target}' is not the label of any object ({sorted(seen)})")
+            raise ValueError(
+                f"field 'target': '{self.target}' is not the label of any object ({sorted(seen)})"
+            )
         return self
 
     def object(self, label: str) -> ObjectSpec:
@@ -138,7 +149,9 @@ class Scene(BaseModel):
 
     def to_yaml(self) -> str:
         """The scene as a YAML document that :func:`parse_scene` reads back to an equal scene."""
-        return yaml.safe_dump(self.model_dump(mode="json", exclude_none=True), sort_keys=False, default_flow_style=None)
+        return yaml.safe_dump(
+            self.model_dump(mode="json", exclude_none=True), sort_keys=False, default_flow_style=None
+        )
 
 
 BUNDLED_PACKAGE = "visograsp_bt.scenes.bundled"
@@ -186,6 +199,7 @@ def parse_scene(text: str, source: str = "<string>") -> Scene:
     Raises:
         UserInputError: bad YAML or a field that violates the contract; the message names ``source``,
             the object (index and label) and the field.
+
     """
     try:
         data = yaml.safe_load(text)
@@ -211,6 +225,7 @@ def load_scene(name_or_path: str | Path) -> Scene:
 
     Raises:
         UserInputError: unknown name, unreadable file, or an invalid scene (see :func:`parse_scene`).
+
     """
     name = str(name_or_path)
     if name in bundled_scene_names():
