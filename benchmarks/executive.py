@@ -15,7 +15,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from py_trees.common import Status
@@ -102,7 +102,7 @@ def measure(name: str, make: Any) -> dict[str, float]:
         cpu0 = time.process_time()
         outcome = run_tree(
             leaf,
-            FakeWorld(image_size=IMAGE_SIZE),
+            cast(World, FakeWorld(image_size=IMAGE_SIZE)),
             period_s=PERIOD_S,
             max_sim_time_s=TICKS * PERIOD_S,
             observers=observers,

@@ -34,16 +34,13 @@ def build_layout() -> fl.Layout:
     depth = fl.ImagePanel(
         title="Depth", config=fl.ImageConfig(image_mode=fl.ImageModeConfig(image_topic="/camera/depth"))
     )
+    topics: dict[str, fl.BaseRendererTopicSettings] = {
+        THREE_D_TOPICS[0]: fl.BaseRendererPointCloudTopicSettings(visible=True, point_size=3.0)
+    }
+    topics |= {topic: fl.BaseRendererSceneUpdateTopicSettings(visible=True) for topic in THREE_D_TOPICS[1:]}
     scene = fl.ThreeDeePanel(
         title="Scene",
-        config=fl.ThreeDeeConfig(
-            follow_tf=WORLD_FRAME,
-            fixed_frame=WORLD_FRAME,
-            topics={
-                topic: fl.BaseRendererSceneUpdateTopicSettings(visible=True) for topic in THREE_D_TOPICS[1:]
-            }
-            | {THREE_D_TOPICS[0]: fl.BaseRendererPointCloudTopicSettings(visible=True, point_size=3.0)},
-        ),
+        config=fl.ThreeDeeConfig(follow_tf=WORLD_FRAME, fixed_frame=WORLD_FRAME, topics=topics),
     )
     tree_state = fl.RawMessagesPanel(
         title="Tree state", config=fl.RawMessagesConfig(topic_path="/tree/state")
