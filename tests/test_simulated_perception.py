@@ -12,9 +12,9 @@ from visograsp_bt.perception.amov3d import Amov3D, SkipReason
 from visograsp_bt.perception.box_metrics import box_iou
 from visograsp_bt.perception.interfaces import Detection2D, InstanceMask, KnownObject, ObjectDescription
 from visograsp_bt.perception.simulated import (
-    DepthNoiseParams,
+    EdgeArtifactParams,
     SimulatedParams,
-    add_depth_noise,
+    add_edge_artifacts,
     simulated_backends,
 )
 
@@ -174,12 +174,12 @@ def test_pipeline_skips_bad_masks_with_reasons() -> None:
     assert update.added == () and not update.target_visible and len(amov.objects) == 0
 
 
-def test_depth_noise_is_seeded_and_keeps_invalid_pixels_invalid() -> None:
+def test_edge_artifacts_are_seeded_and_only_touch_edges() -> None:
     frame, _ = view(180.0)
-    a = add_depth_noise(frame, params=DepthNoiseParams(), rng=np.random.default_rng(1))
-    b = add_depth_noise(frame, params=DepthNoiseParams(), rng=np.random.default_rng(1))
+    a = add_edge_artifacts(frame, params=EdgeArtifactParams(), rng=np.random.default_rng(1))
+    b = add_edge_artifacts(frame, params=EdgeArtifactParams(), rng=np.random.default_rng(1))
     assert np.array_equal(a.depth_m, b.depth_m)
     assert np.all(a.depth_m[frame.depth_m == 0] == 0)
     valid = (a.depth_m > 0) & (frame.depth_m > 0)
     err = np.abs(a.depth_m[valid] - frame.depth_m[valid])
-    assert np.median(err) == pytest.approx(0.0015, abs=0.0015) and err.max() > 0.02  # flying edge pixels
+    assert np.median(err) == 0.0 and err.max() > 0.02  # flying pixels at edges, interiors untouched

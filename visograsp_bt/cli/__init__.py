@@ -18,6 +18,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "visograsp_bt.cli.vlm_cmd",
     "visograsp_bt.cli.field_cmd",
     "visograsp_bt.cli.grasps_cmd",
+    "visograsp_bt.cli.perceive_cmd",
 )
 """Sub-command modules, in the order ``visograsp --help`` lists them."""
 

@@ -51,6 +51,8 @@ class LiftingParams:
         min_cluster_fraction: clusters smaller than this fraction of the largest are dropped.
         min_points: fewer points than this (after filtering) and the object is skipped.
         min_extent_m: box sides are at least this long (m), so a single visible face has a volume.
+        extent_percentile: the box spans the points from this percentile to 100 minus it along each axis
+            (0 = min/max); a small trim ignores the noise tails of depth images.
         box_fit: "upright" (gravity-aligned, default) or "pca" (full 3D PCA).
     """
 
@@ -63,6 +65,7 @@ class LiftingParams:
     min_cluster_fraction: float = 0.2
     min_points: int = 15
     min_extent_m: float = 0.005
+    extent_percentile: float = 0.0
     box_fit: BoxFit = "upright"
 
 
@@ -178,7 +181,8 @@ def fit_box(points: NDArray[np.float64], *, params: LiftingParams) -> OrientedBo
     """
     R = _pca_rotation(points) if params.box_fit == "pca" and len(points) >= 3 else _upright_rotation(points)
     local = points @ R
-    lo, hi = local.min(axis=0), local.max(axis=0)
+    lo = np.percentile(local, params.extent_percentile, axis=0)
+    hi = np.percentile(local, 100.0 - params.extent_percentile, axis=0)
     center_local = 0.5 * (lo + hi)
     extent = np.maximum(hi - lo, params.min_extent_m)
     return OrientedBox(center_world=R @ center_local, R_world_box=R, extent_m=extent)

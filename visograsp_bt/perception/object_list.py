@@ -18,6 +18,14 @@ Label votes: every merge adds ``score * min(1, n_points / vote_full_points)`` to
 (clear, large views count more). The object's label is the label of largest weight; ties go to the label
 seen first. Colour and pattern are voted the same way.
 
+Support completion (gravity prior, upright boxes only): the lower part of an object is often hidden
+(the bottom of a sphere, the base behind a neighbour), so the box is extended down to the surface it
+rests on when the gap is at most ``max_support_gap_m``: the table top ``support_z_m``, the top of an
+object below it (xy footprints overlap), or the floor (min z) of a container whose opening the object
+fits through (largest footprint side <= the container's smaller side - ``container_wall_m``); the
+highest such surface at or below the object's lowest point wins. ``support_z_m=None`` disables it.
+The box fitted to the points alone is kept as ``raw_box`` for association.
+
 Memory: the accumulated points are voxel-downsampled after every merge and capped at ``max_points`` by
 an evenly spaced subsample; the box is refitted from them (``fit_box``). Objects out of view stay in the
 list; :meth:`ObjectList.remove` takes out an object that was grasped away.
@@ -37,6 +45,9 @@ from visograsp_bt.perception.interfaces import KnownObject, ObjectDescription
 from visograsp_bt.perception.labels import is_container_label, label_similarity
 from visograsp_bt.perception.lifting import LiftingParams, fit_box, voxel_downsample
 
+UPRIGHT_COS = 0.999
+"""A box whose third axis has at least this cosine with world z is upright (support completion applies)."""
+
 
 @dataclass(frozen=True)
 class ObjectListParams:
@@ -53,6 +64,10 @@ class ObjectListParams:
         max_points: cap on the accumulated points per object.
         target_min_similarity: minimum label similarity for :meth:`ObjectList.find_target`.
         alternative_label_discount: a target matching only a minority label of an object scores this much less.
+        support_z_m: height of the table top in the world frame (m); None disables support completion.
+        max_support_gap_m: largest gap between an object's lowest point and its support that is filled (m).
+        support_tolerance_m: a surface up to this much above the lowest point still supports it (m).
+        container_wall_m: an object fits into a container if it is this much narrower than its opening (m).
         lifting: box fit and voxel size for the accumulated points.
     """
 
@@ -66,6 +81,10 @@ class ObjectListParams:
     max_points: int = 4000
     target_min_similarity: float = 0.5
     alternative_label_discount: float = 0.9
+    support_z_m: float | None = 0.0
+    max_support_gap_m: float = 0.15
+    support_tolerance_m: float = 0.01
+    container_wall_m: float = 0.01
     lifting: LiftingParams = field(default_factory=LiftingParams)
 
 
@@ -97,6 +116,7 @@ class MergeResult:
 @dataclass
 class _Track:
     obj: SceneObject
+    raw_box: OrientedBox
     label_votes: dict[str, float]
     color_votes: dict[str, float]
     pattern_votes: dict[str, float]
@@ -164,7 +184,40 @@ class ObjectList:
                 results.append(MergeResult(assigned[i], merged=True))
             else:
                 results.append(MergeResult(self._add(obs, box, stamp_s), merged=False))
+        self._complete_supports()
         return results
+
+    def _complete_supports(self) -> None:
+        """Extend every upright box down to its support (see module docstring)."""
+        p = self.params
+        if p.support_z_m is None:
+            return
+        raws = {oid: t.raw_box for oid, t in self._tracks.items()}
+        for oid, t in self._tracks.items():
+            box = raws[oid]
+            if abs(box.R_world_box[2, 2]) < UPRIGHT_COS:
+                t.obj.box = box
+                continue
+            low = box.min_z
+            surfaces = [p.support_z_m]
+            for other_id, other in raws.items():
+                if other_id == oid or not _xy_overlap(box, other):
+                    continue
+                surfaces.append(other.max_z)
+                label = self._tracks[other_id].obj.label
+                if is_container_label(label) and max(box.extent_m[:2]) <= min(other.extent_m[:2]) - p.container_wall_m:
+                    surfaces.append(other.min_z)
+            below = [z for z in surfaces if z <= low + p.support_tolerance_m]
+            support = max(below) if below else low
+            gap = low - support
+            if 0.0 < gap <= p.max_support_gap_m:
+                center = box.center_world.copy()
+                center[2] -= gap / 2.0
+                extent = box.extent_m.copy()
+                extent[2] += gap
+                t.obj.box = OrientedBox(center, box.R_world_box, extent)
+            else:
+                t.obj.box = box
 
     def find_target(self, target: str) -> SceneObject | None:
         """The object that best matches the target prompt, or None when nothing matches well enough.
@@ -209,7 +262,7 @@ class ObjectList:
 
     def _association_score(self, obs: Observation, box: OrientedBox, track: _Track) -> float | None:
         p = self.params
-        old = track.obj.box
+        old = track.raw_box
         overlap = overlap_of_smaller(box, old)
         near = _near_fraction(obs.points_world, track.obj.points_world, p.point_near_m)
         geometry = max(overlap, near)
@@ -233,7 +286,7 @@ class ObjectList:
         w = self._weight(obs)
         d = obs.description
         obj = SceneObject(oid, d.label, d.color, d.pattern, d.relation, box, obs.points_world, 1, stamp_s)
-        self._tracks[oid] = _Track(obj, {d.label: w}, {d.color: w}, {d.pattern: w})
+        self._tracks[oid] = _Track(obj, box, {d.label: w}, {d.color: w}, {d.pattern: w})
         return oid
 
     def _merge(self, track: _Track, obs: Observation, stamp_s: float) -> None:
@@ -248,9 +301,16 @@ class ObjectList:
         if len(pts) > self.params.max_points:
             pts = pts[np.linspace(0, len(pts) - 1, self.params.max_points).astype(int)]
         obj.points_world = pts
-        obj.box = fit_box(pts, params=self.params.lifting)
+        track.raw_box = fit_box(pts, params=self.params.lifting)
+        obj.box = track.raw_box
         obj.n_views += 1
         obj.last_seen_s = stamp_s
+
+
+def _xy_overlap(a: OrientedBox, b: OrientedBox) -> bool:
+    """Whether the xy footprints (axis-aligned bounds of the corners) of two boxes overlap."""
+    ca, cb = a.corners()[:, :2], b.corners()[:, :2]
+    return bool(np.all(ca.min(axis=0) <= cb.max(axis=0)) and np.all(cb.min(axis=0) <= ca.max(axis=0)))
 
 
 def _with_color(label: str, color: str) -> str:

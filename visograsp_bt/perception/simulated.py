@@ -13,7 +13,8 @@ detector agree on the same confusion in a frame, and runs repeat exactly:
 * eroded masks: the segmenter erodes every mask by ``erode_px``.
 
 The VLM's reasoning answers come from :mod:`~visograsp_bt.perception.occlusion_reasoning` over the
-object list it is given, restricted to objects visible now. :func:`add_depth_noise` degrades depth.
+object list it is given, restricted to objects visible now. :func:`add_edge_artifacts` adds the
+flying pixels of real depth sensors at object edges.
 """
 
 from __future__ import annotations
@@ -228,33 +229,29 @@ def simulated_backends(
 
 
 @dataclass(frozen=True)
-class DepthNoiseParams:
-    """A structured-light/ToF-like depth error model.
+class EdgeArtifactParams:
+    """Depth artefacts at object edges that a renderer does not produce (sensor noise is the camera's).
 
     Attributes:
-        sigma_m: constant part of the per-pixel Gaussian noise (m).
-        sigma_per_m2: part growing with depth squared (m per m^2).
-        dropout_probability: fraction of pixels that read invalid (0).
         edge_jump_m: pixels whose 3x3 neighbourhood spans more depth than this are edge pixels (m).
         flying_pixel_probability: an edge pixel takes a random depth between its neighbours' min and max.
+        dropout_probability: fraction of all valid pixels that read invalid (0).
     """
 
-    sigma_m: float = 0.001
-    sigma_per_m2: float = 0.0025
-    dropout_probability: float = 0.01
     edge_jump_m: float = 0.02
     flying_pixel_probability: float = 0.5
+    dropout_probability: float = 0.01
 
 
-def add_depth_noise(frame: RGBDFrame, *, params: DepthNoiseParams, rng: np.random.Generator) -> RGBDFrame:
-    """A copy of ``frame`` with noisy depth: Gaussian (sigma grows with z^2), dropouts, flying edge pixels."""
+def add_edge_artifacts(frame: RGBDFrame, *, params: EdgeArtifactParams, rng: np.random.Generator) -> RGBDFrame:
+    """A copy of ``frame`` with flying pixels at depth edges (mixed foreground/background) and dropouts."""
     d = frame.depth_m.astype(np.float64)
     valid = np.isfinite(d) & (d > 0)
     lo = ndimage.minimum_filter(np.where(valid, d, np.inf), size=3)
     hi = ndimage.maximum_filter(np.where(valid, d, 0.0), size=3)
     edge = valid & (hi - lo > params.edge_jump_m)
     fly = edge & (rng.random(d.shape) < params.flying_pixel_probability)
-    noisy = d + rng.normal(size=d.shape) * (params.sigma_m + params.sigma_per_m2 * d**2)
-    noisy[fly] = lo[fly] + rng.random(int(fly.sum())) * (hi[fly] - lo[fly])
-    noisy[~valid | (rng.random(d.shape) < params.dropout_probability)] = 0.0
-    return replace(frame, depth_m=noisy.astype(np.float32))
+    out = d.copy()
+    out[fly] = lo[fly] + rng.random(int(fly.sum())) * (hi[fly] - lo[fly])
+    out[~valid | (rng.random(d.shape) < params.dropout_probability)] = 0.0
+    return replace(frame, depth_m=out.astype(np.float32))
