@@ -61,7 +61,7 @@ def test_numpy_kinematics_match_pybullet_link_frames(world: SimWorld) -> None:
         world.teleport_to_joints(q)
         tcp = pb.getLinkState(
             world.robot_body_id,
-            world.arm._tcp_link,
+            world.tcp_link_id,
             computeForwardKinematics=True,
             physicsClientId=world.client_id,
         )

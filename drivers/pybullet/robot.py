@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as pb
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation, Slerp
 
 from drivers.protocols import MotionError, MotionState
 from drivers.pybullet.assets.ur10e_2f85 import (
@@ -23,15 +22,8 @@ from drivers.pybullet.assets.ur10e_2f85 import (
     ARM_MAX_VELOCITY_RADPS,
     CAMERA_OFFSET_IN_TCP_M,
 )
-from drivers.pybullet.kinematics import (
-    JOINT_LOWER_RAD,
-    JOINT_UPPER_RAD,
-    DlsParams,
-    forward_kinematics,
-    pose_error,
-    refine_ik,
-    wrap_near,
-)
+from drivers.pybullet.ik import IK_SEEDS_RAD, IkConfig, IkSolver
+from drivers.pybullet.kinematics import JOINT_LOWER_RAD, JOINT_UPPER_RAD, forward_kinematics
 from drivers.pybullet.trajectory import (
     JointLimits,
     JointTrajectory,
@@ -40,11 +32,14 @@ from drivers.pybullet.trajectory import (
     TrajectoryError,
 )
 from drivers.pybullet.twist import TwistLimits, joint_velocity_for_twist
-from visograsp_bt.core.transforms import Mat4, make_transform, rotation_angle_rad, to_pos_quat
+from visograsp_bt.core.transforms import Mat4, make_transform
 from visograsp_bt.core.types import JointState
 
-HOME_JOINTS_RAD = (-0.456, -1.814, 2.576, -3.065, -1.254, -0.334)
+HOME_JOINTS_RAD = IK_SEEDS_RAD[0]
 """The paper's initial view: camera at 45 deg elevation, 0.4 m from the table centre, robot's side."""
+
+MIN_LINE_LENGTH_M = 1e-6
+"""Lines shorter than this are timed as if this long (avoids dividing by zero)."""
 
 T_TCP_CAMERA = make_transform(t=CAMERA_OFFSET_IN_TCP_M)
 """Hand-eye transform of the wrist camera: optical axes parallel to the TCP axes, offset beside the palm."""
@@ -60,18 +55,10 @@ class SimArmConfig:
         max_jerk_radps3: joint jerk limit (rad/s^3).
         reach_tolerance_rad: a move has reached its target when every joint is this close (rad).
         settle_timeout_s: time after the trajectory's end allowed for the joints to settle (s).
-        ik_position_tolerance_m: an IK solution whose TCP misses the target by more is rejected (m).
-        ik_rotation_tolerance_rad: ... or whose orientation misses by more (rad).
-        ik_seeds_rad: extra seed configurations tried after the current joints when IK fails.
-        dls: damped-least-squares refinement settings.
-        pybullet_ik_iterations: iterations of PyBullet's IK, the initial guess for the refinement.
+        ik: inverse kinematics and straight-line sampling settings.
         linear_speed_mps: TCP speed of ``linear=True`` moves (m/s).
         linear_acceleration_mps2: TCP acceleration of linear moves (m/s^2).
         linear_jerk_mps3: TCP jerk of linear moves (m/s^3).
-        linear_rotation_radius_m: converts rotation to path length for linear moves (m per rad).
-        linear_step_m: spacing of the IK samples along a linear move (m).
-        linear_max_joint_step_rad: a larger joint change between samples means the line crosses a
-            singularity or a branch switch and is refused (rad).
         workspace_min_world: lower corner of the box the TCP must stay in (m).
         workspace_max_world: upper corner of that box (m).
         twist: limits of Cartesian velocity commands.
@@ -87,21 +74,10 @@ class SimArmConfig:
     max_jerk_radps3: float = 30.0
     reach_tolerance_rad: float = 2e-3
     settle_timeout_s: float = 1.0
-    ik_position_tolerance_m: float = 0.002
-    ik_rotation_tolerance_rad: float = float(np.radians(1.0))
-    ik_seeds_rad: tuple[tuple[float, ...], ...] = (
-        HOME_JOINTS_RAD,
-        (0.0, -1.2, 1.6, -1.97, -1.5708, 0.0),
-        (0.0, -2.4, 1.2, 0.0, 1.5708, 0.0),
-    )
-    dls: DlsParams = field(default_factory=DlsParams)
-    pybullet_ik_iterations: int = 50
+    ik: IkConfig = field(default_factory=IkConfig)
     linear_speed_mps: float = 0.1
     linear_acceleration_mps2: float = 0.5
     linear_jerk_mps3: float = 5.0
-    linear_rotation_radius_m: float = 0.2
-    linear_step_m: float = 0.005
-    linear_max_joint_step_rad: float = 0.1
     workspace_min_world: tuple[float, float, float] = (-0.9, -0.7, 0.0)
     workspace_max_world: tuple[float, float, float] = (0.7, 0.7, 1.2)
     twist: TwistLimits = field(default_factory=TwistLimits)
@@ -150,7 +126,7 @@ class SimArm:
                 pads while the gripper closes on or holds an object).
 
         """
-        self._client, self._body, self._joints, self._tcp_link = client_id, body_id, joint_ids, tcp_link_id
+        self._client, self._body, self._joints = client_id, body_id, joint_ids
         self._T_world_base = T_world_base
         self._config = config
         self._limits = config.joint_limits()
@@ -158,12 +134,7 @@ class SimArm:
         self._exempt_links = exempt_links
         self._ws_min = np.asarray(config.workspace_min_world)
         self._ws_max = np.asarray(config.workspace_max_world)
-        self._num_dofs = pb.getNumJoints(body_id, physicsClientId=client_id)
-        self._dof_joints = [
-            j
-            for j in range(self._num_dofs)
-            if pb.getJointInfo(body_id, j, physicsClientId=client_id)[2] != pb.JOINT_FIXED
-        ]
+        self._ik = IkSolver(client_id, body_id, tcp_link_id, T_world_base, config=config.ik)
         q = self.joint_state().positions
         self._setpoint = (q, np.zeros(6), np.zeros(6))
         self._traj: Trajectory | None = None
@@ -201,26 +172,18 @@ class SimArm:
     ) -> NDArray[np.float64] | None:
         """Joint positions within the limits that put the TCP at ``T_world_tcp``, or None.
 
-        For each seed (the current joints first, then ``ik_seeds_rad``) damped least squares starts from
-        the seed itself (which keeps the arm in its current branch) and then from PyBullet's IK solution;
-        a solution is accepted only if its forward kinematics lies within ``ik_position_tolerance_m`` /
-        ``ik_rotation_tolerance_rad``.
+        See :meth:`drivers.pybullet.ik.IkSolver.solve`: the solution is verified by forward kinematics
+        against ``SimArmConfig.ik``'s tolerances.
 
         Args:
             T_world_tcp: target TCP pose.
             q_seed: preferred seed (default: the current joints).
 
         Returns:
-            Joint positions (rad), or None when no seed converges.
+            Joint positions (rad), or None when unreachable.
 
         """
-        first = self.joint_state().positions if q_seed is None else np.asarray(q_seed, dtype=float)
-        for seed in (first, *map(np.asarray, self._config.ik_seeds_rad)):
-            for q0 in (seed, self._pybullet_ik(T_world_tcp, seed)):
-                q = refine_ik(T_world_tcp, wrap_near(q0, first), self._T_world_base, params=self._config.dls)
-                if self._ik_ok(T_world_tcp, q):
-                    return wrap_near(q, first)
-        return None
+        return self._ik.solve(T_world_tcp, self.joint_state().positions if q_seed is None else q_seed)
 
     def move_to_joints(self, q_target: NDArray[np.float64]) -> MotionState:
         """Start a jerk-limited move to ``q_target``; refused with ``JOINT_LIMIT`` outside the limits."""
@@ -250,15 +213,11 @@ class SimArm:
                     MotionError.UNREACHABLE, f"no IK solution for TCP at {np.round(p, 3).tolist()}"
                 )
             return self.move_to_joints(q)
-        q_path, message = self._line_ik(T_world_tcp)
+        q_path, message = self._ik.solve_line(self.joint_state().positions, T_world_tcp)
         if q_path is None:
             return self._refuse(MotionError.UNREACHABLE, message)
         c = self._config
-        length = max(float(np.linalg.norm(p - self.tcp_pose()[:3, 3])), 1e-6)
-        length = max(
-            length,
-            c.linear_rotation_radius_m * rotation_angle_rad(self.tcp_pose()[:3, :3], T_world_tcp[:3, :3]),
-        )
+        length = max(self._ik.line_length_m(self.tcp_pose(), T_world_tcp), MIN_LINE_LENGTH_M)
         limits = (
             c.linear_speed_mps / length,
             c.linear_acceleration_mps2 / length,
@@ -390,53 +349,6 @@ class SimArm:
         if self._traj is not None or self._twist is not None:
             return self._setpoint
         return (self.joint_state().positions, np.zeros(6), np.zeros(6))
-
-    def _pybullet_ik(self, T_world_tcp: Mat4, seed: NDArray[np.float64]) -> NDArray[np.float64]:
-        pos, quat = to_pos_quat(T_world_tcp)
-        n = len(self._dof_joints)
-        current = np.zeros(n)
-        current[:6] = seed
-        q = pb.calculateInverseKinematics(
-            self._body,
-            self._tcp_link,
-            pos.tolist(),
-            quat.tolist(),
-            currentPositions=current.tolist(),
-            maxNumIterations=self._config.pybullet_ik_iterations,
-            physicsClientId=self._client,
-        )
-        return np.asarray(q[:6], dtype=float)
-
-    def _ik_ok(self, T_world_tcp: Mat4, q: NDArray[np.float64]) -> bool:
-        err = pose_error(T_world_tcp, forward_kinematics(q, self._T_world_base))
-        return bool(
-            np.linalg.norm(err[:3]) <= self._config.ik_position_tolerance_m
-            and np.linalg.norm(err[3:]) <= self._config.ik_rotation_tolerance_rad
-            and np.all(q >= JOINT_LOWER_RAD)
-            and np.all(q <= JOINT_UPPER_RAD)
-        )
-
-    def _line_ik(self, T_goal: Mat4) -> tuple[NDArray[np.float64] | None, str]:
-        """Joint positions along the straight line from the current TCP pose to ``T_goal``."""
-        c = self._config
-        q = self.joint_state().positions
-        T_start = forward_kinematics(q, self._T_world_base)
-        dist = float(np.linalg.norm(T_goal[:3, 3] - T_start[:3, 3]))
-        angle = rotation_angle_rad(T_start[:3, :3], T_goal[:3, :3])
-        n = max(2, int(np.ceil(max(dist, angle * c.linear_rotation_radius_m) / c.linear_step_m)))
-        slerp = Slerp([0.0, 1.0], Rotation.from_matrix([T_start[:3, :3], T_goal[:3, :3]]))
-        path = [q]
-        for s in np.linspace(0.0, 1.0, n + 1)[1:]:
-            T = make_transform(slerp(s).as_matrix(), (1 - s) * T_start[:3, 3] + s * T_goal[:3, 3])
-            q_next = refine_ik(T, path[-1], self._T_world_base, params=c.dls)
-            if not self._ik_ok(T, q_next) or np.max(np.abs(q_next - path[-1])) > c.linear_max_joint_step_rad:
-                p = np.round(T[:3, 3], 3).tolist()
-                return (
-                    None,
-                    f"straight line to {np.round(T_goal[:3, 3], 3).tolist()} leaves the reachable set at {p}",
-                )
-            path.append(q_next)
-        return np.asarray(path), ""
 
     def _contact_over_limit(self) -> str | None:
         exempt = self._exempt_links()

@@ -101,6 +101,8 @@ class SimWorld:
             for j in range(pb.getNumJoints(self.robot_body_id, physicsClientId=self.client_id))
         }
         self.arm_joint_ids = tuple(joints[n] for n in ARM_JOINT_NAMES)
+        self.tcp_link_id = links[TCP_LINK]
+        self.camera_link_id = links[CAMERA_LINK]
         self.finger_link_ids = tuple(links[n] for n in FINGER_LINKS)
         self.gripper_link_ids = tuple(links[n] for n in GRIPPER_LINKS)
         self.gripper = SimGripper(
