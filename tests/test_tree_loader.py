@@ -10,6 +10,7 @@ import py_trees
 import pytest
 from py_trees.common import Status
 
+from behaviours.generic import StatusQueue
 from visograsp_bt.cli import tree_cmd
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.clock import SimClock
@@ -292,3 +293,21 @@ def test_tree_show_prints_tree_and_exits_2_on_bad_file(
     args = parser.parse_args(["tree", "show", str(bad)])
     assert args.func(args) == 2
     assert capsys.readouterr().err.startswith(f"visograsp: {bad}:2: unknown node type 'Sequense'")
+
+
+def test_parallel_ticks_every_child_every_tick_by_default(tmp_path: Path) -> None:
+    path = write(tmp_path, "p.yaml", """\
+        root:
+          Parallel:
+            name: Root
+            policy: success_on_selected
+            selected: [Wait]
+            children:
+              - StatusQueue: {name: Observe, eventually: SUCCESS}
+              - WaitSimTime: {name: Wait, duration_s: 0.2}
+        """)
+    tree = load_tree(path)
+    # Expect: RUNNING, RUNNING, SUCCESS when Wait succeeds; Observe is ticked on all three ticks
+    assert tick_to_end(tree) == [Status.RUNNING, Status.RUNNING, Status.SUCCESS]
+    observe = tree.root.children[0]
+    assert isinstance(observe, StatusQueue) and observe.ticks == 3

@@ -32,8 +32,9 @@ class ParallelParams:
 
     policy: ParallelPolicyName
     """When the parallel succeeds: all children, one child, or the ``selected`` ones."""
-    synchronise: bool = True
-    """success_on_all/selected: do not re-tick children that already succeeded."""
+    synchronise: bool = False
+    """success_on_all/selected: do not re-tick children that already succeeded (py_trees' default is
+    True; here False, so that every child is ticked every tick unless the file asks otherwise)."""
     selected: tuple[str, ...] = ()
     """success_on_selected: names of the children that must succeed."""
 

@@ -37,6 +37,9 @@ DEFAULT_PERIOD_S = 0.1
 DEFAULT_MAX_SIM_TIME_S = 600.0
 """Upper bound of a run's sim time when the caller gives none (s)."""
 
+SIM_TIME_DECIMALS = 9
+"""Reported sim time is rounded to 1 ns (sums of 0.1 s periods are not exact in floating point)."""
+
 ACTIVITY_STREAM_SIZE = 100_000
 """Blackboard activity items kept per tick (the stream is cleared after every tick)."""
 
@@ -179,7 +182,7 @@ def _loop(
         outcome.ticks += 1
         world.step(period_s)
         clock.advance(period_s)
-        outcome.sim_time_s = clock.now_s() - start_s
+        outcome.sim_time_s = round(clock.now_s() - start_s, SIM_TIME_DECIMALS)
         if bt.root.status == Status.SUCCESS:
             outcome.reason = EndReason.SUCCESS
             return
