@@ -150,7 +150,9 @@ def test_exception_mid_run_stops_arm_and_leaves_logs_readable(tmp_path: Path) ->
     assert world.arm.stops >= 1 and world.closed
     assert counter.closed and counter.ticks == 3
     lines = (tmp_path / "run" / "ticks.jsonl").read_text().splitlines()
-    assert "header" in json.loads(lines[0]) and [json.loads(x)["tick"] for x in lines[1:]] == [1, 2, 3]
+    header = json.loads(lines[0])["header"]
+    assert [n["type"] for n in header["nodes"]] == ["Selector", "CheckBlackboardFlag", "CountUp"]
+    assert [json.loads(x)["tick"] for x in lines[1:]] == [1, 2, 3]
     with (tmp_path / "run" / "run.mcap").open("rb") as f:
         summary = make_reader(f).get_summary()
     assert summary is not None

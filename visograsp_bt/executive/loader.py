@@ -74,6 +74,7 @@ class LoadedTree:
         defaults: the parameter defaults from the file(s).
         initial_blackboard: values to write before the first tick.
         leaves: every leaf, in tree order.
+        node_types: node path -> the type name used in the file (logs show these, not py_trees classes).
     """
 
     path: Path
@@ -84,6 +85,7 @@ class LoadedTree:
     defaults: dict[str, Any]
     initial_blackboard: dict[str, Any]
     leaves: list[LeafInfo]
+    node_types: dict[str, str]
 
 
 def parse_set_args(items: Sequence[str]) -> dict[str, str]:
@@ -145,6 +147,7 @@ def load_tree(
         defaults=defaults,
         initial_blackboard=initial,
         leaves=builder.leaves,
+        node_types=builder.node_types,
     )
 
 
@@ -178,6 +181,7 @@ class _Builder:
         self.registry = registry
         self.parameters = parameters
         self.leaves: list[LeafInfo] = []
+        self.node_types: dict[str, str] = {}
         self.reads: list[_Read] = []
         self.written: set[str] = set()
 
@@ -240,6 +244,7 @@ class _Builder:
         node_type = self.node_type(node)
         name = node.name or node.type
         path = f"{parent_path}{PATH_SEPARATOR}{name}" if parent_path else name
+        self.node_types[path] = node.type
         label = f"{node.type} '{name}'"
         params = self.params(node, node_type, label)
         self._check_shape(node, node_type, label)

@@ -45,13 +45,19 @@ class NodeRecord:
     node: Behaviour
 
 
-def index_nodes(root: Behaviour) -> list[NodeRecord]:
-    """Every node in depth-first order with its ``/``-joined name path."""
+def index_nodes(root: Behaviour, types: Mapping[str, str] | None = None) -> list[NodeRecord]:
+    """Every node in depth-first order with its ``/``-joined name path.
+
+    Args:
+        root: the tree's root.
+        types: path -> type name to report (the tree file's names); the py_trees class name otherwise.
+    """
     out: list[NodeRecord] = []
+    types = types or {}
 
     def visit(node: Behaviour, prefix: str, depth: int) -> None:
         path = f"{prefix}{PATH_SEPARATOR}{node.name}" if prefix else node.name
-        out.append(NodeRecord(path, type(node).__name__, depth, node))
+        out.append(NodeRecord(path, types.get(path, type(node).__name__), depth, node))
         for child in node.children:
             visit(child, path, depth + 1)
 

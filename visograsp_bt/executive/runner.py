@@ -139,7 +139,8 @@ def run_tree(
         for key, value in seed.items():
             Blackboard.set(_absolute(key), value)
         bt.setup(world=world, clock=clock, **(services or {}))
-        _loop(bt, world, clock, period_s, stop_when, observers, max_sim_time_s, outcome)
+        types = tree.node_types if isinstance(tree, LoadedTree) else {}
+        _loop(bt, types, world, clock, period_s, stop_when, observers, max_sim_time_s, outcome)
     except KeyboardInterrupt:
         outcome.reason, outcome.detail = EndReason.INTERRUPTED, "KeyboardInterrupt"
     except Exception as exc:  # noqa: BLE001 - any failure must end the run cleanly and be reported
@@ -154,6 +155,7 @@ def run_tree(
 
 def _loop(
     bt: py_trees.trees.BehaviourTree,
+    types: Mapping[str, str],
     world: World,
     clock: Clock,
     period_s: float,
@@ -162,7 +164,7 @@ def _loop(
     max_sim_time_s: float,
     outcome: RunOutcome,
 ) -> None:
-    nodes = tuple(index_nodes(bt.root))
+    nodes = tuple(index_nodes(bt.root, types))
     previous = {n.path: Status.INVALID for n in nodes}
     start_s = clock.now_s()
     while True:
