@@ -101,7 +101,7 @@ class WaitSimTime(Leaf):
 
 
 class ErrorCodesPresent(Leaf):
-    """SUCCESS if the ``error_code`` input is one of ``codes`` (ErrorCode names), else FAILURE.
+    """SUCCESS if the ``code`` input is one of ``codes`` (ErrorCode names), else FAILURE.
 
     The recovery condition of nav2's ``AreErrorCodesPresent``. Its input port ``code`` reads the key
     ``error_code`` unless remapped to the key an action's ``error_code`` output was remapped to.

@@ -296,7 +296,10 @@ def test_tree_show_prints_tree_and_exits_2_on_bad_file(
 
 
 def test_parallel_ticks_every_child_every_tick_by_default(tmp_path: Path) -> None:
-    path = write(tmp_path, "p.yaml", """\
+    path = write(
+        tmp_path,
+        "p.yaml",
+        """\
         root:
           Parallel:
             name: Root
@@ -305,9 +308,22 @@ def test_parallel_ticks_every_child_every_tick_by_default(tmp_path: Path) -> Non
             children:
               - StatusQueue: {name: Observe, eventually: SUCCESS}
               - WaitSimTime: {name: Wait, duration_s: 0.2}
-        """)
+        """,
+    )
     tree = load_tree(path)
     # Expect: RUNNING, RUNNING, SUCCESS when Wait succeeds; Observe is ticked on all three ticks
     assert tick_to_end(tree) == [Status.RUNNING, Status.RUNNING, Status.SUCCESS]
     observe = tree.root.children[0]
     assert isinstance(observe, StatusQueue) and observe.ticks == 3
+
+
+def test_tree_types_documents_parameters_and_ports(capsys: pytest.CaptureFixture[str]) -> None:
+    parser = argparse.ArgumentParser()
+    tree_cmd.register(parser.add_subparsers())
+    args = parser.parse_args(["tree", "types", "WaitSimTime", "ErrorCodesPresent"])
+    assert args.func(args) == 0
+    out = capsys.readouterr().out
+    assert "duration_s: float (required) -- How long to wait (s of run time)." in out
+    assert "code: ErrorCode [key error_code]" in out and "error_msg: str" in out
+    args = parser.parse_args(["tree", "types", "Wait"])
+    assert args.func(args) == 2 and "did you mean" in capsys.readouterr().err

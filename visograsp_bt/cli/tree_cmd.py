@@ -1,4 +1,4 @@
-"""``visograsp tree show FILE [--set k=v ...] [--dot out.svg]``: validate and print a tree file."""
+"""``visograsp tree show FILE [--set k=v ...] [--dot out.svg]`` and ``visograsp tree types [TYPE ...]``."""
 
 from __future__ import annotations
 
@@ -11,6 +11,8 @@ import py_trees
 
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.loader import ERROR_DEFAULTS, LoadedTree, load_tree, parse_set_args
+from visograsp_bt.executive.node_docs import describe_type
+from visograsp_bt.executive.registry import default_registry
 
 GRAPHVIZ = "dot"
 
@@ -41,6 +43,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     show.add_argument("--dot", type=Path, metavar="OUT", help="also draw the tree (svg/png/pdf by suffix)")
     show.set_defaults(func=show_tree)
+    types = sub.add_parser("types", help="list the node types a tree file may use, with parameters and ports")
+    types.add_argument("names", nargs="*", metavar="TYPE", help="only these types (default: all)")
+    types.set_defaults(func=list_types)
 
 
 def show_tree(args: argparse.Namespace) -> int:
@@ -53,6 +58,21 @@ def show_tree(args: argparse.Namespace) -> int:
     print(describe(tree))
     if args.dot is not None:
         print(write_dot(tree, args.dot))
+    return 0
+
+
+def list_types(args: argparse.Namespace) -> int:
+    """Print the reference of registered types; exit code 2 for an unknown name."""
+    registry = default_registry()
+    names = args.names or registry.names()
+    for name in names:
+        node_type = registry.get(name)
+        if node_type is None:
+            close = registry.suggest(name)
+            hint = f"; did you mean {' or '.join(close)}?" if close else ""
+            print(f"visograsp: unknown node type '{name}'{hint}", file=sys.stderr)
+            return 2
+        print(describe_type(node_type) + "\n")
     return 0
 
 
