@@ -7,8 +7,11 @@ from pathlib import Path
 import pybullet as pb
 import pytest
 
+from drivers.pybullet.rendering import RenderSettings, render
 from drivers.pybullet.scene_builder import settle, spawn_scene, visibility
 from drivers.pybullet.trial import SimTrial
+from visograsp_bt.core.types import CameraIntrinsics
+from visograsp_bt.core.views import view_on_sphere
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.scenes.random_scenes import random_packed_scene, random_pile_scene, random_scene_from_name
 from visograsp_bt.scenes.schema import bundled_scene_names, load_scene, parse_scene
@@ -159,3 +162,22 @@ def test_object_falling_off_the_table_rejects_the_scene() -> None:
             settle(client, spawned)
     finally:
         pb.disconnect(client)
+
+
+def test_patterns_show_in_the_rendered_image() -> None:
+    def spread_of_box(pattern: str) -> float:
+        scene = parse_scene(
+            GOOD.replace("    color: [0.1, 0.2, 0.9]\n", f"    color: orange\n    pattern: {pattern}\n")
+        )
+        client = pb.connect(pb.DIRECT)
+        try:
+            spawned = spawn_scene(client, scene)
+            T = view_on_sphere((0.1, 0.1, 0.03), 0.3, 45.0, 180.0)
+            color, _, ids = render(client, T, CameraIntrinsics.femto_mega(160, 120), RenderSettings())
+            pixels = color[ids == spawned.body_ids["blue box"]].astype(float)
+            assert len(pixels) > 100
+            return float(pixels.mean(axis=1).std())
+        finally:
+            pb.disconnect(client)
+
+    assert spread_of_box("checkered") > 2.0 * spread_of_box("plain")

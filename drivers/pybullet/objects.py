@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
+from drivers.pybullet.patterns import apply_pattern
 from visograsp_bt.scenes.schema import TABLE_SIZE_M, ObjectSpec
 
 
@@ -178,10 +179,14 @@ def _solid_shapes(
     kw = {"physicsClientId": client_id}
     if spec.shape == "box":
         half = [sx / 2.0, sy / 2.0, sz / 2.0]
-        return (
-            pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, **kw),
-            pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=rgba, **kw),
+        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, **kw)
+        if spec.pattern == "plain":
+            return col, pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=rgba, **kw)
+        verts, tris, normals, uvs = _box_mesh(np.asarray(half))
+        vis = pb.createVisualShape(
+            pb.GEOM_MESH, vertices=verts, indices=tris, normals=normals, uvs=uvs, rgbaColor=rgba, **kw
         )
+        return col, vis
     if spec.shape == "sphere":
         r = sx / 2.0
         return (
@@ -197,9 +202,43 @@ def _solid_shapes(
     return (
         pb.createCollisionShape(pb.GEOM_MESH, vertices=verts, **kw),
         pb.createVisualShape(
-            pb.GEOM_MESH, vertices=verts, indices=tris, normals=normals, rgbaColor=rgba, **kw
+            pb.GEOM_MESH,
+            vertices=verts,
+            indices=tris,
+            normals=normals,
+            uvs=_cylindrical_uvs(verts, spec),
+            rgbaColor=rgba,
+            **kw,
         ),
     )
+
+
+def _box_mesh(
+    half: NDArray[np.float64],
+) -> tuple[list[list[float]], list[int], list[list[float]], list[list[float]]]:
+    """A box as 6 quads with their own 0..1 texture coordinates (PyBullet's GEOM_BOX has no usable UVs)."""
+    verts, tris, normals, uvs = [], [], [], []
+    for axis in range(3):
+        u_axis, v_axis = (axis + 1) % 3, (axis + 2) % 3
+        for sign in (-1.0, 1.0):
+            base = len(verts)
+            for du, dv in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+                p = np.zeros(3)
+                p[axis], p[u_axis], p[v_axis] = sign, du, dv
+                verts.append((p * half).tolist())
+                normals.append([sign if i == axis else 0.0 for i in range(3)])
+                uvs.append([(du + 1) / 2.0, (dv + 1) / 2.0])
+            quad = [base, base + 1, base + 2, base, base + 2, base + 3]
+            tris.extend(quad if sign > 0 else [quad[0], quad[2], quad[1], quad[3], quad[5], quad[4]])
+    return verts, tris, normals, uvs
+
+
+def _cylindrical_uvs(verts: list[list[float]], spec: ObjectSpec) -> list[list[float]]:
+    """Texture coordinates of mesh vertices: u around the z axis, v along it (for pattern textures)."""
+    p = np.asarray(verts) / (np.asarray(spec.size) / 2.0)
+    u = np.arctan2(p[:, 1], p[:, 0]) / (2.0 * np.pi) + 0.5
+    v = (np.clip(p[:, 2], -1.0, 1.0) + 1.0) / 2.0
+    return np.column_stack([u, v]).tolist()
 
 
 @dataclass(frozen=True)
@@ -316,4 +355,5 @@ def create_object(client_id: int, spec: ObjectSpec, *, contact: ContactSettings,
         restitution=contact.restitution,
         physicsClientId=client_id,
     )
+    apply_pattern(client_id, body, spec.pattern, spec.rgb)
     return body
