@@ -189,7 +189,12 @@ def _loop(
             outcome.reason = EndReason.SUCCESS
             return
         if bt.root.status == Status.FAILURE:
-            outcome.reason, outcome.detail = EndReason.FAILURE, bt.root.feedback_message
+            tip = bt.root.tip()
+            message = tip.feedback_message if tip is not None else bt.root.feedback_message
+            outcome.reason, outcome.detail = (
+                EndReason.FAILURE,
+                f"{info.tip}: {message}" if info.tip else message,
+            )
             return
         stop = stop_when() if stop_when is not None else None
         if stop:
