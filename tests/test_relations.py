@@ -131,6 +131,7 @@ def test_rules_object_above_stack_grasps_the_topmost_first() -> None:
     d = decide([obj(1, CUBE, "target"), obj(2, lid, "lid"), obj(3, ball, "ball")], 1)
     assert d.kind is DecisionKind.REMOVE_OBJECT_ABOVE
     assert d.object_id == 3
+    assert d.high_occluder_ids == (3,)  # reported for the tree even when removal comes first
     assert "below" in d.reason
 
 
@@ -154,8 +155,13 @@ def test_rules_low_neighbours_are_ignored_and_unknown_target() -> None:
     assert decide(objects, None).object_id is None
 
 
-def test_rules_target_inside_an_upturned_container() -> None:
+def test_rules_target_inside_a_tall_container_views_first_then_removes_it() -> None:
     target = box((0.0, 0.0, 0.02), (0.04, 0.04, 0.04))
     cup = box((0.0, 0.0, 0.06), (0.1, 0.1, 0.12))
-    d = decide([obj(1, target, "target"), obj(2, cup, "cup")], 1)
-    assert d.kind is DecisionKind.REMOVE_OCCLUDER and d.object_id == 2
+    far_tall = box((0.3, 0.0, 0.1), (0.05, 0.05, 0.2))
+    objects = [obj(1, target, "target"), obj(2, cup, "cup"), obj(3, far_tall, "bottle")]
+    d = decide(objects, 1)
+    assert d.kind is DecisionKind.VIEW_PLAN and set(d.high_occluder_ids) == {2, 3}
+    assert d.proximal_high_ids == (2,)
+    removal = decide(objects, 1, target_graspable=False, at_stagnation=True)
+    assert removal.kind is DecisionKind.REMOVE_OCCLUDER and removal.object_id == 2

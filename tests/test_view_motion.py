@@ -9,6 +9,7 @@ from visograsp_bt.core.transforms import Mat4, make_transform
 from visograsp_bt.core.types import OrientedBox
 from visograsp_bt.planning.velocity_field import Hemisphere, VelocityField
 from visograsp_bt.planning.view_motion import (
+    FieldFollower,
     MotionParams,
     StepOutcome,
     camera_to_tcp,
@@ -76,7 +77,8 @@ def test_unreachable_region_is_never_entered_and_the_step_says_so() -> None:
     path = follow_field(field, HEMI.point(np.radians(45.0), np.radians(150.0)), is_reachable=is_reachable)
     assert path.positions_world[:, 0].max() <= limit_x
     assert any(s.projected for s in path.steps)
-    assert path.outcome in (StepOutcome.BLOCKED, StepOutcome.STAGNANT)
+    assert path.outcome is StepOutcome.BLOCKED
+    assert len(path.steps) < PARAMS.max_steps
     assert all(s.reason for s in path.steps)
     assert path.positions_world[-1][0] > path.positions_world[0][0]  # still made progress
 
@@ -106,10 +108,21 @@ def test_tcp_twist_carries_the_camera_to_the_next_pose() -> None:
     s1 = next_view(field, s0.position_world, T_world_camera_now=s0.T_world_camera)
     v, w = tcp_twist(s0.T_world_camera, s1.T_world_camera, T_tcp_camera, PARAMS.dt_s)
     T0 = camera_to_tcp(s0.T_world_camera, T_tcp_camera)
-    T1 = make_transform(
-        Rotation.from_rotvec(w * PARAMS.dt_s).as_matrix() @ T0[:3, :3], T0[:3, 3] + v * PARAMS.dt_s
-    )
-    assert np.allclose(T1 @ T_tcp_camera, s1.T_world_camera, atol=1e-9)
+
+    def integrate(v: np.ndarray, w: np.ndarray, n: int = 200) -> Mat4:
+        T = T0.copy()  # rigid motion with a constant twist of the TCP origin, in small steps
+        for _ in range(n):
+            dt = PARAMS.dt_s / n
+            T = make_transform(Rotation.from_rotvec(w * dt).as_matrix() @ T[:3, :3], T[:3, 3] + v * dt)
+        return T
+
+    T1 = integrate(v, w)
+    assert np.allclose(T1 @ T_tcp_camera, s1.T_world_camera, atol=2e-4)
+    # A big re-aim is rate-limited, but the camera position still lands where it should.
+    T_aim = s1.T_world_camera @ make_transform(Rotation.from_euler("x", 30, degrees=True).as_matrix())
+    v, w = tcp_twist(s0.T_world_camera, T_aim, T_tcp_camera, PARAMS.dt_s, max_angular_speed_radps=0.6)
+    assert np.isclose(np.linalg.norm(w), 0.6)
+    assert np.allclose((integrate(v, w) @ T_tcp_camera)[:3, 3], T_aim[:3, 3], atol=2e-4)
 
 
 def test_ik_reachability_wraps_a_solver() -> None:
@@ -124,3 +137,21 @@ def test_ik_reachability_wraps_a_solver() -> None:
     assert reachable(make_transform(t=[0.0, 0.0, 0.3]))
     assert not reachable(make_transform(t=[0.0, 0.0, 0.22]))  # TCP at 0.17
     assert np.isclose(seen[0][2, 3], 0.25)
+    far_branch = ik_reachability(solve_ik, T_tcp_camera, joint_positions=lambda: np.full(6, 1.0))
+    assert not far_branch(make_transform(t=[0.0, 0.0, 0.3]))  # solution 1 rad away from the joints
+    near_branch = ik_reachability(solve_ik, T_tcp_camera, joint_positions=lambda: np.full(6, 0.2))
+    assert near_branch(make_transform(t=[0.0, 0.0, 0.3]))
+
+
+def test_follower_stops_when_the_arm_does_not_follow() -> None:
+    field = VelocityField.from_boxes(TARGET, [TALL], HEMI)
+    follower = FieldFollower(field)
+    x = HEMI.point(np.radians(50.0), np.radians(150.0))
+    outcomes = []
+    for _ in range(3 * PARAMS.progress_window):
+        s = follower.step(x)  # the camera never moves: the commands are not executed
+        outcomes.append(s.outcome)
+        if s.done:
+            break
+    assert outcomes[-1] is StepOutcome.BLOCKED and "no net progress" in follower.steps[-1].reason
+    assert len(outcomes) == PARAMS.progress_window + 1

@@ -2,9 +2,9 @@
 
 i) target Below something → that object is grasped first; ii) a High object in Proximity → grasp the
 target if it is graspable, otherwise the occluder must go (after the view has been optimised);
-iii) Low objects are ignored; iv) High occluders trigger V-NBV. One addition the paper leaves implicit:
-a target whose centre lies inside another object's box (a cup turned over it) cannot be exposed by any
-view, so that object must go.
+iii) Low objects are ignored; iv) High occluders trigger V-NBV. When the field has stagnated and the
+target is still not graspable, the High occluder nearest to the target (a proximal one first) is named
+for removal (paper §IV-D, criterion iii; the tree may ask the VLM for the order instead).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ class DecisionKind(enum.Enum):
     """The target is Below ``object_id`` (rule i): grasp that object first."""
     REMOVE_OCCLUDER = "remove_occluder"
     """A High occluder must go: the view is already optimised (stagnation) and the target is still
-    not graspable, or the target sits inside the occluder's box."""
+    not graspable."""
     VIEW_PLAN = "view_plan"
     """High occluders hide the target: follow the V-NBV field (rule iv)."""
     TARGET_UNKNOWN = "target_unknown"
@@ -95,24 +95,17 @@ def decide(
     relations = compute_relations(ids, [o.box for o in objects], params=params)
     labels = {o.object_id: o.label for o in objects}
     target = by_id[target_id]
+    high = relations.high_relative_to(target_id)
+    proximal = set(relations.proximal_to(target_id))
+    proximal_high = tuple(i for i in high if i in proximal)
     if relations.objects_above(target_id):
         first = _topmost_above(relations, target_id)
         return PlanningDecision(
             DecisionKind.REMOVE_OBJECT_ABOVE,
             first,
-            reason=f"target '{target.label}' is below '{labels[first]}': grasp that first (rule i)",
-        )
-    high = relations.high_relative_to(target_id)
-    proximal = set(relations.proximal_to(target_id))
-    proximal_high = tuple(i for i in high if i in proximal)
-    container = [i for i in high if by_id[i].box.contains(np.asarray(target.box.center_world)[None])[0]]
-    if container:
-        return PlanningDecision(
-            DecisionKind.REMOVE_OCCLUDER,
-            container[0],
             high,
             proximal_high,
-            reason=f"target '{target.label}' lies inside the box of '{labels[container[0]]}': no view exposes it",
+            reason=f"target '{target.label}' is below '{labels[first]}': grasp that first (rule i)",
         )
     if not high:
         return PlanningDecision(

@@ -33,6 +33,9 @@ from visograsp_bt.planning.velocity_field import VelocityField
 
 _WORLD_UP = np.array([0.0, 0.0, 1.0])
 
+MAX_VIEW_ANGULAR_SPEED_RADPS = 0.6
+"""Default cap of the camera's rotation rate in :func:`tcp_twist` (rad/s), below the arm's 1 rad/s."""
+
 ReachabilityFn = Callable[[Mat4], bool]
 """``is_reachable(T_world_camera) -> bool``."""
 
@@ -48,10 +51,12 @@ class MotionParams:
         dt_s: control period (s); the runner ticks at 10 Hz.
         max_steps: bound on the steps of :func:`follow_field`.
         sphere_tolerance_m: a camera farther than this from the sphere first moves back onto it (m).
-        detour_angles_deg: rotations of an unreachable step about the radial axis to try (both senses).
+        detour_angles_deg: rotations of an unreachable step about the radial axis to try (both senses);
+            every failed candidate costs one IK query.
         detour_scales: step-length factors to try for every detour angle.
-        oscillation_window: steps over which :class:`FieldFollower` detects sliding back and forth.
-        oscillation_net_fraction: net/total displacement ratio below which that window oscillates.
+        progress_window: ticks over which :class:`FieldFollower` checks for net progress.
+        min_net_progress: net displacement / commanded path over that window below which the run
+            is a constrained stagnation.
     """
 
     max_speed_mps: float = 0.15
@@ -59,10 +64,10 @@ class MotionParams:
     dt_s: float = 0.1
     max_steps: int = 300
     sphere_tolerance_m: float = 0.005
-    detour_angles_deg: tuple[float, ...] = (15.0, 30.0, 45.0, 60.0, 75.0)
-    detour_scales: tuple[float, ...] = (1.0, 0.5, 0.25)
-    oscillation_window: int = 10
-    oscillation_net_fraction: float = 0.2
+    detour_angles_deg: tuple[float, ...] = (30.0, 60.0)
+    detour_scales: tuple[float, ...] = (1.0, 0.5)
+    progress_window: int = 10
+    min_net_progress: float = 0.25
 
 
 class StepOutcome(enum.Enum):
@@ -239,10 +244,13 @@ class ViewPath:
 class FieldFollower:
     """Stateful field following for a control loop (a leaf calls :meth:`step` once per tick).
 
-    On top of :func:`next_view` it remembers the path, and it ends a run that only slides back and
-    forth along a reachability boundary (every step of the last ``params.oscillation_window`` was a
-    detour and their net displacement is under ``params.oscillation_net_fraction`` of their length):
-    that is a constrained stagnation, reported as BLOCKED.
+    On top of :func:`next_view` it records the measured camera positions it is given and the step
+    lengths it commanded, and ends a run that makes no net progress: over the last
+    ``params.progress_window`` ticks the camera moved less than ``params.min_net_progress`` of the
+    commanded path (it slides back and forth along a reachability boundary, or the arm does not follow
+    the commands). That is a constrained stagnation, reported as BLOCKED.
+
+    ``field`` may be replaced between ticks (perception refines O'); the history is kept.
     """
 
     def __init__(
@@ -251,44 +259,44 @@ class FieldFollower:
         self.field = field
         self.is_reachable = is_reachable
         self.params = params
-        self.positions: list[Vec3] = []
+        self.measured: list[Vec3] = []
+        self.commanded_m: list[float] = []
         self.steps: list[ViewStep] = []
 
     @property
     def path_m(self) -> float:
-        """Length of the commanded camera path so far (m)."""
-        if len(self.positions) < 2:
+        """Length of the measured camera path so far (m)."""
+        if len(self.measured) < 2:
             return 0.0
-        return float(np.linalg.norm(np.diff(np.asarray(self.positions), axis=0), axis=1).sum())
+        return float(np.linalg.norm(np.diff(np.asarray(self.measured), axis=0), axis=1).sum())
 
     def step(self, x_world: ArrayLike, T_world_camera_now: Mat4 | None = None) -> ViewStep:
-        """The next view from the camera's current position (and pose, for a continuous roll)."""
+        """The next view from the camera's measured position (and pose, for a continuous roll)."""
         x = np.asarray(x_world, dtype=float)
-        if not self.positions:
-            self.positions.append(x)
+        self.measured.append(x)
         s = next_view(
             self.field, x, is_reachable=self.is_reachable, T_world_camera_now=T_world_camera_now, params=self.params
         )
-        if s.projected and self._oscillating(s):
+        if not s.done and self._stalled():
             s = ViewStep(
                 x,
                 camera_pose(x, self.field.target_world, T_world_camera_now),
-                s.field_world, s.normalized_speed, StepOutcome.BLOCKED,
-                "sliding back and forth along the reachable boundary: constrained stagnation",
+                s.field_world,
+                s.normalized_speed,
+                StepOutcome.BLOCKED,
+                f"no net progress over {self.params.progress_window} ticks (reach limit): constrained stagnation",
             )
         self.steps.append(s)
         if not s.done:
-            self.positions.append(s.position_world)
+            self.commanded_m.append(float(np.linalg.norm(s.position_world - x)))
         return s
 
-    def _oscillating(self, s: ViewStep) -> bool:
-        w = self.params.oscillation_window
-        recent = self.steps[-(w - 1) :]
-        if len(recent) < w - 1 or not all(r.projected for r in recent):
+    def _stalled(self) -> bool:
+        w = self.params.progress_window
+        if len(self.commanded_m) < w:
             return False
-        P = np.vstack([np.asarray(self.positions[-w:]), s.position_world[None]])
-        length = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
-        return float(np.linalg.norm(P[-1] - P[0])) < self.params.oscillation_net_fraction * length
+        net = float(np.linalg.norm(self.measured[-1] - self.measured[-1 - w]))
+        return net < self.params.min_net_progress * sum(self.commanded_m[-w:])
 
 
 def follow_field(
@@ -301,15 +309,18 @@ def follow_field(
     """Integrate the field from a start until stagnation, blocking, or ``params.max_steps`` (no arm)."""
     follower = FieldFollower(field, is_reachable=is_reachable, params=params)
     x = np.asarray(x_start_world, dtype=float)
+    positions = [x]
     T_now: Mat4 | None = None
     for _ in range(params.max_steps):
         s = follower.step(x, T_now)
         if s.done:
             break
         x, T_now = s.position_world, s.T_world_camera
-    P = np.asarray(follower.positions) if follower.positions else x[None]
+        positions.append(x)
+    P = np.asarray(positions)
     outcome = follower.steps[-1].outcome if follower.steps else StepOutcome.STAGNANT
-    return ViewPath(P, tuple(follower.steps), outcome, follower.path_m)
+    path_m = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
+    return ViewPath(P, tuple(follower.steps), outcome, path_m)
 
 
 def camera_to_tcp(T_world_camera: Mat4, T_tcp_camera: Mat4) -> Mat4:
@@ -318,31 +329,66 @@ def camera_to_tcp(T_world_camera: Mat4, T_tcp_camera: Mat4) -> Mat4:
 
 
 def tcp_twist(
-    T_world_camera_now: Mat4, T_world_camera_next: Mat4, T_tcp_camera: Mat4, dt_s: float
+    T_world_camera_now: Mat4,
+    T_world_camera_next: Mat4,
+    T_tcp_camera: Mat4,
+    dt_s: float,
+    *,
+    max_angular_speed_radps: float = MAX_VIEW_ANGULAR_SPEED_RADPS,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The constant TCP twist (world frame) that carries the camera from its pose now to the next pose in ``dt_s``.
+    """The TCP twist (world frame) that moves the camera from its pose now toward the next pose in ``dt_s``.
+
+    The camera *position* reaches the next one exactly; the rotation is rate-limited to
+    ``max_angular_speed_radps`` (a large re-aim, e.g. from the initial view's look-at point to the
+    target, then takes a few ticks) and the TCP velocity is corrected for the camera's lever arm, so
+    a slower rotation never drags the camera off its path: ``v_tcp = v_camera - w x (p_camera - p_tcp)``.
 
     Args:
         T_world_camera_now: camera pose now.
-        T_world_camera_next: camera pose after the step.
+        T_world_camera_next: camera pose wanted after the step.
         T_tcp_camera: hand-eye calibration.
         dt_s: duration of the step (s).
+        max_angular_speed_radps: cap of the rotation rate (rad/s).
 
     Returns:
         ``(v_world_mps, w_world_radps)`` of the TCP origin, for ``Arm.command_velocity``.
     """
-    T_now = camera_to_tcp(T_world_camera_now, T_tcp_camera)
-    T_next = camera_to_tcp(T_world_camera_next, T_tcp_camera)
-    v = (T_next[:3, 3] - T_now[:3, 3]) / dt_s
-    w = Rotation.from_matrix(T_next[:3, :3] @ T_now[:3, :3].T).as_rotvec() / dt_s
-    return v, w
+    v_camera = (T_world_camera_next[:3, 3] - T_world_camera_now[:3, 3]) / dt_s
+    w = Rotation.from_matrix(T_world_camera_next[:3, :3] @ T_world_camera_now[:3, :3].T).as_rotvec() / dt_s
+    speed = float(np.linalg.norm(w))
+    if speed > max_angular_speed_radps:
+        w = w * (max_angular_speed_radps / speed)
+    lever = T_world_camera_now[:3, 3] - camera_to_tcp(T_world_camera_now, T_tcp_camera)[:3, 3]
+    return v_camera - np.cross(w, lever), w
 
 
-def ik_reachability(solve_ik: Callable[[Mat4], object | None], T_tcp_camera: Mat4) -> ReachabilityFn:
-    """``is_reachable`` from an IK solver: a camera pose is reachable if its TCP pose has an IK solution."""
+def ik_reachability(
+    solve_ik: Callable[[Mat4], NDArray[np.float64] | None],
+    T_tcp_camera: Mat4,
+    *,
+    joint_positions: Callable[[], NDArray[np.float64]] | None = None,
+    max_joint_jump_rad: float = 0.5,
+) -> ReachabilityFn:
+    """``is_reachable`` from an IK solver (e.g. ``arm.solve_ik``).
+
+    Args:
+        solve_ik: TCP pose -> joint positions, or None when unreachable.
+        T_tcp_camera: hand-eye calibration.
+        joint_positions: the arm's current joints (e.g. ``lambda: arm.joint_state().positions``); when
+            given, a solution farther than ``max_joint_jump_rad`` from them in any joint counts as
+            unreachable: a continuous motion cannot jump to another IK branch.
+        max_joint_jump_rad: see ``joint_positions``.
+
+    Returns:
+        ``is_reachable(T_world_camera) -> bool``.
+    """
 
     def is_reachable(T_world_camera: Mat4) -> bool:
-        return solve_ik(camera_to_tcp(T_world_camera, T_tcp_camera)) is not None
+        q = solve_ik(camera_to_tcp(T_world_camera, T_tcp_camera))
+        if q is None:
+            return False
+        if joint_positions is None:
+            return True
+        return bool(np.max(np.abs(np.asarray(q) - joint_positions())) <= max_joint_jump_rad)
 
     return is_reachable
-

@@ -1,0 +1,193 @@
+"""``visograsp field eval``: run V-NBV through the simulated arm from the initial 45° view and score it.
+
+The decision geometry comes from the real pipeline: AMOV3D (simulated backends, which see only
+rendered, visible pixels) builds O' from the wrist camera, the TGV rules pick the High occluders, the
+field is built from their perceived boxes, and the arm follows it with TCP twists at 10 Hz (sim time)
+while perception refreshes O' and the field every few ticks. Only the *score* (the target's visible
+pixels) comes from the referee. ``boxes="ground_truth"`` replaces perception by the referee's boxes
+for comparison and says so in the output.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from drivers.pybullet.trial import SimTrial
+from visograsp_bt.core.transforms import Mat4
+from visograsp_bt.core.types import SceneObject
+from visograsp_bt.perception.amov3d import Amov3D
+from visograsp_bt.perception.config import PerceptionConfig, build_amov3d
+from visograsp_bt.planning.rules import PlanningDecision, decide
+from visograsp_bt.planning.velocity_field import Hemisphere, VelocityField
+from visograsp_bt.planning.view_motion import FieldFollower, MotionParams, StepOutcome, ik_reachability, tcp_twist
+from visograsp_bt.scenes.schema import Scene
+
+BoxesSource = Literal["perception", "ground_truth"]
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    """Settings of one evaluation run.
+
+    Attributes:
+        dt_s: control period on the sim clock (10 Hz).
+        max_ticks: bound on the control ticks.
+        perceive_every: ticks between AMOV3D updates (and field rebuilds) while moving.
+        settle_ticks: ticks to let the arm come to rest before the final frame.
+        radius_m: R_s (public code 0.3 m). The initial view is farther (0.5 m from the workspace
+            centre), so the camera first moves onto the sphere, which alone enlarges the target in the
+            image: the output's ``on_sphere_visible_px`` is the target's pixels when the camera first
+            reaches the sphere, the fair baseline of the field's own gain.
+        motion: field-following parameters.
+    """
+
+    dt_s: float = 0.1
+    max_ticks: int = 300
+    perceive_every: int = 5
+    settle_ticks: int = 5
+    radius_m: float = 0.30
+    motion: MotionParams = MotionParams()
+
+
+def _elevation_azimuth_deg(sphere: Hemisphere, x: np.ndarray) -> list[float]:
+    d = x - sphere.center_world
+    el = np.degrees(np.arcsin(d[2] / np.linalg.norm(d)))
+    return [round(float(el), 1), round(float(np.degrees(np.arctan2(d[1], d[0]))), 1)]
+
+
+class _Geometry:
+    """O' and the decision, from perception or from the referee."""
+
+    def __init__(self, trial: SimTrial, source: BoxesSource) -> None:
+        self.trial, self.source = trial, source
+        self.amov: Amov3D | None = None
+        if source == "perception":
+            self.amov = build_amov3d(PerceptionConfig(), segmentation_source=trial.world.camera.last_segmentation)
+
+    def refresh(self) -> tuple[list[SceneObject], int | None]:
+        target = self.trial.scene.target
+        if self.amov is not None:
+            upd = self.amov.update(self.trial.world.camera.capture(), target)
+            return self.amov.objects.objects(), upd.target_id
+        boxes = self.trial.referee.ground_truth_boxes()
+        objects = [
+            SceneObject(i, label, "", "", "", box, np.zeros((0, 3))) for i, (label, box) in enumerate(boxes.items())
+        ]
+        return objects, next((o.object_id for o in objects if o.label == target), None)
+
+
+def _target_px(trial: SimTrial) -> int:
+    trial.world.camera.capture()
+    ids = trial.world.camera.last_segmentation().instance_ids
+    return int(trial.referee.visible_pixels(ids).get(trial.scene.target, 0))
+
+
+def _field(objects: list[SceneObject], decision: PlanningDecision, target_id: int, radius_m: float) -> VelocityField:
+    by_id = {o.object_id: o for o in objects}
+    centre = np.asarray(by_id[target_id].box.center_world, dtype=float)
+    boxes = [by_id[i].box for i in decision.high_occluder_ids]
+    return VelocityField.from_boxes(centre, boxes, Hemisphere(centre, radius_m))
+
+
+def run_field_eval(scene: Scene, *, seed: int, boxes: BoxesSource, settings: EvalSettings) -> dict[str, Any]:
+    """Evaluate V-NBV on one scene; returns the JSON-ready result (see ``visograsp field eval --help``)."""
+    wall0 = time.perf_counter()
+    trial = SimTrial.create(scene, seed=seed)
+    try:
+        result = _run(trial, seed=seed, boxes=boxes, settings=settings)
+    finally:
+        trial.world.close()
+    result["wall_time_s"] = round(time.perf_counter() - wall0, 1)
+    return result
+
+
+def _run(trial: SimTrial, *, seed: int, boxes: BoxesSource, settings: EvalSettings) -> dict[str, Any]:
+    geometry = _Geometry(trial, boxes)
+    result: dict[str, Any] = {
+        "scene": trial.scene.name,
+        "target": trial.scene.target,
+        "seed": seed,
+        "boxes_source": "perception (AMOV3D, simulated backends)" if boxes == "perception" else "ground_truth",
+        "initial_visible_px": _target_px(trial),
+    }
+    objects, target_id = geometry.refresh()
+    decision = decide(objects, target_id)
+    labels = {o.object_id: o.label for o in objects}
+    result.update(
+        perceived_target=labels.get(target_id) if target_id is not None else None,
+        initial_decision=decision.kind.value,
+        initial_reason=decision.reason,
+        high_occluders=[labels[i] for i in decision.high_occluder_ids],
+    )
+    if target_id is None or not decision.high_occluder_ids:
+        why = "target not perceived" if target_id is None else "no High occluder in O'"
+        result.update(
+            nbv_visible_px=result["initial_visible_px"], path_m=0.0, steps=0, time_s=0.0,
+            reached_stagnation=False, outcome=f"not run: {why}",
+        )
+        return result
+    result.update(_follow(trial, geometry, objects, decision, target_id, settings))
+    return result
+
+
+def _follow(
+    trial: SimTrial,
+    geometry: _Geometry,
+    objects: list[SceneObject],
+    decision: PlanningDecision,
+    target_id: int,
+    settings: EvalSettings,
+) -> dict[str, Any]:
+    """Move the camera along the field through the arm until the follower stops; score the end view."""
+    world, arm = trial.world, trial.world.arm
+    T_tcp_camera = arm.T_tcp_camera
+    T_now: Mat4 = arm.tcp_pose() @ T_tcp_camera
+    field = _field(objects, decision, target_id, settings.radius_m)
+    reach = ik_reachability(arm.solve_ik, T_tcp_camera, joint_positions=lambda: arm.joint_state().positions)
+    follower = FieldFollower(field, is_reachable=reach, params=settings.motion)
+    start, t0 = T_now[:3, 3].copy(), world.now_s()
+    on_sphere_px: int | None = None
+    outcome, ticks, motion_errors = "max_ticks", 0, set()
+    for ticks in range(1, settings.max_ticks + 1):
+        if ticks % settings.perceive_every == 0:
+            objects, tid = geometry.refresh()
+            d = decide(objects, tid)
+            if tid is not None and d.high_occluder_ids:
+                field = follower.field = _field(objects, d, tid, settings.radius_m)
+        off_m = abs(float(np.linalg.norm(T_now[:3, 3] - field.sphere.center_world)) - field.sphere.radius_m)
+        if on_sphere_px is None and off_m <= settings.motion.sphere_tolerance_m:
+            on_sphere_px = _target_px(trial)
+        step = follower.step(T_now[:3, 3], T_now)
+        if step.done:
+            outcome = step.outcome.value
+            break
+        state = arm.command_velocity(*tcp_twist(T_now, step.T_world_camera, T_tcp_camera, settings.dt_s))
+        if state.error:
+            motion_errors.add(state.message)
+        world.step(settings.dt_s)
+        T_now = arm.tcp_pose() @ T_tcp_camera
+    time_s = world.now_s() - t0
+    arm.stop()
+    for _ in range(settings.settle_ticks):
+        world.step(settings.dt_s)
+    T_end = arm.tcp_pose() @ T_tcp_camera
+    return {
+        "on_sphere_visible_px": on_sphere_px,
+        "nbv_visible_px": _target_px(trial),
+        "path_m": round(follower.path_m + float(np.linalg.norm(T_end[:3, 3] - T_now[:3, 3])), 4),
+        "steps": ticks,
+        "time_s": round(time_s, 2),
+        "reached_stagnation": outcome == StepOutcome.STAGNANT.value,
+        "outcome": outcome,
+        "stop_reason": follower.steps[-1].reason if follower.steps else "",
+        "projected_steps": sum(s.projected for s in follower.steps),
+        "motion_errors": sorted(motion_errors),
+        "radius_m": round(field.sphere.radius_m, 3),
+        "start_el_az_deg": _elevation_azimuth_deg(field.sphere, start),
+        "nbv_el_az_deg": _elevation_azimuth_deg(field.sphere, T_end[:3, 3]),
+        "final_normalized_speed": round(field.normalized_speed(T_end[:3, 3]), 4),
+    }
