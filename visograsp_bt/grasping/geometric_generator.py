@@ -1,6 +1,8 @@
 """The embedded default grasp generator: antipodal contact grasps on one frame's cloud, no weights.
 
-For each sampled contact c with outward normal n the baseline is searched along d = -n:
+For each sampled contact c with outward normal n the baseline is searched along d, the horizontal
+part of -n (objects rest on the table, so the fingers close parallel to it; a contact whose normal is
+tilted beyond the friction cone from horizontal gets zero antipodality):
 
 * *observed* opposite: a cloud point within ``ray_radius_m`` of the ray whose normal points along d
   (inside the friction cone) — both contacts were seen;
@@ -47,6 +49,8 @@ class GeometricParams:
         band_height_m: height of that band above the ray (m).
         band_bin_m: resolution of the extent along the ray (m).
         band_gap_bins: that many empty bins end the object along the ray.
+        inferred_width_extra_m: added to an inferred width: a curved object's hidden far side extends
+            beyond the part a view from above shows (m).
         inferred_antipodality: antipodality credited to an opposite side that was not observed.
         inferred_kappa_factor: kappa multiplier for an inferred opposite side.
         kappa_cap: largest kappa one view can give a grasp.
@@ -72,6 +76,7 @@ class GeometricParams:
     band_height_m: float = 0.08
     band_bin_m: float = 0.005
     band_gap_bins: int = 2
+    inferred_width_extra_m: float = 0.006
     inferred_antipodality: float = 0.7
     inferred_kappa_factor: float = 0.3
     kappa_cap: float = 200.0
@@ -156,7 +161,9 @@ class GeometricGraspGenerator:
         p = self.params
         g = p.gripper
         cos_cone = 1.0 / np.sqrt(1.0 + p.friction_coefficient**2)
-        d = -contacts.normals
+        inward = -contacts.normals
+        d = inward * np.array([1.0, 1.0, 0.0])
+        d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
         e = np.cross(d, WORLD_UP)
         e /= np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-12)
         up = np.cross(e, d)
@@ -194,14 +201,16 @@ class GeometricGraspGenerator:
         t_inf = np.zeros(m)
         before_gap = in_band & (t < t_gap[qi])
         np.maximum.at(t_inf, qi[before_gap], t[before_gap])
-        t_inf += 0.5 * p.search_cell_m  # the true edge lies on average half a sampling cell beyond the last point
-        inferable = gap.any(axis=1) & (t_inf > g.min_width_m) & (t_inf < g.stroke_m) & (np.abs(d[:, 2]) < p.max_contact_normal_z)
+        # The true edge lies on average half a sampling cell beyond the last point, and a curved far side
+        # continues past what a view from above shows.
+        t_inf += 0.5 * p.search_cell_m + p.inferred_width_extra_m
+        inferable = gap.any(axis=1) & (t_inf > g.min_width_m) & (t_inf < g.stroke_m)
         keep = observed | inferable
         n_far = np.where(observed[:, None], search.normals[np.maximum(first, 0)], 0.0)
         mu = np.where(observed[:, None], d + n_far, d)
         mu /= np.linalg.norm(mu, axis=1, keepdims=True)
         width = np.where(observed, t_obs, t_inf)
-        s_near = np.clip((np.einsum("ij,ij->i", d, mu) - cos_cone) / (1.0 - cos_cone), 0.0, 1.0)
+        s_near = np.clip((np.einsum("ij,ij->i", inward, mu) - cos_cone) / (1.0 - cos_cone), 0.0, 1.0)
         s_far = np.where(observed, np.clip((np.einsum("ij,ij->i", n_far, mu) - cos_cone) / (1.0 - cos_cone), 0.0, 1.0),
                          p.inferred_antipodality)
         antipodal = np.sqrt(s_near * s_far)

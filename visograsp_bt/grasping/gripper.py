@@ -39,7 +39,7 @@ class GripperModel:
     """
 
     stroke_m: float = ROBOTIQ_2F85_STROKE_M
-    min_width_m: float = 0.01
+    min_width_m: float = 0.003
     width_margin_m: float = 0.02
     finger_thickness_m: float = 0.012
     finger_width_m: float = 0.022
