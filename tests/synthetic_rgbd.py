@@ -102,7 +102,14 @@ def render(
         color[closer] = p.color_rgb
     z_along_axis = best_t * (d @ T_world_camera[:3, :3])[..., 2]
     depth = np.where(np.isfinite(best_t), z_along_axis, 0.0).astype(np.float32)
-    meta = {i: {"label": p.label, "color": p.color_name, "pattern": "plain", "shape": "cylinder" if p.radius else "box"}
-            for i, p in enumerate(prims)}
+    meta = {
+        i: {
+            "label": p.label,
+            "color": p.color_name,
+            "pattern": "plain",
+            "shape": "cylinder" if p.radius else "box",
+        }
+        for i, p in enumerate(prims)
+    }
     frame = RGBDFrame(color, depth, intr, T_world_camera, stamp_s=float(seq), seq=seq)
     return frame, InstanceSegmentation(ids, meta, seq)

@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from synthetic_rgbd import Prim, render
+
 from visograsp_bt.core.types import CameraIntrinsics
 from visograsp_bt.core.views import view_on_sphere
 from visograsp_bt.perception.amov3d import Amov3D
 from visograsp_bt.perception.config import PerceptionConfig, build_amov3d
-from visograsp_bt.perception.geometric import GeometricParams, GeometricPerception, color_name, fit_table_plane
+from visograsp_bt.perception.geometric import (
+    GeometricParams,
+    GeometricPerception,
+    color_name,
+    fit_table_plane,
+)
 
 INTR = CameraIntrinsics.femto_mega(320, 240)
 SCENE = [
@@ -22,8 +27,16 @@ SCENE = [
 
 @pytest.mark.parametrize(
     ("rgb", "name"),
-    [((200, 30, 30), "red"), ((20, 20, 200), "blue"), ((30, 160, 40), "green"), ((240, 230, 40), "yellow"),
-     ((250, 250, 250), "white"), ((20, 20, 20), "black"), ((128, 128, 128), "gray"), ((255, 140, 0), "orange")],
+    [
+        ((200, 30, 30), "red"),
+        ((20, 20, 200), "blue"),
+        ((30, 160, 40), "green"),
+        ((240, 230, 40), "yellow"),
+        ((250, 250, 250), "white"),
+        ((20, 20, 20), "black"),
+        ((128, 128, 128), "gray"),
+        ((255, 140, 0), "orange"),
+    ],
 )
 def test_color_names(rgb: tuple[int, int, int], name: str) -> None:
     assert color_name(np.array(rgb, dtype=float)) == name

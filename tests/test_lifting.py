@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from synthetic_rgbd import Prim, render
+
 from visograsp_bt.core.transforms import make_transform
 from visograsp_bt.core.types import CameraIntrinsics, OrientedBox, backproject_pixels
 from visograsp_bt.core.views import view_on_sphere

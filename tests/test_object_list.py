@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from synthetic_rgbd import Prim, render
+
 from visograsp_bt.core.types import CameraIntrinsics
 from visograsp_bt.core.views import view_on_sphere
 from visograsp_bt.perception.box_metrics import box_iou
 from visograsp_bt.perception.interfaces import ObjectDescription
 from visograsp_bt.perception.lifting import LiftingParams, lift_mask
-from visograsp_bt.perception.object_list import ObjectList, Observation
+from visograsp_bt.perception.object_list import ObjectList, ObjectListParams, Observation
 
 INTR = CameraIntrinsics.femto_mega(320, 240)
 BOX = Prim("jello box", (200, 30, 30), (0.0, 0.0, 0.0), (0.10, 0.07, 0.05), yaw_rad=0.3)
@@ -90,7 +90,10 @@ def test_target_lookup_is_fuzzy_and_attribute_aware() -> None:
     obs_red = observe(red, 180.0, "mug")
     obs_blue = observe(blue, 180.0, "mug")
     r_red, r_blue = objects.integrate(
-        [Observation(ObjectDescription("mug", "red"), obs_red.points_world), Observation(ObjectDescription("mug", "blue"), obs_blue.points_world)],
+        [
+            Observation(ObjectDescription("mug", "red"), obs_red.points_world),
+            Observation(ObjectDescription("mug", "blue"), obs_blue.points_world),
+        ],
         0.0,
     )
     assert objects.find_target("red cup").object_id == r_red.object_id
@@ -99,8 +102,6 @@ def test_target_lookup_is_fuzzy_and_attribute_aware() -> None:
 
 
 def test_accumulated_points_are_bounded() -> None:
-    from visograsp_bt.perception.object_list import ObjectListParams
-
     objects = ObjectList(params=ObjectListParams(max_points=300))
     for k in range(4):
         objects.integrate([observe(BOX, 90.0 * k, "jello box")], float(k))
@@ -127,3 +128,31 @@ def test_label_similarity(a: str, b: str, low: float, high: float) -> None:
 
     assert low <= label_similarity(a, b) <= high
     assert label_similarity(a, b) == label_similarity(b, a)
+
+
+def _block_points(
+    lo: tuple[float, float, float], hi: tuple[float, float, float], step: float = 0.005
+) -> np.ndarray:
+    axes = [np.arange(a, b + 1e-9, step) for a, b in zip(lo, hi, strict=True)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def test_support_completion_extends_boxes_down_to_what_they_rest_on() -> None:
+    objects = ObjectList()
+    table_only = Observation(ObjectDescription("orange"), _block_points((0.2, 0.2, 0.03), (0.26, 0.26, 0.06)))
+    base = Observation(ObjectDescription("wooden block"), _block_points((0.0, 0.0, 0.0), (0.1, 0.1, 0.05)))
+    on_top = Observation(ObjectDescription("sponge"), _block_points((0.02, 0.02, 0.07), (0.08, 0.08, 0.09)))
+    cup = Observation(ObjectDescription("red cup"), _block_points((-0.3, 0.0, 0.0), (-0.2, 0.1, 0.1)))
+    ball = Observation(
+        ObjectDescription("tennis ball"), _block_points((-0.28, 0.02, 0.06), (-0.22, 0.08, 0.09))
+    )
+    r = objects.integrate([table_only, base, on_top, cup, ball], 0.0)
+    z = {o.label: (o.box.min_z, o.box.max_z) for o in objects.objects()}
+    assert z["orange"] == pytest.approx((0.0, 0.06), abs=1e-6)  # hidden bottom: down to the table
+    assert z["sponge"] == pytest.approx((0.05, 0.09), abs=1e-6)  # rests on the block, not on the table
+    assert z["tennis ball"] == pytest.approx((0.0, 0.09), abs=1e-6)  # fits through the cup's opening
+    assert z["wooden block"] == pytest.approx((0.0, 0.05), abs=1e-6)
+    no_support = ObjectList(params=ObjectListParams(support_z_m=None))
+    no_support.integrate([table_only], 0.0)
+    assert no_support.objects()[0].box.min_z == pytest.approx(0.03, abs=1e-6)
+    assert len(r) == 5

@@ -13,8 +13,15 @@ from visograsp_bt.perception.occlusion_reasoning import (
 )
 
 
-def obj(label: str, center: tuple[float, float, float], extent: tuple[float, float, float], *, visible_px: int = 500,
-        container: bool = False, color: str = "unknown") -> KnownObject:
+def obj(
+    label: str,
+    center: tuple[float, float, float],
+    extent: tuple[float, float, float],
+    *,
+    visible_px: int = 500,
+    container: bool = False,
+    color: str = "unknown",
+) -> KnownObject:
     return KnownObject(label, color, center, extent, center[2] + extent[2] / 2, visible_px, container)
 
 
@@ -33,7 +40,9 @@ def test_material_expert_picks_a_container_that_fits_the_target() -> None:
 
 def test_spatial_expert_uses_the_targets_last_known_place() -> None:
     target_seen = obj("red cup", (0.2, 0.12, 0.03), (0.08, 0.08, 0.06), visible_px=0, color="red")
-    votes = expert_votes("red cup", [target_seen, BOWL, TALL, obj("cracker box", (0.22, 0.2, 0.1), (0.05, 0.15, 0.2))])
+    votes = expert_votes(
+        "red cup", [target_seen, BOWL, TALL, obj("cracker box", (0.22, 0.2, 0.1), (0.05, 0.15, 0.2))]
+    )
     assert votes["spatial"].label == "cracker box"  # higher than the cup and nearest to its last place
 
 
@@ -46,7 +55,11 @@ def test_majority_vote_and_deterministic_ties() -> None:
     assert answer.votes[answer.occluder_label] >= 2
     assert answer.occluder_label == "bowl"
     tie = aggregate(
-        {"spatial": ExpertVote("b", 0.5, ""), "material": ExpertVote("a", 0.5, ""), "geometric": ExpertVote(None, 0.0, "")},
+        {
+            "spatial": ExpertVote("b", 0.5, ""),
+            "material": ExpertVote("a", 0.5, ""),
+            "geometric": ExpertVote(None, 0.0, ""),
+        },
         "test",
     )
     assert tie.occluder_label == "a"  # equal votes and confidence: alphabetical

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from synthetic_rgbd import Prim, render
+
 from visograsp_bt.core.types import CameraIntrinsics, InstanceSegmentation
 from visograsp_bt.core.views import view_on_sphere
 from visograsp_bt.perception.amov3d import Amov3D, SkipReason
@@ -53,7 +53,9 @@ def test_hidden_objects_are_never_named_or_detected() -> None:
     vlm, det, segm = simulated_backends(holder)
     labels = [d.label for d in vlm.describe(np.zeros(1), "baseball")]
     assert "baseball" not in labels and {"pringles can", "cup", "jello box", "cereal box"} <= set(labels)
-    boxes = det.detect(np.zeros(1), [ObjectDescription("baseball", "white")] + vlm.describe(np.zeros(1), "cup"))
+    boxes = det.detect(
+        np.zeros(1), [ObjectDescription("baseball", "white")] + vlm.describe(np.zeros(1), "cup")
+    )
     assert all(b.description.label != "baseball" for b in boxes)
 
 
@@ -82,7 +84,10 @@ def test_target_is_listed_first_and_label_confusion_is_seeded() -> None:
     [d] = det.detect(np.zeros(1), [next(x for x in descs if x.label == "red can")])
     [m] = segm.segment(np.zeros(1), [d])
     assert np.array_equal(m.mask, holder().instance_ids == SCENE.index(CAN))
-    again = simulated_backends(holder, params=SimulatedParams(label_confusions={"pringles can": "red can"}, confusion_probability=0.5))[0]
+    again = simulated_backends(
+        holder,
+        params=SimulatedParams(label_confusions={"pringles can": "red can"}, confusion_probability=0.5),
+    )[0]
     assert again.describe(np.zeros(1), "cup") == again.describe(np.zeros(1), "cup")
 
 
@@ -95,7 +100,12 @@ def test_missed_small_masks_and_erosion() -> None:
     vlm, det, segm = simulated_backends(holder, params=SimulatedParams(erode_px=2))
     dets = det.detect(np.zeros(1), vlm.describe(np.zeros(1), "cup"))
     masks = segm.segment(np.zeros(1), dets)
-    full = {d.description.label: int((seg.instance_ids == [p.label for p in SCENE].index(d.description.label)).sum()) for d in dets}
+    full = {
+        d.description.label: int(
+            (seg.instance_ids == [p.label for p in SCENE].index(d.description.label)).sum()
+        )
+        for d in dets
+    }
     assert all(0 < m.mask.sum() < full[m.detection.description.label] for m in masks)
 
 
@@ -104,7 +114,9 @@ def test_vlm_reasoning_names_only_visible_objects() -> None:
     view(180.0, holder=holder)
     vlm, _, _ = simulated_backends(holder)
     known = [
-        KnownObject("cup", "blue", (-0.08, 0.06, 0.05), (0.08, 0.08, 0.1), 0.1, visible_px=0, is_container=True),
+        KnownObject(
+            "cup", "blue", (-0.08, 0.06, 0.05), (0.08, 0.08, 0.1), 0.1, visible_px=0, is_container=True
+        ),
         KnownObject("cereal box", "yellow", (0.22, 0.0, 0.125), (0.03, 0.25, 0.25), 0.25, visible_px=900),
         KnownObject("jello box", "red", (0.02, -0.03, 0.015), (0.09, 0.06, 0.03), 0.03, visible_px=300),
     ]
@@ -154,12 +166,17 @@ def test_pipeline_skips_bad_masks_with_reasons() -> None:
     depth[nan_mask] = np.nan
     depth[zero_mask] = 0.0
     tiny = np.zeros_like(nan_mask)
-    tiny[np.nonzero(seg.instance_ids == SCENE.index(CAN))[0][0], np.nonzero(seg.instance_ids == SCENE.index(CAN))[1][0]] = True
+    tiny[
+        np.nonzero(seg.instance_ids == SCENE.index(CAN))[0][0],
+        np.nonzero(seg.instance_ids == SCENE.index(CAN))[1][0],
+    ] = True
 
     def mk(label: str, mask: np.ndarray) -> InstanceMask:
         return InstanceMask(Detection2D((0, 0, 1, 1), 1.0, ObjectDescription(label)), mask)
 
-    fake = _FixedMasks([mk("empty", np.zeros_like(tiny)), mk("nan", nan_mask), mk("zero", zero_mask), mk("tiny", tiny)])
+    fake = _FixedMasks(
+        [mk("empty", np.zeros_like(tiny)), mk("nan", nan_mask), mk("zero", zero_mask), mk("tiny", tiny)]
+    )
     amov = Amov3D(fake, fake, fake)
     from dataclasses import replace
 
@@ -183,3 +200,31 @@ def test_edge_artifacts_are_seeded_and_only_touch_edges() -> None:
     valid = (a.depth_m > 0) & (frame.depth_m > 0)
     err = np.abs(a.depth_m[valid] - frame.depth_m[valid])
     assert np.median(err) == 0.0 and err.max() > 0.02  # flying pixels at edges, interiors untouched
+
+
+def test_build_amov3d_defaults_to_simulated_backends_without_transformers() -> None:
+    import subprocess
+    import sys
+
+    from visograsp_bt.errors import UserInputError
+    from visograsp_bt.perception.config import PerceptionConfig, build_amov3d
+    from visograsp_bt.perception.simulated import SimulatedDetector, SimulatedVLM
+
+    holder = Holder()
+    amov = build_amov3d(PerceptionConfig(), segmentation_source=holder)
+    assert isinstance(amov.vlm, SimulatedVLM) and isinstance(amov.detector, SimulatedDetector)
+    code = (
+        "import sys; from visograsp_bt.perception.config import PerceptionConfig, build_amov3d; "
+        "build_amov3d(PerceptionConfig(), segmentation_source=lambda: None); "
+        "print('transformers' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
+    with pytest.raises(UserInputError, match="segmentation source"):
+        build_amov3d(PerceptionConfig())
+    with pytest.raises(UserInputError, match="not one of"):
+        PerceptionConfig(vlm="gpt")  # type: ignore[arg-type]
+    with pytest.raises(UserInputError, match="grounding_dino_dir"):
+        PerceptionConfig(detector="transformers")
+    with pytest.raises(UserInputError, match="unknown key"):
+        PerceptionConfig.from_dict({"vlm": "simulated", "detektor": "x"})

@@ -40,14 +40,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="run AMOV3D (simulated backends) over N views and score boxes against ground truth",
         description=__doc__.splitlines()[0],
     )
-    p.add_argument("--scene", required=True, help="bundled scene name (see `visograsp scenes`) or a scene file")
+    p.add_argument(
+        "--scene", required=True, help="bundled scene name (see `visograsp scenes`) or a scene file"
+    )
     p.add_argument("--views", type=int, default=5, help="number of views along the fixed path (default 5)")
     p.add_argument("--seed", type=int, default=0, help="trial seed (initial-view jitter, noise)")
-    p.add_argument("--noise", action="store_true", help="camera depth noise plus flying pixels at object edges")
-    p.add_argument("--box-fit", choices=("upright", "pca"), default="upright", help="oriented-box fit (default upright)")
     p.add_argument(
-        "--extent-percentile", type=float, default=0.0,
-        help="trim box extents to this percentile of the points on each side (default 0 = min/max; ~1 helps with --noise)",
+        "--noise", action="store_true", help="camera depth noise plus flying pixels at object edges"
+    )
+    p.add_argument(
+        "--box-fit", choices=("upright", "pca"), default="upright", help="oriented-box fit (default upright)"
+    )
+    p.add_argument(
+        "--extent-percentile",
+        type=float,
+        default=0.0,
+        help="trim box extents to this percentile of the points per side (0 = min/max; ~1 helps --noise)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=run)
@@ -57,7 +65,9 @@ def view_path(center: np.ndarray, n_views: int, radius_m: float) -> list[np.ndar
     """``T_world_camera`` of the fixed evaluation path (see module docstring)."""
     poses = [view_on_sphere(center, radius_m, INITIAL_ELEVATION_DEG, INITIAL_AZIMUTH_DEG)]
     for k in range(1, n_views):
-        poses.append(view_on_sphere(center, radius_m, PATH_ELEVATION_DEG, INITIAL_AZIMUTH_DEG + 360.0 * k / n_views))
+        poses.append(
+            view_on_sphere(center, radius_m, PATH_ELEVATION_DEG, INITIAL_AZIMUTH_DEG + 360.0 * k / n_views)
+        )
     return poses
 
 
@@ -83,7 +93,10 @@ def evaluate(args: argparse.Namespace) -> dict[str, Any]:
     try:
         lifting = LiftingParams(box_fit=args.box_fit, extent_percentile=args.extent_percentile)
         config = PerceptionConfig()
-        config = replace(config, amov3d=replace(config.amov3d, lifting=lifting, object_list=ObjectListParams(lifting=lifting)))
+        config = replace(
+            config,
+            amov3d=replace(config.amov3d, lifting=lifting, object_list=ObjectListParams(lifting=lifting)),
+        )
         amov = build_amov3d(config, segmentation_source=trial.world.camera.last_segmentation)
         min_px = config.simulated.min_visible_px
         rng = np.random.default_rng(args.seed)
@@ -100,7 +113,9 @@ def evaluate(args: argparse.Namespace) -> dict[str, Any]:
             frame = world.camera.capture()
             if args.noise:
                 frame = add_edge_artifacts(frame, params=EdgeArtifactParams(), rng=rng)
-            for label, px in trial.referee.visible_pixels(world.camera.last_segmentation().instance_ids).items():
+            for label, px in trial.referee.visible_pixels(
+                world.camera.last_segmentation().instance_ids
+            ).items():
                 max_px[label] = max(max_px.get(label, 0), px)
             update = amov.update(frame, scene.target)
             seconds.append(sum(update.timings_s.values()))
@@ -125,12 +140,24 @@ def _score(scene_name: str, truth: dict, amov: Any, max_px: dict[str, int], min_
     for label, box in truth.items():
         seen = max_px.get(label, 0) >= min_px
         named = [
-            o for o in amov.objects.objects()
-            if label_similarity(label, o.label) >= MATCH_MIN_SIMILARITY or label in amov.objects.label_votes(o.object_id)
+            o
+            for o in amov.objects.objects()
+            if label_similarity(label, o.label) >= MATCH_MIN_SIMILARITY
+            or label in amov.objects.label_votes(o.object_id)
         ]
-        est = min(named, key=lambda o: float(np.linalg.norm(o.box.center_world - box.center_world)), default=None)
-        row: dict[str, Any] = {"label": label, "seen": seen, "max_visible_px": max_px.get(label, 0), "estimate_label": None,
-                               "n_views": 0, "center_error_m": None, "iou": None, "box": None}
+        est = min(
+            named, key=lambda o: float(np.linalg.norm(o.box.center_world - box.center_world)), default=None
+        )
+        row: dict[str, Any] = {
+            "label": label,
+            "seen": seen,
+            "max_visible_px": max_px.get(label, 0),
+            "estimate_label": None,
+            "n_views": 0,
+            "center_error_m": None,
+            "iou": None,
+            "box": None,
+        }
         if est is not None:
             row.update(
                 estimate_label=est.label,
@@ -147,9 +174,13 @@ def _score(scene_name: str, truth: dict, amov: Any, max_px: dict[str, int], min_
         "objects": rows,
         "summary": {
             "label_recall": len(matched) / len(seen_rows) if seen_rows else 0.0,
-            "mean_center_error_m": float(np.mean([r["center_error_m"] for r in matched])) if matched else float("nan"),
+            "mean_center_error_m": float(np.mean([r["center_error_m"] for r in matched]))
+            if matched
+            else float("nan"),
             "mean_iou": float(np.mean([r["iou"] for r in matched])) if matched else float("nan"),
-            "max_center_error_m": float(np.max([r["center_error_m"] for r in matched])) if matched else float("nan"),
+            "max_center_error_m": float(np.max([r["center_error_m"] for r in matched]))
+            if matched
+            else float("nan"),
             "min_iou": float(np.min([r["iou"] for r in matched])) if matched else float("nan"),
             "objects_seen": len(seen_rows),
             "objects_in_list": len(amov.objects),
@@ -161,22 +192,42 @@ def _print_table(report: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"AMOV3D on {report['scene']} ({report['views']} views, noise {'on' if report['noise'] else 'off'}, {report['box_fit']} boxes)")
-    for col in ("object", "seen", "max px", "estimated as", "views", "centre err (cm)", "IoU", "estimated extent (cm)"):
+    table = Table(
+        title=(
+            f"AMOV3D on {report['scene']} ({report['views']} views, "
+            f"noise {'on' if report['noise'] else 'off'}, {report['box_fit']} boxes)"
+        )
+    )
+    for col in (
+        "object",
+        "seen",
+        "max px",
+        "estimated as",
+        "views",
+        "centre err (cm)",
+        "IoU",
+        "estimated extent (cm)",
+    ):
         table.add_column(col)
     for r in report["objects"]:
         ext = " x ".join(f"{100 * v:.1f}" for v in r["box"]["extent_m"]) if r["box"] else "-"
         table.add_row(
-            r["label"], "yes" if r["seen"] else "no", str(r["max_visible_px"]), r["estimate_label"] or "-", str(r["n_views"]),
+            r["label"],
+            "yes" if r["seen"] else "no",
+            str(r["max_visible_px"]),
+            r["estimate_label"] or "-",
+            str(r["n_views"]),
             f"{100 * r['center_error_m']:.2f}" if r["center_error_m"] is not None else "-",
-            f"{r['iou']:.2f}" if r["iou"] is not None else "-", ext,
+            f"{r['iou']:.2f}" if r["iou"] is not None else "-",
+            ext,
         )
     console = Console()
     console.print(table)
     s = report["summary"]
     console.print(
         f"label recall {s['label_recall']:.2f}  mean centre error {100 * s['mean_center_error_m']:.2f} cm  "
-        f"mean IoU {s['mean_iou']:.2f}  (worst: {100 * s['max_center_error_m']:.2f} cm, IoU {s['min_iou']:.2f})"
+        f"mean IoU {s['mean_iou']:.2f}  "
+        f"(worst: {100 * s['max_center_error_m']:.2f} cm, IoU {s['min_iou']:.2f})"
         + (f"  unreachable views: {report['unreachable_views']}" if report["unreachable_views"] else "")
     )
 

@@ -51,6 +51,7 @@ class Amov3DParams:
         lifting: mask lifting and box fitting.
         object_list: association, votes and memory of O'.
         target_min_similarity: a detection is the target when its prompt matches the target this well.
+
     """
 
     lifting: LiftingParams = field(default_factory=LiftingParams)
@@ -82,6 +83,7 @@ class PerceptionUpdate:
         target_visible: whether the target was detected in this frame.
         visible_px: object id -> mask pixels in this frame (objects detected now).
         timings_s: stage name ("observe", "describe", "detect", "segment", "lift", "merge") -> seconds.
+
     """
 
     seq: int
@@ -123,6 +125,7 @@ class Amov3D:
 
         Returns:
             The :class:`PerceptionUpdate` of this frame.
+
         """
         timings: dict[str, float] = {}
         clock = time.perf_counter()
@@ -190,7 +193,9 @@ class Amov3D:
     def _image(self) -> np.ndarray:
         return self._last_image if self._last_image is not None else np.zeros((1, 1, 3), dtype=np.uint8)
 
-    def _lift(self, masks: list[InstanceMask], frame: RGBDFrame) -> tuple[list[Observation], list[SkippedDetection]]:
+    def _lift(
+        self, masks: list[InstanceMask], frame: RGBDFrame
+    ) -> tuple[list[Observation], list[SkippedDetection]]:
         observations: list[Observation] = []
         skipped: list[SkippedDetection] = []
         lp = self.params.lifting
@@ -209,16 +214,23 @@ class Amov3D:
                 continue
             pts = lift_mask(im.mask, frame.depth_m, frame.intrinsics, frame.T_world_camera, params=lp)
             if len(pts) < lp.min_points:
-                skipped.append(SkippedDetection(label, SkipReason.TOO_FEW_POINTS, f"{len(pts)} < {lp.min_points}"))
+                skipped.append(
+                    SkippedDetection(label, SkipReason.TOO_FEW_POINTS, f"{len(pts)} < {lp.min_points}")
+                )
                 continue
             observations.append(Observation(im.detection.description, pts, im.detection.score, n_px))
         return observations, skipped
 
-    def _target_in(self, results: list[MergeResult], observations: list[Observation], target: str) -> int | None:
+    def _target_in(
+        self, results: list[MergeResult], observations: list[Observation], target: str
+    ) -> int | None:
         """Id of the object whose detection in this frame best matches the target, or None."""
         best: tuple[float, int] | None = None
         for r, o in zip(results, observations, strict=True):
-            s = max(label_similarity(target, o.description.prompt()), self.objects.target_similarity(target, r.object_id))
+            s = max(
+                label_similarity(target, o.description.prompt()),
+                self.objects.target_similarity(target, r.object_id),
+            )
             if s >= self.params.target_min_similarity and (best is None or s > best[0]):
                 best = (s, r.object_id)
         return best[1] if best else None

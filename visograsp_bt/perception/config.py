@@ -52,6 +52,7 @@ class PerceptionConfig:
         simulated: visibility and degradations of the simulated backends.
         geometric: settings of the model-free backend.
         amov3d: pipeline tuning (lifting, object list).
+
     """
 
     vlm: VlmBackend = "simulated"
@@ -68,7 +69,9 @@ class PerceptionConfig:
         for name, allowed in (("vlm", VlmBackend), ("detector", ModelBackend), ("segmenter", ModelBackend)):
             value = getattr(self, name)
             if value not in get_args(allowed):
-                raise UserInputError(f"perception config: {name} {value!r} is not one of {', '.join(get_args(allowed))}")
+                raise UserInputError(
+                    f"perception config: {name} {value!r} is not one of {', '.join(get_args(allowed))}"
+                )
         if self.detector == "transformers" and not self.grounding_dino_dir:
             raise UserInputError("perception config: detector 'transformers' needs grounding_dino_dir")
         if self.segmenter == "transformers" and not self.sam2_dir:
@@ -80,11 +83,14 @@ class PerceptionConfig:
 
         Raises:
             UserInputError: an unknown key (named with ``where``) or an invalid backend.
+
         """
         known = {"vlm", "detector", "segmenter", "grounding_dino_dir", "sam2_dir", "http_vlm"}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise UserInputError(f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+            raise UserInputError(
+                f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}"
+            )
         return PerceptionConfig(**dict(data))
 
     def uses(self, backend: str) -> bool:
@@ -94,7 +100,9 @@ class PerceptionConfig:
 
 def _simulated_source(source: SegmentationSource | None, role: str) -> SegmentationSource:
     if source is None:
-        raise UserInputError(f"perception config: {role} 'simulated' needs a segmentation source (simulation only)")
+        raise UserInputError(
+            f"perception config: {role} 'simulated' needs a segmentation source (simulation only)"
+        )
     return source
 
 
@@ -107,7 +115,9 @@ def _http_vlm(config: PerceptionConfig, fallback: VisionLanguageModel) -> Vision
     return module.OpenAICompatibleVLM(module.HttpVLMConfig(**dict(config.http_vlm)), fallback=fallback)
 
 
-def build_amov3d(config: PerceptionConfig, *, segmentation_source: SegmentationSource | None = None) -> Amov3D:
+def build_amov3d(
+    config: PerceptionConfig, *, segmentation_source: SegmentationSource | None = None
+) -> Amov3D:
     """The AMOV3D pipeline with the configured backends.
 
     Args:
@@ -119,6 +129,7 @@ def build_amov3d(config: PerceptionConfig, *, segmentation_source: SegmentationS
 
     Raises:
         UserInputError: a simulated backend without a source, a missing model directory, bad HTTP settings.
+
     """
     geometric = GeometricPerception(params=config.geometric) if config.uses("geometric") else None
     sim = config.simulated
@@ -139,12 +150,18 @@ def build_amov3d(config: PerceptionConfig, *, segmentation_source: SegmentationS
     elif config.detector == "geometric":
         detector = geometric  # type: ignore[assignment]
     else:
-        detector = importlib.import_module("visograsp_bt.perception.hf_models").GroundingDinoDetector(config.grounding_dino_dir)
+        detector = importlib.import_module("visograsp_bt.perception.hf_models").GroundingDinoDetector(
+            config.grounding_dino_dir
+        )
 
     if config.segmenter == "simulated":
-        segmenter: Segmenter = SimulatedSegmenter(_simulated_source(segmentation_source, "segmenter"), params=sim)
+        segmenter: Segmenter = SimulatedSegmenter(
+            _simulated_source(segmentation_source, "segmenter"), params=sim
+        )
     elif config.segmenter == "geometric":
         segmenter = geometric  # type: ignore[assignment]
     else:
-        segmenter = importlib.import_module("visograsp_bt.perception.hf_models").Sam2Segmenter(config.sam2_dir)
+        segmenter = importlib.import_module("visograsp_bt.perception.hf_models").Sam2Segmenter(
+            config.sam2_dir
+        )
     return Amov3D(vlm, detector, segmenter, config.amov3d)

@@ -95,6 +95,7 @@ class GeometricParams:
         match_min_similarity: detector: minimum label similarity between a prompt and a cluster.
         seed: RANSAC seed.
         reasoning: thresholds of the occlusion reasoner.
+
     """
 
     plane_distance_m: float = 0.005
@@ -123,7 +124,9 @@ class Cluster:
     description: ObjectDescription
 
 
-def fit_table_plane(points: NDArray[np.float64], *, params: GeometricParams) -> tuple[NDArray[np.float64], float] | None:
+def fit_table_plane(
+    points: NDArray[np.float64], *, params: GeometricParams
+) -> tuple[NDArray[np.float64], float] | None:
     """RANSAC plane ``n·p + d = 0`` with ``n`` near world +z (unit, pointing up), or None if none fits."""
     if len(points) < 3:
         return None
@@ -182,7 +185,9 @@ class GeometricPerception:
             return
         keys = np.floor(pts / p.voxel_size_m).astype(np.int64)
         uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
-        voxel_labels = DBSCAN(eps=p.cluster_eps_m, min_samples=p.cluster_min_samples).fit_predict((uniq + 0.5) * p.voxel_size_m)
+        voxel_labels = DBSCAN(eps=p.cluster_eps_m, min_samples=p.cluster_min_samples).fit_predict(
+            (uniq + 0.5) * p.voxel_size_m
+        )
         labels = voxel_labels[inverse.ravel()]
         shape = frame.depth_m.shape
         found = []
@@ -194,7 +199,14 @@ class GeometricPerception:
             mask[v[sel], u[sel]] = True
             colour = color_name(np.median(frame.color[mask].astype(float), axis=0))
             box = (float(u[sel].min()), float(v[sel].min()), float(u[sel].max() + 1), float(v[sel].max() + 1))
-            found.append(Cluster(mask, int(sel.sum()), box, ObjectDescription(f"{colour} object", colour, "plain", "on the table")))
+            found.append(
+                Cluster(
+                    mask,
+                    int(sel.sum()),
+                    box,
+                    ObjectDescription(f"{colour} object", colour, "plain", "on the table"),
+                )
+            )
         self.clusters = sorted(found, key=lambda c: (-c.pixels, c.box_xyxy))
 
     def describe(self, image: NDArray[np.uint8], target: str) -> list[ObjectDescription]:
@@ -205,12 +217,18 @@ class GeometricPerception:
             descs.insert(0, descs.pop(int(np.argmax(scores))))
         return descs
 
-    def detect(self, image: NDArray[np.uint8], descriptions: Sequence[ObjectDescription]) -> list[Detection2D]:
+    def detect(
+        self, image: NDArray[np.uint8], descriptions: Sequence[ObjectDescription]
+    ) -> list[Detection2D]:
         """One cluster box per description (best label match among unused clusters, larger first)."""
         used: set[int] = set()
         out = []
         for dsc in descriptions:
-            scored = [(label_similarity(dsc.prompt(), c.description.label), -i) for i, c in enumerate(self.clusters) if i not in used]
+            scored = [
+                (label_similarity(dsc.prompt(), c.description.label), -i)
+                for i, c in enumerate(self.clusters)
+                if i not in used
+            ]
             if not scored:
                 continue
             score, neg_i = max(scored)
@@ -223,7 +241,9 @@ class GeometricPerception:
         """The cluster mask that best fills each detection box (empty mask when none does)."""
         out = []
         for det in detections:
-            scored = [(box_iou_2d(det.box_xyxy, c.box_xyxy), c.pixels, i) for i, c in enumerate(self.clusters)]
+            scored = [
+                (box_iou_2d(det.box_xyxy, c.box_xyxy), c.pixels, i) for i, c in enumerate(self.clusters)
+            ]
             iou, _, i = max(scored, default=(0.0, 0, -1))
             if i >= 0 and iou >= self.params.box_min_iou:
                 out.append(InstanceMask(det, self.clusters[i].mask))
@@ -231,10 +251,14 @@ class GeometricPerception:
                 out.append(InstanceMask(det, np.zeros(image.shape[:2], dtype=bool)))
         return out
 
-    def find_occluder(self, image: NDArray[np.uint8], target: str, objects: Sequence[KnownObject]) -> OccluderAnswer:
+    def find_occluder(
+        self, image: NDArray[np.uint8], target: str, objects: Sequence[KnownObject]
+    ) -> OccluderAnswer:
         """Heuristic MoRE vote over ``objects``."""
         return find_occluder(target, objects, params=self.params.reasoning, source=SOURCE_NAME)
 
-    def removal_order(self, image: NDArray[np.uint8], target: str, objects: Sequence[KnownObject]) -> RemovalOrder:
+    def removal_order(
+        self, image: NDArray[np.uint8], target: str, objects: Sequence[KnownObject]
+    ) -> RemovalOrder:
         """Heuristic removal order over ``objects``."""
         return removal_order(target, objects, params=self.params.reasoning, source=SOURCE_NAME)

@@ -17,8 +17,26 @@ import re
 
 COLOR_WORDS: frozenset[str] = frozenset(
     {
-        "red", "green", "blue", "yellow", "orange", "purple", "pink", "brown", "black", "white", "gray",
-        "grey", "beige", "cyan", "magenta", "violet", "gold", "silver", "dark", "light",
+        "red",
+        "green",
+        "blue",
+        "yellow",
+        "orange",
+        "purple",
+        "pink",
+        "brown",
+        "black",
+        "white",
+        "gray",
+        "grey",
+        "beige",
+        "cyan",
+        "magenta",
+        "violet",
+        "gold",
+        "silver",
+        "dark",
+        "light",
     }
 )
 """Words treated as colour attributes, not as part of the object's name."""
@@ -44,7 +62,9 @@ COLOR_CONFLICT_PENALTY = 0.3
 SPECIFIC_CONFLICT_PENALTY = 0.3
 WORD_OVERLAP_WEIGHT = 0.6
 GENERIC_COLOR_SCORE = 0.6
-STOP_WORDS: frozenset[str] = frozenset({"a", "an", "the", "of", "object", "thing", "item", "small", "large", "big"})
+STOP_WORDS: frozenset[str] = frozenset(
+    {"a", "an", "the", "of", "object", "thing", "item", "small", "large", "big"}
+)
 
 
 def words(label: str) -> list[str]:

@@ -54,6 +54,7 @@ class LiftingParams:
         extent_percentile: the box spans the points from this percentile to 100 minus it along each axis
             (0 = min/max); a small trim ignores the noise tails of depth images.
         box_fit: "upright" (gravity-aligned, default) or "pca" (full 3D PCA).
+
     """
 
     erode_px: int = 1
@@ -128,6 +129,7 @@ def lift_mask(
 
     Returns:
         (N, 3) world points (possibly fewer than ``params.min_points``; the caller decides).
+
     """
     m = erode_mask(mask, params=params)
     d = depth_m.astype(np.float64)

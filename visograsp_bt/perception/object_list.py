@@ -63,12 +63,13 @@ class ObjectListParams:
         vote_full_points: an observation with this many points casts a full-weight label vote.
         max_points: cap on the accumulated points per object.
         target_min_similarity: minimum label similarity for :meth:`ObjectList.find_target`.
-        alternative_label_discount: a target matching only a minority label of an object scores this much less.
+        alternative_label_discount: factor on the score of a target that matches only a minority label.
         support_z_m: height of the table top in the world frame (m); None disables support completion.
         max_support_gap_m: largest gap between an object's lowest point and its support that is filled (m).
         support_tolerance_m: a surface up to this much above the lowest point still supports it (m).
         container_wall_m: an object fits into a container if it is this much narrower than its opening (m).
         lifting: box fit and voxel size for the accumulated points.
+
     """
 
     merge_center_distance_m: float = 0.03
@@ -97,6 +98,7 @@ class Observation:
         points_world: (N, 3) world points of the object in this view.
         score: detector confidence in [0, 1].
         visible_px: mask pixels in this view.
+
     """
 
     description: ObjectDescription
@@ -205,7 +207,10 @@ class ObjectList:
                     continue
                 surfaces.append(other.max_z)
                 label = self._tracks[other_id].obj.label
-                if is_container_label(label) and max(box.extent_m[:2]) <= min(other.extent_m[:2]) - p.container_wall_m:
+                if (
+                    is_container_label(label)
+                    and max(box.extent_m[:2]) <= min(other.extent_m[:2]) - p.container_wall_m
+                ):
                     surfaces.append(other.min_z)
             below = [z for z in surfaces if z <= low + p.support_tolerance_m]
             support = max(below) if below else low
@@ -251,8 +256,8 @@ class ObjectList:
                 KnownObject(
                     label=t.obj.label,
                     color=t.obj.color,
-                    center_world=tuple(float(v) for v in b.center_world),
-                    extent_m=tuple(float(v) for v in b.extent_m),
+                    center_world=_triple(b.center_world),
+                    extent_m=_triple(b.extent_m),
                     top_z_m=b.max_z,
                     visible_px=int(visible_px.get(oid, 0)),
                     is_container=is_container_label(t.obj.label),
@@ -270,7 +275,9 @@ class ObjectList:
         if geometry < p.merge_min_overlap and not close:
             return None
         label = _with_color(obs.description.label, obs.description.color)
-        semantic = max(label_similarity(label, _with_color(lbl, track.obj.color)) for lbl in track.label_votes)
+        semantic = max(
+            label_similarity(label, _with_color(lbl, track.obj.color)) for lbl in track.label_votes
+        )
         volumes = sorted([box.volume_m3, old.volume_m3])
         strong = geometry >= p.strong_overlap and volumes[0] >= p.strong_volume_ratio * volumes[1]
         if semantic < p.label_min_similarity and not strong:
@@ -297,7 +304,9 @@ class ObjectList:
         obj.color = _vote(track.color_votes, d.color, w)
         obj.pattern = _vote(track.pattern_votes, d.pattern, w)
         obj.relation = d.relation or obj.relation
-        pts = voxel_downsample(np.vstack([obj.points_world, obs.points_world]), self.params.lifting.voxel_size_m)
+        pts = voxel_downsample(
+            np.vstack([obj.points_world, obs.points_world]), self.params.lifting.voxel_size_m
+        )
         if len(pts) > self.params.max_points:
             pts = pts[np.linspace(0, len(pts) - 1, self.params.max_points).astype(int)]
         obj.points_world = pts
@@ -305,6 +314,10 @@ class ObjectList:
         obj.box = track.raw_box
         obj.n_views += 1
         obj.last_seen_s = stamp_s
+
+
+def _triple(v: NDArray[np.float64]) -> tuple[float, float, float]:
+    return float(v[0]), float(v[1]), float(v[2])
 
 
 def _xy_overlap(a: OrientedBox, b: OrientedBox) -> bool:

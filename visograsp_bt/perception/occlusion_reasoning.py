@@ -33,9 +33,23 @@ from visograsp_bt.perception.interfaces import KnownObject, ObjectDescription, O
 from visograsp_bt.perception.labels import head_noun, label_similarity
 
 TYPICAL_SIZE_M: dict[str, float] = {
-    "ball": 0.07, "baseball": 0.075, "cup": 0.09, "mug": 0.09, "box": 0.10, "can": 0.075,
-    "pringles": 0.075, "block": 0.05, "bottle": 0.07, "banana": 0.05, "apple": 0.075, "lemon": 0.06,
-    "marker": 0.02, "pen": 0.015, "spoon": 0.03, "fork": 0.03, "screwdriver": 0.03,
+    "ball": 0.07,
+    "baseball": 0.075,
+    "cup": 0.09,
+    "mug": 0.09,
+    "box": 0.10,
+    "can": 0.075,
+    "pringles": 0.075,
+    "block": 0.05,
+    "bottle": 0.07,
+    "banana": 0.05,
+    "apple": 0.075,
+    "lemon": 0.06,
+    "marker": 0.02,
+    "pen": 0.015,
+    "spoon": 0.03,
+    "fork": 0.03,
+    "screwdriver": 0.03,
 }
 """Typical smallest dimension (m) of common targets, by head noun, when the target was never seen."""
 
@@ -58,6 +72,7 @@ class ReasoningParams:
         stack_tolerance_m: vertical tolerance for "rests on" in the removal order (m).
         opening_fraction: a container holds the target if its smaller opening side >= this x target size.
         cover_height_fraction: an object covers the target if its height >= this x target size.
+
     """
 
     target_match: float = 0.75
@@ -81,7 +96,9 @@ def _bottom(o: KnownObject) -> float:
 
 
 def _xy_overlap(a: KnownObject, b: KnownObject) -> bool:
-    return all(abs(a.center_world[k] - b.center_world[k]) <= 0.5 * (a.extent_m[k] + b.extent_m[k]) for k in (0, 1))
+    return all(
+        abs(a.center_world[k] - b.center_world[k]) <= 0.5 * (a.extent_m[k] + b.extent_m[k]) for k in (0, 1)
+    )
 
 
 def split_target(
@@ -106,7 +123,9 @@ def target_size_m(target: str, known_target: KnownObject | None) -> float:
     return TYPICAL_SIZE_M.get(head_noun(target), DEFAULT_TARGET_SIZE_M)
 
 
-def spatial_expert(known_target: KnownObject | None, candidates: Sequence[KnownObject], params: ReasoningParams) -> ExpertVote:
+def spatial_expert(
+    known_target: KnownObject | None, candidates: Sequence[KnownObject], params: ReasoningParams
+) -> ExpertVote:
     """Objects standing higher near the target's last place; else stacked objects; else the tallest."""
     if not candidates:
         return ExpertVote(None, 0.0, "no candidates")
@@ -116,7 +135,11 @@ def spatial_expert(known_target: KnownObject | None, candidates: Sequence[KnownO
             t = np.asarray(known_target.center_world[:2])
             dist = [float(np.linalg.norm(np.asarray(o.center_world[:2]) - t)) for o in higher]
             i = int(np.argmin(dist))
-            return ExpertVote(higher[i].label, 1.0 / (1.0 + 10.0 * dist[i]), f"higher and {dist[i]:.2f} m from the target's last place")
+            return ExpertVote(
+                higher[i].label,
+                1.0 / (1.0 + 10.0 * dist[i]),
+                f"higher and {dist[i]:.2f} m from the target's last place",
+            )
     stacked = [o for o in candidates if _bottom(o) > params.on_top_gap_m]
     if stacked:
         o = max(stacked, key=lambda c: (_bottom(c), c.label))
@@ -131,29 +154,40 @@ def material_expert(size_m: float, candidates: Sequence[KnownObject], params: Re
     if soft:
         o = max(soft, key=lambda c: (c.extent_m[0] * c.extent_m[1], c.label))
         return ExpertVote(o.label, 0.9, "soft cover can hide objects of any size")
-    fits = [o for o in candidates if o.is_container and min(o.extent_m[:2]) >= params.opening_fraction * size_m]
+    fits = [
+        o for o in candidates if o.is_container and min(o.extent_m[:2]) >= params.opening_fraction * size_m
+    ]
     if fits:
         o = max(fits, key=lambda c: (min(c.extent_m[:2]), c.label))
-        return ExpertVote(o.label, 0.8, f"open container with an opening of {min(o.extent_m[:2]):.2f} m >= target {size_m:.2f} m")
+        return ExpertVote(
+            o.label,
+            0.8,
+            f"open container with an opening of {min(o.extent_m[:2]):.2f} m >= target {size_m:.2f} m",
+        )
     return ExpertVote(None, 0.0, "no container or cover that fits the target")
 
 
 def geometric_expert(size_m: float, candidates: Sequence[KnownObject], params: ReasoningParams) -> ExpertVote:
-    """The candidate whose footprint and height could cover the target (largest footprint), else the largest."""
+    """Vote for the candidate whose footprint and height could cover the target, else the largest."""
     if not candidates:
         return ExpertVote(None, 0.0, "no candidates")
     fits = [
-        o for o in candidates
+        o
+        for o in candidates
         if min(o.extent_m[:2]) >= size_m and o.extent_m[2] >= params.cover_height_fraction * size_m
     ]
     if fits:
         o = max(fits, key=lambda c: (c.extent_m[0] * c.extent_m[1], c.label))
-        return ExpertVote(o.label, 0.7, f"footprint {min(o.extent_m[:2]):.2f} m can cover a {size_m:.2f} m target")
+        return ExpertVote(
+            o.label, 0.7, f"footprint {min(o.extent_m[:2]):.2f} m can cover a {size_m:.2f} m target"
+        )
     o = max(candidates, key=lambda c: (c.extent_m[0] * c.extent_m[1] * c.extent_m[2], c.label))
     return ExpertVote(o.label, 0.3, "largest object (none can fully cover the target)")
 
 
-def expert_votes(target: str, objects: Sequence[KnownObject], *, params: ReasoningParams | None = None) -> dict[str, ExpertVote]:
+def expert_votes(
+    target: str, objects: Sequence[KnownObject], *, params: ReasoningParams | None = None
+) -> dict[str, ExpertVote]:
     """Every expert's vote (expert name -> vote), in :data:`EXPERTS` order."""
     p = params or ReasoningParams()
     known_target, candidates = split_target(target, objects, p)
@@ -180,12 +214,24 @@ def aggregate(votes: dict[str, ExpertVote], source: str) -> OccluderAnswer:
     return OccluderAnswer(winner, counts, rationale, source)
 
 
-def find_occluder(target: str, objects: Sequence[KnownObject], *, params: ReasoningParams | None = None, source: str = "heuristic") -> OccluderAnswer:
+def find_occluder(
+    target: str,
+    objects: Sequence[KnownObject],
+    *,
+    params: ReasoningParams | None = None,
+    source: str = "heuristic",
+) -> OccluderAnswer:
     """MoRE answer to "which of ``objects`` most likely hides ``target``?"."""
     return aggregate(expert_votes(target, objects, params=params), source)
 
 
-def removal_order(target: str, objects: Sequence[KnownObject], *, params: ReasoningParams | None = None, source: str = "heuristic") -> RemovalOrder:
+def removal_order(
+    target: str,
+    objects: Sequence[KnownObject],
+    *,
+    params: ReasoningParams | None = None,
+    source: str = "heuristic",
+) -> RemovalOrder:
     """Objects to remove, top-most first, ending at the presumed occluder (or at what covers the target).
 
     When the target is known, the objects that stand on it or overlap its footprint and stand higher are
@@ -194,18 +240,28 @@ def removal_order(target: str, objects: Sequence[KnownObject], *, params: Reason
     p = params or ReasoningParams()
     known_target, candidates = split_target(target, objects, p)
     if known_target is not None:
-        covering = [o for o in candidates if _xy_overlap(o, known_target) and o.top_z_m > known_target.top_z_m]
+        covering = [
+            o for o in candidates if _xy_overlap(o, known_target) and o.top_z_m > known_target.top_z_m
+        ]
         if covering:
             ordered = sorted(covering, key=lambda o: (-_bottom(o), o.label))
-            return RemovalOrder(tuple(o.label for o in ordered), "objects above the target, top-most first", source)
+            return RemovalOrder(
+                tuple(o.label for o in ordered), "objects above the target, top-most first", source
+            )
     answer = find_occluder(target, objects, params=p, source=source)
     if answer.occluder_label is None:
         return RemovalOrder((), "nothing to remove", source)
     occ = next(o for o in candidates if o.label == answer.occluder_label)
-    on_top = [o for o in candidates if o is not occ and _xy_overlap(o, occ) and _bottom(o) >= occ.top_z_m - p.stack_tolerance_m]
+    on_top = [
+        o
+        for o in candidates
+        if o is not occ and _xy_overlap(o, occ) and _bottom(o) >= occ.top_z_m - p.stack_tolerance_m
+    ]
     ordered = sorted(on_top, key=lambda o: (-_bottom(o), o.label))
     labels = tuple(o.label for o in ordered) + (occ.label,)
-    return RemovalOrder(labels, f"clear what rests on the presumed occluder '{occ.label}', then remove it", source)
+    return RemovalOrder(
+        labels, f"clear what rests on the presumed occluder '{occ.label}', then remove it", source
+    )
 
 
 class HeuristicReasoner:

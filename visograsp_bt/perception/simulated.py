@@ -63,6 +63,7 @@ class SimulatedParams:
         box_min_iou: segmenter: minimum 2D box IoU between a detection and an instance.
         seed: RNG seed of all degradations.
         reasoning: thresholds of the occlusion reasoner.
+
     """
 
     min_visible_px: int = 50
@@ -104,7 +105,11 @@ def _neighbour(iid: int, masks: dict[int, NDArray[np.bool_]]) -> int | None:
 def visible_instances(seg: InstanceSegmentation, params: SimulatedParams) -> list[VisibleInstance]:
     """Instances with at least ``min_visible_px`` pixels, largest first, with the VLM's (confused) naming."""
     ids, counts = np.unique(seg.instance_ids[seg.instance_ids >= 0], return_counts=True)
-    kept = [(int(i), int(c)) for i, c in zip(ids, counts, strict=True) if c >= params.min_visible_px and int(i) in seg.metadata]
+    kept = [
+        (int(i), int(c))
+        for i, c in zip(ids, counts, strict=True)
+        if c >= params.min_visible_px and int(i) in seg.metadata
+    ]
     kept.sort(key=lambda ic: (-ic[1], ic[0]))
     masks = {i: seg.instance_ids == i for i, _ in kept}
     labels = {i: seg.metadata[i].get("label", "object") for i, _ in kept}
@@ -140,13 +145,21 @@ class SimulatedVLM:
             descs.insert(0, descs.pop(first))
         return descs
 
-    def find_occluder(self, image: NDArray[np.uint8], target: str, objects: Sequence[KnownObject]) -> OccluderAnswer:
+    def find_occluder(
+        self, image: NDArray[np.uint8], target: str, objects: Sequence[KnownObject]
+    ) -> OccluderAnswer:
         """MoRE vote among the objects visible now (never a hidden one)."""
-        return find_occluder(target, self._visible(target, objects), params=self.params.reasoning, source=SOURCE_NAME)
+        return find_occluder(
+            target, self._visible(target, objects), params=self.params.reasoning, source=SOURCE_NAME
+        )
 
-    def removal_order(self, image: NDArray[np.uint8], target: str, objects: Sequence[KnownObject]) -> RemovalOrder:
+    def removal_order(
+        self, image: NDArray[np.uint8], target: str, objects: Sequence[KnownObject]
+    ) -> RemovalOrder:
         """Heuristic removal order among the objects visible now."""
-        return removal_order(target, self._visible(target, objects), params=self.params.reasoning, source=SOURCE_NAME)
+        return removal_order(
+            target, self._visible(target, objects), params=self.params.reasoning, source=SOURCE_NAME
+        )
 
     def _visible(self, target: str, objects: Sequence[KnownObject]) -> list[KnownObject]:
         """Objects visible now, plus the target's last known entry if it is out of sight.
@@ -169,15 +182,24 @@ class SimulatedDetector:
         self.source = source
         self.params = params or SimulatedParams()
 
-    def detect(self, image: NDArray[np.uint8], descriptions: Sequence[ObjectDescription]) -> list[Detection2D]:
-        """At most one box per description; descriptions and visible instances are paired greedily by
-        match score (an exact description first, then label similarity), so a prompt never takes an
-        instance that another prompt names exactly."""
+    def detect(
+        self, image: NDArray[np.uint8], descriptions: Sequence[ObjectDescription]
+    ) -> list[Detection2D]:
+        """Return at most one box per description.
+
+        Descriptions and visible instances are paired greedily by match score (an exact description
+        first, then label similarity), so a prompt never takes an instance that another prompt names
+        exactly.
+        """
         seg = self.source()
         p = self.params
         pool = [
-            v for v in visible_instances(seg, p)
-            if not (v.pixels < p.small_mask_px and _rng(p, seg.seq, v.instance_id, 1).random() < p.miss_small_probability)
+            v
+            for v in visible_instances(seg, p)
+            if not (
+                v.pixels < p.small_mask_px
+                and _rng(p, seg.seq, v.instance_id, 1).random() < p.miss_small_probability
+            )
         ]
         pairs = []
         for i, d in enumerate(descriptions):
@@ -192,7 +214,11 @@ class SimulatedDetector:
             if i not in chosen and v.instance_id not in used:
                 chosen[i] = (score, v)
                 used.add(v.instance_id)
-        return [Detection2D(chosen[i][1].box_xyxy, float(chosen[i][0]), d) for i, d in enumerate(descriptions) if i in chosen]
+        return [
+            Detection2D(chosen[i][1].box_xyxy, float(chosen[i][0]), d)
+            for i, d in enumerate(descriptions)
+            if i in chosen
+        ]
 
 
 class SimulatedSegmenter:
@@ -225,7 +251,11 @@ def simulated_backends(
 ) -> tuple[SimulatedVLM, SimulatedDetector, SimulatedSegmenter]:
     """The three stand-ins sharing one segmentation source and one parameter set."""
     p = params or SimulatedParams()
-    return SimulatedVLM(source, params=p), SimulatedDetector(source, params=p), SimulatedSegmenter(source, params=p)
+    return (
+        SimulatedVLM(source, params=p),
+        SimulatedDetector(source, params=p),
+        SimulatedSegmenter(source, params=p),
+    )
 
 
 @dataclass(frozen=True)
@@ -236,6 +266,7 @@ class EdgeArtifactParams:
         edge_jump_m: pixels whose 3x3 neighbourhood spans more depth than this are edge pixels (m).
         flying_pixel_probability: an edge pixel takes a random depth between its neighbours' min and max.
         dropout_probability: fraction of all valid pixels that read invalid (0).
+
     """
 
     edge_jump_m: float = 0.02
@@ -243,7 +274,9 @@ class EdgeArtifactParams:
     dropout_probability: float = 0.01
 
 
-def add_edge_artifacts(frame: RGBDFrame, *, params: EdgeArtifactParams, rng: np.random.Generator) -> RGBDFrame:
+def add_edge_artifacts(
+    frame: RGBDFrame, *, params: EdgeArtifactParams, rng: np.random.Generator
+) -> RGBDFrame:
     """A copy of ``frame`` with flying pixels at depth edges (mixed foreground/background) and dropouts."""
     d = frame.depth_m.astype(np.float64)
     valid = np.isfinite(d) & (d > 0)
