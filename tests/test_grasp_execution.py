@@ -65,16 +65,23 @@ def _top_down(p: list[float], yaw_rad: float = 0.0) -> np.ndarray:
 
 
 @pytest.mark.parametrize(
-    ("shape", "mass_kg", "width_m"),
-    [("box", 0.1, 0.05), ("box", 0.5, 0.05), ("cylinder", 0.2, 0.06), ("cylinder", 0.5, 0.06)],
+    ("shape", "mass_kg", "width_m", "yaw_rad"),
+    [
+        ("box", 0.1, 0.05, np.pi / 2),
+        ("box", 0.5, 0.05, 0.0),
+        ("cylinder", 0.2, 0.06, np.pi / 2),
+        ("cylinder", 0.5, 0.06, -1.0),
+    ],
 )
-def test_grasp_lifts_an_isolated_object(world: SimWorld, shape: str, mass_kg: float, width_m: float) -> None:
+def test_grasp_lifts_an_isolated_object(
+    world: SimWorld, shape: str, mass_kg: float, width_m: float, yaw_rad: float
+) -> None:
     body, height = _spawn(world, shape, mass_kg, (0.05, 0.05))
     world.step(SETTLE_S)
     z0 = pb.getBasePositionAndOrientation(body, physicsClientId=world.client_id)[0][2]
     grasp_z = max(height / 2, height - TCP_TO_PALM_M + PALM_CLEARANCE_M)
     outcome = execute_blocking(
-        world, _top_down([0.05, 0.05, grasp_z], yaw_rad=np.pi / 2), width_m, params=GraspExecutionParams()
+        world, _top_down([0.05, 0.05, grasp_z], yaw_rad=yaw_rad), width_m, params=GraspExecutionParams()
     )
     assert outcome.error is MotionError.NONE, outcome.message
     assert outcome.held and abs(outcome.width_m - width_m) < 3e-3

@@ -24,7 +24,8 @@ class SimGripperConfig:
         still_velocity_mps: fingers slower than this count as stopped (m/s).
         still_substeps: physics steps the fingers must stay stopped before ``is_moving`` turns False.
         held_min_width_m: closed fingers stopped wider than this report an object held (m); the
-            fingertips touch at 0.
+            pads touch at 0. Like the 2F-85's status, the detection latches once the fingers stopped on
+            something and clears when they close below this width (the object slipped out).
         pad_lateral_friction: Coulomb friction coefficient of the finger pads.
         pad_spinning_friction: torsional friction of the pads (keeps cylinders from spinning out, m).
         pad_rolling_friction: rolling friction of the pads (m).
@@ -33,7 +34,7 @@ class SimGripperConfig:
 
     open_force_n: float = 40.0
     max_velocity_mps: float = FINGER_MAX_VELOCITY_MPS
-    still_velocity_mps: float = 1e-3
+    still_velocity_mps: float = 5e-3
     still_substeps: int = 12
     held_min_width_m: float = 0.003
     pad_lateral_friction: float = 1.2
@@ -68,6 +69,7 @@ class SimGripper:
                 physicsClientId=client_id,
             )
         self._closing = False
+        self._contact = False
         self._still_count = config.still_substeps
         self._command(MAX_OPENING_M / 2, config.open_force_n)
 
@@ -104,7 +106,7 @@ class SimGripper:
 
     def object_held(self) -> bool:
         """Closed fingers stopped before meeting: the 2F-85's object-detection status."""
-        return self._closing and not self.is_moving() and self.width_m() > self._config.held_min_width_m
+        return self._closing and self._contact
 
     def teleport(self, width_m: float) -> None:
         """Set the opening without simulating the motion and hold it open (trial setup only)."""
@@ -115,15 +117,21 @@ class SimGripper:
         self._still_count = self._config.still_substeps
 
     def after_substep(self) -> None:
-        """Update the motion detector from the finger velocities (called by the world every physics step)."""
+        """Update the motion and object detectors (called by the world after every physics step)."""
         states = pb.getJointStates(self._body, self._fingers, physicsClientId=self._client)
         if max(abs(s[1]) for s in states) < self._config.still_velocity_mps:
             self._still_count = min(self._still_count + 1, self._config.still_substeps)
         else:
             self._still_count = 0
+        wide = sum(s[0] for s in states) > self._config.held_min_width_m
+        if not wide:
+            self._contact = False
+        elif self._closing and not self.is_moving():
+            self._contact = True
 
     def _command(self, half_opening_m: float, force_n: float) -> None:
         self._still_count = 0
+        self._contact = False
         for j in self._fingers:
             pb.setJointMotorControl2(
                 self._body,
