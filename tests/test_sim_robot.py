@@ -220,3 +220,16 @@ def test_same_seed_reproduces_a_run() -> None:
     np.testing.assert_array_equal(q_a, q_b)
     np.testing.assert_array_equal(depth_a, depth_b)
     assert not np.array_equal(depth_a, depth_c)
+
+
+def test_velocity_command_is_clipped_at_a_joint_limit(world: SimWorld) -> None:
+    q = np.asarray(world.config.home_joints_rad, dtype=float).copy()
+    q[5] = JOINT_UPPER_RAD[5] - 0.1
+    world.teleport_to_joints(q)
+    approach_world = world.arm.tcp_pose()[:3, 2]
+    world.arm.command_velocity(np.zeros(3), 0.5 * approach_world)
+    world.step(1.0)
+    state = world.arm.motion_state()
+    assert state.error is MotionError.JOINT_LIMIT and "joints [5]" in state.message
+    q_now = world.arm.joint_state().positions
+    assert q[5] + 0.05 < q_now[5] <= JOINT_UPPER_RAD[5]
