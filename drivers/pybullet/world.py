@@ -7,7 +7,7 @@ loader through :attr:`SimWorld.client_id`). Only :meth:`SimWorld.step` advances 
 
 from __future__ import annotations
 
-import pkgutil
+import importlib.util
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -113,7 +113,7 @@ class SimWorld:
             self.client_id,
             self.robot_body_id,
             self.arm_joint_ids,
-            links[TCP_LINK],
+            self.tcp_link_id,
             self.T_world_base,
             config=config.arm,
             clock=self.now_s,
@@ -122,7 +122,7 @@ class SimWorld:
         self.camera = SimCamera(
             self.client_id,
             self.robot_body_id,
-            links[CAMERA_LINK],
+            self.camera_link_id,
             config=config.camera,
             clock=self.now_s,
             rng=self.rng,
@@ -131,16 +131,10 @@ class SimWorld:
 
     def _load_egl_plugin(self) -> None:
         """Load PyBullet's EGL renderer plugin (hardware OpenGL, or software Mesa where no GPU is present)."""
-        loader = pkgutil.get_loader("eglRenderer")
-        plugin = (
-            -1
-            if loader is None
-            else pb.loadPlugin(
-                loader.get_filename(),
-                "_eglRendererPlugin",
-                physicsClientId=self.client_id,  # type: ignore[attr-defined]
-            )
-        )
+        spec = importlib.util.find_spec("eglRenderer")
+        plugin = -1
+        if spec is not None and spec.origin is not None:
+            plugin = pb.loadPlugin(spec.origin, "_eglRendererPlugin", physicsClientId=self.client_id)
         if plugin < 0:
             raise RuntimeError(
                 "renderer 'egl' requested but PyBullet's eglRenderer plugin could not be loaded"
@@ -180,6 +174,6 @@ class SimWorld:
         return T_world_camera @ invert(self.arm.T_tcp_camera)
 
     def close(self) -> None:
-        """Stop the arm and disconnect from PyBullet."""
+        """Disconnect from PyBullet (nothing moves once the simulation stops stepping)."""
         if pb.isConnected(physicsClientId=self.client_id):
             pb.disconnect(physicsClientId=self.client_id)
