@@ -51,6 +51,9 @@ class GeometricParams:
         band_gap_bins: that many empty bins end the object along the ray.
         inferred_width_extra_m: added to an inferred width: a curved object's hidden far side extends
             beyond the part a view from above shows (m).
+        curved_extension: an inferred width grows by this fraction times the mean tilt (n . d) of the
+            normals at the far visible edge (0.24 recovers a sphere's diameter from its part visible at
+            45 deg elevation: 1.71 R, edge normals at 45 deg).
         inferred_antipodality: antipodality credited to an opposite side that was not observed.
         inferred_kappa_factor: kappa multiplier for an inferred opposite side.
         kappa_cap: largest kappa one view can give a grasp.
@@ -76,7 +79,8 @@ class GeometricParams:
     band_height_m: float = 0.08
     band_bin_m: float = 0.005
     band_gap_bins: int = 2
-    inferred_width_extra_m: float = 0.006
+    inferred_width_extra_m: float = 0.003
+    curved_extension: float = 0.24
     inferred_antipodality: float = 0.7
     inferred_kappa_factor: float = 0.3
     kappa_cap: float = 200.0
@@ -201,8 +205,13 @@ class GeometricGraspGenerator:
         t_inf = np.zeros(m)
         before_gap = in_band & (t < t_gap[qi])
         np.maximum.at(t_inf, qi[before_gap], t[before_gap])
-        # The true edge lies on average half a sampling cell beyond the last point, and a curved far side
-        # continues past what a view from above shows.
+        # A far edge whose normals already turn away along d (a sphere's horizon seen from above) continues
+        # beyond the visible extent; a flat top ending in a sharp edge does not.
+        edge = before_gap & (t >= t_inf[qi] - p.band_bin_m)
+        n_edge = np.bincount(qi[edge], minlength=m)
+        turn = np.bincount(qi[edge], weights=np.clip(n_dot_d[edge], 0.0, 1.0), minlength=m) / np.maximum(n_edge, 1)
+        # The true edge lies on average half a sampling cell beyond the last point.
+        t_inf *= 1.0 + p.curved_extension * turn
         t_inf += 0.5 * p.search_cell_m + p.inferred_width_extra_m
         inferable = gap.any(axis=1) & (t_inf > g.min_width_m) & (t_inf < g.stroke_m)
         keep = observed | inferable
