@@ -58,6 +58,7 @@ def reachability(base_x_m: float) -> dict[str, object]:
     home = np.asarray(world.config.home_joints_rad)
     by_el: dict[float, list[bool]] = {e: [] for e in ELEVATIONS_DEG}
     by_az: dict[float, list[bool]] = {a: [] for a in AZIMUTHS_DEG}
+    by_radius: dict[float, list[bool]] = {r: [] for r in RADII_M}
     ik_times = []
     for centre in _centres():
         for radius in RADII_M:
@@ -70,12 +71,14 @@ def reachability(base_x_m: float) -> dict[str, object]:
                     ok = q is not None and not _touches_table(world, table, q)
                     by_el[el].append(ok)
                     by_az[az].append(ok)
+                    by_radius[radius].append(ok)
     world.close()
     everything = [v for vs in by_el.values() for v in vs]
     return {
         "base_x_m": base_x_m,
         "views": len(everything),
         "reachable_fraction": round(float(np.mean(everything)), 3),
+        "by_radius_m": {str(k): round(float(np.mean(v)), 3) for k, v in by_radius.items()},
         "by_elevation_deg": {str(k): round(float(np.mean(v)), 3) for k, v in by_el.items()},
         "by_azimuth_deg": {str(k): round(float(np.mean(v)), 3) for k, v in by_az.items()},
         "ik_median_ms": round(1e3 * float(np.median(ik_times)), 2),
