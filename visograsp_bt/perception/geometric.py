@@ -8,8 +8,9 @@ reasons with the heuristic MoRE of :mod:`~visograsp_bt.perception.occlusion_reas
 2. fit the table plane by RANSAC (normal within ``max_plane_tilt_deg`` of world z), then least squares
    on its inliers;
 3. keep points higher than ``min_height_m`` above it (and closer than ``max_range_m``);
-4. cluster them: voxel-downsample, DBSCAN on voxel centres (Euclidean, ``cluster_eps_m``), each pixel
-   takes its voxel's cluster;
+4. cluster them: voxel-downsample, Euclidean clustering of the voxel centres (connected components of
+   the ``cluster_radius_m`` neighbour graph, as PCL's Euclidean cluster extraction), each pixel takes
+   its voxel's cluster;
 5. name each cluster by the colour of its median pixel: the nearest entry of :data:`PALETTE_HSV` in HSV
    (hue is circular; low saturation maps to white/gray/black by value).
 
@@ -19,13 +20,12 @@ Labels are "<colour> object"; a target prompt like "red cup" matches them by col
 
 from __future__ import annotations
 
+import colorsys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from matplotlib.colors import rgb_to_hsv
 from numpy.typing import NDArray
-from sklearn.cluster import DBSCAN
 
 from visograsp_bt.core.transforms import apply
 from visograsp_bt.core.types import RGBDFrame
@@ -39,6 +39,7 @@ from visograsp_bt.perception.interfaces import (
     RemovalOrder,
 )
 from visograsp_bt.perception.labels import label_similarity
+from visograsp_bt.perception.lifting import euclidean_clusters
 from visograsp_bt.perception.occlusion_reasoning import ReasoningParams, find_occluder, removal_order
 
 PALETTE_HSV: dict[str, tuple[float, float, float]] = {
@@ -64,7 +65,8 @@ SOURCE_NAME = "geometric"
 
 def color_name(rgb: NDArray[np.float64]) -> str:
     """Nearest palette name of an RGB colour (0–255)."""
-    h, s, v = rgb_to_hsv(np.clip(np.asarray(rgb, dtype=float) / 255.0, 0.0, 1.0))
+    r, g, b = (float(c) for c in np.clip(np.asarray(rgb, dtype=float) / 255.0, 0.0, 1.0))
+    h, s, v = colorsys.rgb_to_hsv(r, g, b)
     if s < ACHROMATIC_SATURATION:
         return "white" if v >= WHITE_VALUE else ("black" if v <= BLACK_VALUE else "gray")
     best, best_d = "red", np.inf
@@ -88,8 +90,7 @@ class GeometricParams:
         min_height_m: points at least this high above the plane belong to objects (m).
         max_range_m: points farther from the camera are ignored (m).
         voxel_size_m: voxel edge for clustering (m).
-        cluster_eps_m: DBSCAN neighbourhood radius (m).
-        cluster_min_samples: DBSCAN core-point neighbour count.
+        cluster_radius_m: voxels closer than this belong to the same cluster (m).
         min_cluster_px: clusters with fewer pixels are dropped.
         box_min_iou: segmenter: minimum 2D box IoU between a detection and a cluster.
         match_min_similarity: detector: minimum label similarity between a prompt and a cluster.
@@ -105,8 +106,7 @@ class GeometricParams:
     min_height_m: float = 0.008
     max_range_m: float = 1.5
     voxel_size_m: float = 0.005
-    cluster_eps_m: float = 0.011
-    cluster_min_samples: int = 3
+    cluster_radius_m: float = 0.011
     min_cluster_px: int = 80
     box_min_iou: float = 0.5
     match_min_similarity: float = 0.5
@@ -181,17 +181,15 @@ class GeometricPerception:
         n, off = plane
         above = pts @ n + off > p.min_height_m
         pts, u, v = pts[above], u[above], v[above]
-        if len(pts) < p.cluster_min_samples:
+        if len(pts) == 0:
             return
         keys = np.floor(pts / p.voxel_size_m).astype(np.int64)
         uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
-        voxel_labels = DBSCAN(eps=p.cluster_eps_m, min_samples=p.cluster_min_samples).fit_predict(
-            (uniq + 0.5) * p.voxel_size_m
-        )
+        voxel_labels = euclidean_clusters((uniq + 0.5) * p.voxel_size_m, p.cluster_radius_m)
         labels = voxel_labels[inverse.ravel()]
         shape = frame.depth_m.shape
         found = []
-        for k in np.unique(labels[labels >= 0]):
+        for k in np.unique(labels):
             sel = labels == k
             if int(sel.sum()) < p.min_cluster_px:
                 continue

@@ -98,13 +98,24 @@ def voxel_downsample(points: NDArray[np.float64], voxel_size_m: float) -> NDArra
     return sums / counts[:, None]
 
 
+def euclidean_clusters(points: NDArray[np.float64], radius_m: float) -> NDArray[np.int64]:
+    """Euclidean clustering: connected components of the graph linking points closer than ``radius_m``.
+
+    Returns:
+        (N,) cluster label per point, 0 .. n_clusters - 1.
+
+    """
+    pairs = cKDTree(points).query_pairs(radius_m, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(points),) * 2)
+    _, labels = connected_components(graph, directed=False)
+    return labels.astype(np.int64)
+
+
 def largest_clusters(points: NDArray[np.float64], *, params: LiftingParams) -> NDArray[np.float64]:
     """Keep the connected components (radius graph) that are not much smaller than the largest one."""
     if params.cluster_radius_m <= 0.0 or len(points) < params.min_points:
         return points
-    pairs = cKDTree(points).query_pairs(params.cluster_radius_m, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(points),) * 2)
-    _, labels = connected_components(graph, directed=False)
+    labels = euclidean_clusters(points, params.cluster_radius_m)
     sizes = np.bincount(labels)
     keep = sizes >= params.min_cluster_fraction * sizes.max()
     return points[keep[labels]]

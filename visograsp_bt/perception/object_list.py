@@ -167,10 +167,15 @@ class ObjectList:
     def integrate(self, observations: list[Observation], stamp_s: float) -> list[MergeResult]:
         """Merge or add each observation of one view (Eq. 3–4); results are in input order."""
         boxes = [fit_box(o.points_world, params=self.params.lifting) for o in observations]
+        trees: dict[int, cKDTree] = {}
         candidates: list[tuple[float, int, int]] = []
         for i, (obs, box) in enumerate(zip(observations, boxes, strict=True)):
             for oid, track in self._tracks.items():
-                score = self._association_score(obs, box, track)
+                if not self._may_touch(box, track.raw_box):
+                    continue
+                if oid not in trees:
+                    trees[oid] = cKDTree(track.obj.points_world)
+                score = self._association_score(obs, box, track, trees[oid])
                 if score is not None:
                     candidates.append((score, i, oid))
         assigned: dict[int, int] = {}
@@ -265,11 +270,18 @@ class ObjectList:
             )
         return out
 
-    def _association_score(self, obs: Observation, box: OrientedBox, track: _Track) -> float | None:
+    def _may_touch(self, a: OrientedBox, b: OrientedBox) -> bool:
+        """Cheap pre-test: the bounding spheres (grown by the near distance) intersect."""
+        reach = 0.5 * float(np.linalg.norm(a.extent_m) + np.linalg.norm(b.extent_m))
+        return float(np.linalg.norm(a.center_world - b.center_world)) <= reach + self.params.point_near_m
+
+    def _association_score(
+        self, obs: Observation, box: OrientedBox, track: _Track, tree: cKDTree
+    ) -> float | None:
         p = self.params
         old = track.raw_box
         overlap = overlap_of_smaller(box, old)
-        near = _near_fraction(obs.points_world, track.obj.points_world, p.point_near_m)
+        near = _near_fraction(obs.points_world, tree, p.point_near_m)
         geometry = max(overlap, near)
         close = float(np.linalg.norm(box.center_world - old.center_world)) <= p.merge_center_distance_m
         if geometry < p.merge_min_overlap and not close:
@@ -333,9 +345,9 @@ def _with_color(label: str, color: str) -> str:
     return f"{color} {label}"
 
 
-def _near_fraction(new: NDArray[np.float64], old: NDArray[np.float64], radius_m: float) -> float:
-    """Fraction of ``new`` points within ``radius_m`` of some ``old`` point."""
-    if len(new) == 0 or len(old) == 0:
+def _near_fraction(new: NDArray[np.float64], old: cKDTree, radius_m: float) -> float:
+    """Fraction of ``new`` points within ``radius_m`` of some point of the ``old`` tree."""
+    if len(new) == 0 or old.n == 0:
         return 0.0
-    dist, _ = cKDTree(old).query(new, k=1, distance_upper_bound=radius_m)
+    dist, _ = old.query(new, k=1, distance_upper_bound=radius_m)
     return float(np.mean(np.isfinite(dist)))

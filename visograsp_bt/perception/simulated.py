@@ -102,8 +102,13 @@ def _neighbour(iid: int, masks: dict[int, NDArray[np.bool_]]) -> int | None:
     return best[0] if best[1] > 0 else None
 
 
-def visible_instances(seg: InstanceSegmentation, params: SimulatedParams) -> list[VisibleInstance]:
-    """Instances with at least ``min_visible_px`` pixels, largest first, with the VLM's (confused) naming."""
+def visible_instances(
+    seg: InstanceSegmentation, params: SimulatedParams, *, relations: bool = False
+) -> list[VisibleInstance]:
+    """Instances with at least ``min_visible_px`` pixels, largest first, with the VLM's (confused) naming.
+
+    The "next to X" relation costs a mask dilation per instance, so it is filled in only on request.
+    """
     ids, counts = np.unique(seg.instance_ids[seg.instance_ids >= 0], return_counts=True)
     kept = [
         (int(i), int(c))
@@ -120,7 +125,7 @@ def visible_instances(seg: InstanceSegmentation, params: SimulatedParams) -> lis
         wrong = params.label_confusions.get(said)
         if wrong is not None and _rng(params, seg.seq, i, 0).random() < params.confusion_probability:
             said = wrong
-        nb = _neighbour(i, masks)
+        nb = _neighbour(i, masks) if relations else None
         rel = f"next to {labels[nb]}" if nb is not None else ""
         vs, us = np.nonzero(masks[i])
         box = (float(us.min()), float(vs.min()), float(us.max() + 1), float(vs.max() + 1))
@@ -138,7 +143,7 @@ class SimulatedVLM:
 
     def describe(self, image: NDArray[np.uint8], target: str) -> list[ObjectDescription]:
         """Visible objects as (label, colour, pattern, relation); the best target match first."""
-        descs = [v.description for v in visible_instances(self.source(), self.params)]
+        descs = [v.description for v in visible_instances(self.source(), self.params, relations=True)]
         scores = [label_similarity(target, d.prompt()) for d in descs]
         if descs and max(scores) >= self.params.match_min_similarity:
             first = int(np.argmax(scores))
@@ -204,7 +209,9 @@ class SimulatedDetector:
         pairs = []
         for i, d in enumerate(descriptions):
             for v in pool:
-                score = 1.0 if v.description == d else label_similarity(d.prompt(), v.description.prompt())
+                said = v.description
+                exact = (said.label, said.color, said.pattern) == (d.label, d.color, d.pattern)
+                score = 1.0 if exact else label_similarity(d.prompt(), said.prompt())
                 if score >= p.match_min_similarity:
                     pairs.append((score, v.pixels, i, v))
         pairs.sort(key=lambda t: (-t[0], -t[1], t[2]))
