@@ -105,9 +105,8 @@ class SimWorld:
         self.camera_link_id = links[CAMERA_LINK]
         self.finger_link_ids = tuple(links[n] for n in FINGER_LINKS)
         self.gripper_link_ids = tuple(links[n] for n in GRIPPER_LINKS)
-        self.gripper = SimGripper(
-            self.client_id, self.robot_body_id, tuple(joints[n] for n in FINGER_JOINTS), config=config.gripper
-        )
+        finger_joints = (joints[FINGER_JOINTS[0]], joints[FINGER_JOINTS[1]])
+        self.gripper = SimGripper(self.client_id, self.robot_body_id, finger_joints, config=config.gripper)
         finger_links = frozenset(self.finger_link_ids)
         self.arm = SimArm(
             self.client_id,
