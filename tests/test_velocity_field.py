@@ -51,10 +51,10 @@ def test_beta_is_one_on_the_occluder_side_and_zero_at_the_stagnation_point() -> 
     path = follow_field(field, start)
     beta = field.strength(path.positions_world)[:, 0]
     assert path.reached_stagnation
-    assert beta[0] > 0.95 and beta[-1] < 0.02
+    assert beta[0] > 0.95 and beta[-1] < 0.03
     assert np.all(np.diff(beta) < 1e-9)
-    # It stops once beta < stagnation_speed = 0.01, i.e. within 0.01 * pi rad (~9 mm at R_s = 0.3 m).
-    assert np.linalg.norm(path.positions_world[-1] - best_view) < 0.02
+    # |v| ~ beta * theta / sin(10 deg) near the sink: |v| < 0.01 stops within ~4 deg (~22 mm at 0.3 m).
+    assert np.linalg.norm(path.positions_world[-1] - best_view) < 0.025
 
 
 def test_field_is_tangent_to_the_sphere_everywhere() -> None:
@@ -133,3 +133,18 @@ def test_occluder_side_trap_of_the_paper_field_and_the_clamped_sinks() -> None:
     end = escaped.positions_world[-1]
     assert end[0] > TARGET[0] + 0.1  # behind the target, seen from the occluder
     assert clamped.strength(end).mean() < 0.5
+
+
+def test_field_fades_continuously_at_a_raised_sink() -> None:
+    p_oc = TARGET + np.array([-0.05, 0.0, 0.0866])  # e points 60 deg down: its sink is raised to 45 deg
+    field = VelocityField(TARGET, p_oc[None], HEMI)
+    sink = HEMI.point(np.radians(45.0), 0.0)
+    assert field.strength(sink)[0, 0] > 0.05  # beta is not 0 there: plain Eq. 6 would flip by beta
+    for d_az in (-0.02, 0.02):
+        near = HEMI.point(np.radians(45.0), d_az)
+        assert np.linalg.norm(field.velocity(near)) < 0.2 * field.strength(near)[0, 0]
+    unsmoothed = VelocityField(TARGET, p_oc[None], HEMI, FieldParams(sink_smoothing_rad=0.0))
+    near = HEMI.point(np.radians(45.0), 0.02)
+    assert np.isclose(np.linalg.norm(unsmoothed.velocity(near)), unsmoothed.strength(near)[0, 0], rtol=0.05)
+    path = follow_field(field, HEMI.point(np.radians(45.0), np.pi * 0.8))
+    assert path.reached_stagnation and np.linalg.norm(path.positions_world[-1] - sink) < 0.03

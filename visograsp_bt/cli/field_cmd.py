@@ -19,6 +19,7 @@ import sys
 import numpy as np
 
 from visograsp_bt.errors import UserInputError
+from visograsp_bt.planning.velocity_field import DEFAULT_RADIUS_M
 
 DEFAULT_SEED = 0
 """Trial seed (initial-view jitter, depth noise) when ``--seed`` is not given."""
@@ -33,6 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     plot.add_argument("--scene", required=True, help="bundled scene name or scene file path")
     plot.add_argument("--out", required=True, help="output PNG path")
     plot.add_argument("--seed", type=int, default=DEFAULT_SEED, help="trial seed (settling)")
+    plot.add_argument("--radius-m", type=float, default=None, help="R_s in metres (default 0.3, the public code's)")
     plot.set_defaults(func=_plot)
     ev = sub.add_parser("eval", help="follow the field with the simulated arm; print the scores as JSON")
     ev.add_argument("--scene", required=True, help="bundled scene name or scene file path")
@@ -49,6 +51,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.set_defaults(func=_eval)
 
 
+def _radius(args: argparse.Namespace) -> float:
+    """``--radius-m`` checked, or the default R_s."""
+    if args.radius_m is None:
+        return DEFAULT_RADIUS_M
+    if args.radius_m <= 0.0:
+        raise UserInputError(f"--radius-m must be positive, got {args.radius_m}")
+    return float(args.radius_m)
+
+
 def _plot(args: argparse.Namespace) -> int:
     try:
         from drivers.pybullet.trial import SimTrial
@@ -59,10 +70,10 @@ def _plot(args: argparse.Namespace) -> int:
         from visograsp_bt.scenes.schema import load_scene
 
         scene = load_scene(args.scene)
+        radius_m = _radius(args)
         trial = SimTrial.create(scene, seed=args.seed)
         try:
             boxes = trial.referee.ground_truth_boxes()
-            camera_xyz = trial.T_world_camera_initial[:3, 3]
         finally:
             trial.world.close()
         objects = [SceneObject(i, lab, "", "", "", b, np.zeros((0, 3))) for i, (lab, b) in enumerate(boxes.items())]
@@ -73,14 +84,17 @@ def _plot(args: argparse.Namespace) -> int:
         if not decision.high_occluder_ids:
             raise UserInputError(f"scene '{scene.name}': no object is High relative to '{scene.target}'")
         centre = np.asarray(target.box.center_world, dtype=float)
-        sphere = Hemisphere(centre, float(np.linalg.norm(camera_xyz - centre)))
+        sphere = Hemisphere(centre, radius_m)
         by_id = {o.object_id: o for o in objects}
         nearest = min(
             decision.proximal_high_ids or decision.high_occluder_ids,
             key=lambda i: float(np.linalg.norm(np.asarray(by_id[i].box.center_world) - centre)),
         )
+        rows = [((nearest,), "single occluder")]
+        if len(decision.high_occluder_ids) > 1:
+            rows.append((decision.high_occluder_ids, "all High occluders"))
         panels = []
-        for ids, what in (((nearest,), "single occluder"), (decision.high_occluder_ids, "all High occluders")):
+        for ids, what in rows:
             occ = tuple(by_id[i].box for i in ids)
             names = ", ".join(by_id[i].label for i in ids)
             panels.append(FieldPanel(f"{what}: {names}", VelocityField.from_boxes(centre, occ, sphere), occ))
@@ -115,11 +129,7 @@ def _eval(args: argparse.Namespace) -> int:
         from visograsp_bt.scenes.schema import load_scene
 
         scene = load_scene(args.scene)
-        settings = EvalSettings()
-        if args.radius_m is not None:
-            if args.radius_m <= 0:
-                raise UserInputError(f"--radius-m must be positive, got {args.radius_m}")
-            settings = replace(settings, radius_m=args.radius_m)
+        settings = replace(EvalSettings(), radius_m=_radius(args))
         if args.max_ticks is not None:
             if args.max_ticks < 1:
                 raise UserInputError(f"--max-ticks must be at least 1, got {args.max_ticks}")

@@ -22,7 +22,7 @@ from visograsp_bt.core.types import SceneObject
 from visograsp_bt.perception.amov3d import Amov3D
 from visograsp_bt.perception.config import PerceptionConfig, build_amov3d
 from visograsp_bt.planning.rules import PlanningDecision, decide
-from visograsp_bt.planning.velocity_field import Hemisphere, VelocityField
+from visograsp_bt.planning.velocity_field import DEFAULT_RADIUS_M, Hemisphere, VelocityField
 from visograsp_bt.planning.view_motion import FieldFollower, MotionParams, StepOutcome, ik_reachability, tcp_twist
 from visograsp_bt.scenes.schema import Scene
 
@@ -49,7 +49,7 @@ class EvalSettings:
     max_ticks: int = 300
     perceive_every: int = 5
     settle_ticks: int = 5
-    radius_m: float = 0.30
+    radius_m: float = DEFAULT_RADIUS_M
     motion: MotionParams = MotionParams()
 
 

@@ -44,6 +44,12 @@ from visograsp_bt.core.types import OrientedBox
 _UP = np.array([0.0, 0.0, 1.0])
 _TANGENT_EPS = 1e-9
 """Rejections (Eq. 6) shorter than this are treated as ``e ∥ r`` (tangent undefined)."""
+TRUNCATION_BAND_RAD = 2e-3
+"""The truncation also acts this far above ``min_elevation_rad`` (rad, ~0.6 mm at 0.3 m): a camera held
+on the 45° circle (numerically, or by an arm within a fraction of a millimetre) must see the truncated
+field, or its full downward field would make large steps that the elevation floor then cuts short."""
+DEFAULT_RADIUS_M = 0.30
+"""R_s of the public code (m)."""
 COINCIDENT_EPS_M = 1e-6
 """An occluder point closer than this to the target centre has no direction e and is dropped (m)."""
 
@@ -61,7 +67,7 @@ class Hemisphere:
     """
 
     center_world: Vec3
-    radius_m: float = 0.30
+    radius_m: float = DEFAULT_RADIUS_M
     min_elevation_rad: float = np.pi / 4
 
     def project(self, x_world: ArrayLike) -> NDArray[np.float64]:
@@ -104,14 +110,19 @@ class FieldParams:
         stagnation_speed: stagnation threshold on the *normalised* field magnitude
             ``||ẋ|| / M`` (M = number of occluder points; each term has magnitude ≤ 1, so the ratio
             lies in [0, 1] whatever the number of occluders). The public code uses ``||ẋ|| < 0.01``
-            unnormalised with 9 points per occluder; 0.01 normalised stops within about 2° of the
-            truncated stagnation point in the test layouts.
+            unnormalised with 9 points per occluder; 0.01 normalised stops within about 2-4° of
+            the stagnation point in the test layouts.
         clamp_sinks: aim each tangent at e raised to the truncation elevation (module docstring,
             "occluder-side trap"); False gives the paper's and the public code's field exactly.
+        sink_smoothing_rad: within this angle of a point's sink its unit tangent (Eq. 6) fades
+            linearly to zero instead of flipping direction across the sink. At the sink β is not 0
+            in general (it is only for the occluder centre with s = p* and no clamping), so the
+            normalised field is discontinuous there and a camera chatters around it; 0 disables.
     """
 
     stagnation_speed: float = 0.01
     clamp_sinks: bool = True
+    sink_smoothing_rad: float = np.radians(10.0)
 
 
 @dataclass(frozen=True)
@@ -136,6 +147,7 @@ class VelocityField:
     tangent_targets: NDArray[np.float64] = field(init=False, repr=False)
     _p_dot_e: NDArray[np.float64] = field(init=False, repr=False, compare=False)
     _sin_min_elevation: float = field(init=False, repr=False, compare=False)
+    _sink_radius: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         target = np.asarray(self.target_world, dtype=float)
@@ -148,7 +160,10 @@ class VelocityField:
         object.__setattr__(self, "directions", diff[keep] / dist[keep, None])
         object.__setattr__(self, "tangent_targets", self._aim(self.directions))
         object.__setattr__(self, "_p_dot_e", np.einsum("mi,mi->m", self.points_world, self.directions))
-        object.__setattr__(self, "_sin_min_elevation", float(np.sin(self.sphere.min_elevation_rad)))
+        object.__setattr__(self, "_sink_radius", float(np.sin(self.params.sink_smoothing_rad)))
+        object.__setattr__(
+            self, "_sin_min_elevation", float(np.sin(self.sphere.min_elevation_rad + TRUNCATION_BAND_RAD))
+        )
 
     def _aim(self, e: NDArray[np.float64]) -> NDArray[np.float64]:
         floor = self.sphere.min_elevation_rad
@@ -204,7 +219,10 @@ class VelocityField:
         cos = (X @ E.T - self._p_dot_e) / np.maximum(np.sqrt((d * d).sum(axis=2)), _TANGENT_EPS)
         beta = np.arccos(np.clip(cos, -1.0, 1.0)) * (1.0 / np.pi)
         defined = rej_sq > _TANGENT_EPS**2
-        w = beta * defined / np.sqrt(np.maximum(rej_sq, _TANGENT_EPS**2))
+        norm = np.sqrt(np.maximum(rej_sq, _TANGENT_EPS**2))
+        # Near a point's sink (a·r > 0, rejection shorter than sin(sink_smoothing_rad)) the tangent
+        # fades linearly instead of being normalised: Eq. 6 is discontinuous there.
+        w = beta * defined / np.where(er > 0.0, np.maximum(norm, self._sink_radius), norm)
         # Σ w (a - (a·r) r) = w A - (Σ w a·r) r, with a the tangent target (e unless clamped)
         v = w @ A - (w * er).sum(axis=1, keepdims=True) * r
         up = up_meridian(r)
