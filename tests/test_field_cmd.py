@@ -37,7 +37,19 @@ def test_bad_radius_is_a_user_error(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_eval_prints_the_json_contract(capsys: pytest.CaptureFixture[str]) -> None:
-    rc = main(["field", "eval", "--scene", "paper-3-pringles", "--boxes", "ground_truth", "--max-ticks", "4", "--json"])
+    rc = main(
+        [
+            "field",
+            "eval",
+            "--scene",
+            "paper-3-pringles",
+            "--boxes",
+            "ground_truth",
+            "--max-ticks",
+            "4",
+            "--json",
+        ]
+    )
     assert rc == 0
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     for key in ("initial_visible_px", "nbv_visible_px", "path_m", "steps", "reached_stagnation"):

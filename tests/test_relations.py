@@ -21,8 +21,12 @@ from visograsp_bt.planning.relations import (
 from visograsp_bt.planning.rules import DecisionKind, decide
 
 
-def box(center: tuple[float, float, float], extent: tuple[float, float, float], yaw_deg: float = 0.0) -> OrientedBox:
-    return OrientedBox(np.array(center, float), rpy_deg_to_matrix([0.0, 0.0, yaw_deg]), np.array(extent, float))
+def box(
+    center: tuple[float, float, float], extent: tuple[float, float, float], yaw_deg: float = 0.0
+) -> OrientedBox:
+    return OrientedBox(
+        np.array(center, float), rpy_deg_to_matrix([0.0, 0.0, yaw_deg]), np.array(extent, float)
+    )
 
 
 def obj(object_id: int, b: OrientedBox, label: str = "") -> SceneObject:
@@ -89,7 +93,9 @@ def test_object_resting_on_the_target_is_above_it_even_with_interpenetrating_box
     assert is_below(CUBE, on_top)
     assert is_below(CUBE, sunk)
     assert not is_below(on_top, CUBE)
-    assert not is_below(CUBE, on_top, params=RelationParams(below_overlap_tolerance_m=0.0, proximity_margin_m=0.0))
+    assert not is_below(
+        CUBE, on_top, params=RelationParams(below_overlap_tolerance_m=0.0, proximity_margin_m=0.0)
+    )
 
 
 def test_side_by_side_objects_are_never_below_each_other() -> None:
@@ -102,9 +108,7 @@ def test_side_by_side_objects_are_never_below_each_other() -> None:
 
 def test_below_uses_oriented_footprints_not_aabbs() -> None:
     hovering_plank = box((0.065, 0.065, 0.12), (0.3, 0.01, 0.02), yaw_deg=-45.0)
-    assert aabb_overlap(
-        box((0.0, 0.0, 0.12), (0.1, 0.1, 0.02)), hovering_plank
-    )  # the xy AABBs overlap
+    assert aabb_overlap(box((0.0, 0.0, 0.12), (0.1, 0.1, 0.02)), hovering_plank)  # the xy AABBs overlap
     assert footprint_overlap_fraction(CUBE, hovering_plank) == 0.0
     assert not is_below(CUBE, hovering_plank)
     crossing_plank = box((0.0, 0.0, 0.12), (0.3, 0.01, 0.02), yaw_deg=-45.0)

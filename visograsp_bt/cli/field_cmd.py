@@ -34,7 +34,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     plot.add_argument("--scene", required=True, help="bundled scene name or scene file path")
     plot.add_argument("--out", required=True, help="output PNG path")
     plot.add_argument("--seed", type=int, default=DEFAULT_SEED, help="trial seed (settling)")
-    plot.add_argument("--radius-m", type=float, default=None, help="R_s in metres (default 0.3, the public code's)")
+    plot.add_argument(
+        "--radius-m", type=float, default=None, help="R_s in metres (default 0.3, the public code's)"
+    )
     plot.set_defaults(func=_plot)
     ev = sub.add_parser("eval", help="follow the field with the simulated arm; print the scores as JSON")
     ev.add_argument("--scene", required=True, help="bundled scene name or scene file path")
@@ -45,7 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="perception",
         help="where the decision's boxes come from (default: AMOV3D perception)",
     )
-    ev.add_argument("--radius-m", type=float, default=None, help="R_s in metres (default 0.3, the public code's)")
+    ev.add_argument(
+        "--radius-m", type=float, default=None, help="R_s in metres (default 0.3, the public code's)"
+    )
     ev.add_argument("--max-ticks", type=int, default=None, help="bound on 10 Hz control ticks")
     ev.add_argument("--json", action="store_true", help="print one JSON object (the default output too)")
     ev.set_defaults(func=_eval)
@@ -76,10 +80,14 @@ def _plot(args: argparse.Namespace) -> int:
             boxes = trial.referee.ground_truth_boxes()
         finally:
             trial.world.close()
-        objects = [SceneObject(i, lab, "", "", "", b, np.zeros((0, 3))) for i, (lab, b) in enumerate(boxes.items())]
+        objects = [
+            SceneObject(i, lab, "", "", "", b, np.zeros((0, 3))) for i, (lab, b) in enumerate(boxes.items())
+        ]
         target = next((o for o in objects if o.label == scene.target), None)
         if target is None:
-            raise UserInputError(f"scene '{scene.name}': target '{scene.target}' is not on the table after settling")
+            raise UserInputError(
+                f"scene '{scene.name}': target '{scene.target}' is not on the table after settling"
+            )
         decision = decide(objects, target.object_id)
         if not decision.high_occluder_ids:
             raise UserInputError(f"scene '{scene.name}': no object is High relative to '{scene.target}'")

@@ -23,7 +23,13 @@ from visograsp_bt.perception.amov3d import Amov3D
 from visograsp_bt.perception.config import PerceptionConfig, build_amov3d
 from visograsp_bt.planning.rules import PlanningDecision, decide
 from visograsp_bt.planning.velocity_field import DEFAULT_RADIUS_M, Hemisphere, VelocityField
-from visograsp_bt.planning.view_motion import FieldFollower, MotionParams, StepOutcome, ik_reachability, tcp_twist
+from visograsp_bt.planning.view_motion import (
+    FieldFollower,
+    MotionParams,
+    StepOutcome,
+    ik_reachability,
+    tcp_twist,
+)
 from visograsp_bt.scenes.schema import Scene
 
 BoxesSource = Literal["perception", "ground_truth"]
@@ -66,7 +72,9 @@ class _Geometry:
         self.trial, self.source = trial, source
         self.amov: Amov3D | None = None
         if source == "perception":
-            self.amov = build_amov3d(PerceptionConfig(), segmentation_source=trial.world.camera.last_segmentation)
+            self.amov = build_amov3d(
+                PerceptionConfig(), segmentation_source=trial.world.camera.last_segmentation
+            )
 
     def refresh(self) -> tuple[list[SceneObject], int | None]:
         target = self.trial.scene.target
@@ -75,7 +83,8 @@ class _Geometry:
             return self.amov.objects.objects(), upd.target_id
         boxes = self.trial.referee.ground_truth_boxes()
         objects = [
-            SceneObject(i, label, "", "", "", box, np.zeros((0, 3))) for i, (label, box) in enumerate(boxes.items())
+            SceneObject(i, label, "", "", "", box, np.zeros((0, 3)))
+            for i, (label, box) in enumerate(boxes.items())
         ]
         return objects, next((o.object_id for o in objects if o.label == target), None)
 
@@ -86,7 +95,9 @@ def _target_px(trial: SimTrial) -> int:
     return int(trial.referee.visible_pixels(ids).get(trial.scene.target, 0))
 
 
-def _field(objects: list[SceneObject], decision: PlanningDecision, target_id: int, radius_m: float) -> VelocityField:
+def _field(
+    objects: list[SceneObject], decision: PlanningDecision, target_id: int, radius_m: float
+) -> VelocityField:
     by_id = {o.object_id: o for o in objects}
     centre = np.asarray(by_id[target_id].box.center_world, dtype=float)
     boxes = [by_id[i].box for i in decision.high_occluder_ids]
@@ -111,7 +122,9 @@ def _run(trial: SimTrial, *, seed: int, boxes: BoxesSource, settings: EvalSettin
         "scene": trial.scene.name,
         "target": trial.scene.target,
         "seed": seed,
-        "boxes_source": "perception (AMOV3D, simulated backends)" if boxes == "perception" else "ground_truth",
+        "boxes_source": "perception (AMOV3D, simulated backends)"
+        if boxes == "perception"
+        else "ground_truth",
         "initial_visible_px": _target_px(trial),
     }
     objects, target_id = geometry.refresh()
@@ -126,8 +139,12 @@ def _run(trial: SimTrial, *, seed: int, boxes: BoxesSource, settings: EvalSettin
     if target_id is None or not decision.high_occluder_ids:
         why = "target not perceived" if target_id is None else "no High occluder in O'"
         result.update(
-            nbv_visible_px=result["initial_visible_px"], path_m=0.0, steps=0, time_s=0.0,
-            reached_stagnation=False, outcome=f"not run: {why}",
+            nbv_visible_px=result["initial_visible_px"],
+            path_m=0.0,
+            steps=0,
+            time_s=0.0,
+            reached_stagnation=False,
+            outcome=f"not run: {why}",
         )
         return result
     result.update(_follow(trial, geometry, objects, decision, target_id, settings))

@@ -79,14 +79,19 @@ def _draw_3d(ax: Axes, panel: FieldPanel, target_box: OrientedBox | None, paths:
     s, R = sphere.center_world, sphere.radius_m
     u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 37), np.linspace(0, np.pi / 2, 10))
     ax.plot_wireframe(
-        s[0] + R * np.cos(u) * np.cos(v), s[1] + R * np.sin(u) * np.cos(v), s[2] + R * np.sin(v),
-        color="0.85", lw=0.5,
+        s[0] + R * np.cos(u) * np.cos(v),
+        s[1] + R * np.sin(u) * np.cos(v),
+        s[2] + R * np.sin(v),
+        color="0.85",
+        lw=0.5,
     )
     X = _grid(sphere, 5, 16)
     V = panel.field.velocity_batch(X)
     n = np.linalg.norm(V, axis=1, keepdims=True)
     Vn = np.where(n > 1e-9, V / np.maximum(n, 1e-9), 0.0)
-    ax.quiver(X[:, 0], X[:, 1], X[:, 2], Vn[:, 0], Vn[:, 1], Vn[:, 2], length=0.04 * R / 0.3, color="red", lw=0.8)
+    ax.quiver(
+        X[:, 0], X[:, 1], X[:, 2], Vn[:, 0], Vn[:, 1], Vn[:, 2], length=0.04 * R / 0.3, color="red", lw=0.8
+    )
     for box in panel.occluders:
         _draw_box(ax, box, "tab:blue")
     if target_box is not None:
@@ -125,7 +130,9 @@ def _map_arrows(sphere: Hemisphere, X: NDArray[np.float64], V: NDArray[np.float6
 def _draw_map(ax: Axes, panel: FieldPanel, paths: Sequence[ViewPath]) -> None:
     field, sphere = panel.field, panel.field.sphere
     el, az = np.meshgrid(np.linspace(0.5, 89.5, 60), np.linspace(-180.0, 180.0, 121))
-    pts = np.array([sphere.point(np.radians(e), np.radians(a)) for e, a in zip(el.ravel(), az.ravel(), strict=True)])
+    pts = np.array(
+        [sphere.point(np.radians(e), np.radians(a)) for e, a in zip(el.ravel(), az.ravel(), strict=True)]
+    )
     beta = field.strength(pts).mean(axis=1)
     m = _map_xy(sphere, pts)
     mesh = ax.tripcolor(m[:, 0], m[:, 1], beta, cmap="Greys", vmin=0, vmax=1, shading="gouraud")
@@ -133,8 +140,17 @@ def _draw_map(ax: Axes, panel: FieldPanel, paths: Sequence[ViewPath]) -> None:
     V = field.velocity_batch(X) / max(field.num_points, 1)
     a, d = _map_xy(sphere, X), _map_arrows(sphere, X, V)
     ax.quiver(
-        a[:, 0], a[:, 1], d[:, 0], d[:, 1], np.linalg.norm(V, axis=1), cmap="autumn_r", clim=(0.0, 0.5),
-        angles="xy", scale_units="xy", scale=1.0, width=0.004,
+        a[:, 0],
+        a[:, 1],
+        d[:, 0],
+        d[:, 1],
+        np.linalg.norm(V, axis=1),
+        cmap="autumn_r",
+        clim=(0.0, 0.5),
+        angles="xy",
+        scale_units="xy",
+        scale=1.0,
+        width=0.004,
     )
     t = np.linspace(0, 2 * np.pi, 200)
     for e in (0.0, 30.0, 60.0):
@@ -150,7 +166,13 @@ def _draw_map(ax: Axes, panel: FieldPanel, paths: Sequence[ViewPath]) -> None:
             ax.scatter(m[0, 0], m[0, 1], color="red", marker="D", s=50, zorder=3, label="initial 45° view")
         ax.scatter(m[0, 0], m[0, 1], color="red", s=18, zorder=3, label="start" if i == 1 else None)
         ax.scatter(
-            m[-1, 0], m[-1, 1], color="gold", edgecolor="k", marker="*", s=140, zorder=4,
+            m[-1, 0],
+            m[-1, 1],
+            color="gold",
+            edgecolor="k",
+            marker="*",
+            s=140,
+            zorder=4,
             label="stagnation (NBV)" if i == 0 else None,
         )
     ax.annotate("robot side (-x)", (-88, -84), fontsize=7, color="0.3")

@@ -89,9 +89,14 @@ def _convex_hull_2d(points: NDArray[np.float64]) -> NDArray[np.float64]:
     def half(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
         out: list[tuple[float, float]] = []
         for p in seq:
-            while len(out) >= 2 and (
-                (out[-1][0] - out[-2][0]) * (p[1] - out[-2][1]) - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])
-            ) <= 0.0:
+            while (
+                len(out) >= 2
+                and (
+                    (out[-1][0] - out[-2][0]) * (p[1] - out[-2][1])
+                    - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])
+                )
+                <= 0.0
+            ):
                 out.pop()
             out.append(p)
         return out
@@ -133,7 +138,9 @@ def convex_polygon_intersection(
         a, b = clip[i], clip[(i + 1) % n]
         edge = b - a
 
-        def side(p: tuple[float, float], a: NDArray[np.float64] = a, edge: NDArray[np.float64] = edge) -> float:
+        def side(
+            p: tuple[float, float], a: NDArray[np.float64] = a, edge: NDArray[np.float64] = edge
+        ) -> float:
             return float(edge[0] * (p[1] - a[1]) - edge[1] * (p[0] - a[0]))
 
         inp, out = out, []

@@ -73,7 +73,7 @@ def decide(
     *,
     target_graspable: bool | None = None,
     at_stagnation: bool = False,
-    params: RelationParams = RelationParams(),
+    params: RelationParams | None = None,
 ) -> PlanningDecision:
     """Apply rules i–iv to the object list O' for the current target.
 
@@ -83,7 +83,7 @@ def decide(
         target_graspable: the grasp criterion's verdict for the target (the tree passes it, e.g.
             ``q* > q_max``); None when no grasp has been evaluated yet.
         at_stagnation: the V-NBV field has stagnated at the current view (paper §IV-D, criterion iii).
-        params: relation thresholds.
+        params: relation thresholds (defaults of :class:`RelationParams` when None).
 
     Returns:
         The decision with the occluders the V-NBV field needs.
@@ -92,7 +92,7 @@ def decide(
     if target_id is None or target_id not in by_id:
         return PlanningDecision(DecisionKind.TARGET_UNKNOWN, None, reason="target not in the object list")
     ids = [o.object_id for o in objects]
-    relations = compute_relations(ids, [o.box for o in objects], params=params)
+    relations = compute_relations(ids, [o.box for o in objects], params=params or RelationParams())
     labels = {o.object_id: o.label for o in objects}
     target = by_id[target_id]
     high = relations.high_relative_to(target_id)
@@ -113,7 +113,11 @@ def decide(
         )
     if target_graspable:
         return PlanningDecision(
-            DecisionKind.GRASP_TARGET, target_id, high, proximal_high, reason="target graspable despite High occluders"
+            DecisionKind.GRASP_TARGET,
+            target_id,
+            high,
+            proximal_high,
+            reason="target graspable despite High occluders",
         )
     if at_stagnation:
         centre = np.asarray(target.box.center_world)
@@ -126,7 +130,7 @@ def decide(
             nearest,
             high,
             proximal_high,
-            reason=f"view optimised but target not graspable: remove High occluder '{labels[nearest]}' (rule ii)",
+            reason=f"view optimised, target not graspable: remove High occluder '{labels[nearest]}'",
         )
     return PlanningDecision(
         DecisionKind.VIEW_PLAN,

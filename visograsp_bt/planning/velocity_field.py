@@ -171,7 +171,9 @@ class VelocityField:
             return e.copy()
         el = np.arcsin(np.clip(e[:, 2], -1.0, 1.0))
         az = np.arctan2(e[:, 1], e[:, 0])
-        raised = np.column_stack([np.cos(floor) * np.cos(az), np.cos(floor) * np.sin(az), np.full(len(e), np.sin(floor))])
+        raised = np.column_stack(
+            [np.cos(floor) * np.cos(az), np.cos(floor) * np.sin(az), np.full(len(e), np.sin(floor))]
+        )
         return np.where((el < floor)[:, None], raised, e)
 
     @staticmethod
@@ -183,7 +185,9 @@ class VelocityField:
         params: FieldParams = FieldParams(),
     ) -> VelocityField:
         """The field of the centre + 8 corners of every occluder box."""
-        return VelocityField(np.asarray(target_world, dtype=float), occluder_points(occluders), sphere, params)
+        return VelocityField(
+            np.asarray(target_world, dtype=float), occluder_points(occluders), sphere, params
+        )
 
     @property
     def num_points(self) -> int:
@@ -194,7 +198,9 @@ class VelocityField:
         """β of every occluder point at every query point, (K, M) (Eq. 7)."""
         X = np.atleast_2d(np.asarray(x_world, dtype=float))
         d = X[:, None, :] - self.points_world[None, :, :]
-        cos = np.einsum("kmi,mi->km", d, self.directions) / np.maximum(np.linalg.norm(d, axis=2), _TANGENT_EPS)
+        cos = np.einsum("kmi,mi->km", d, self.directions) / np.maximum(
+            np.linalg.norm(d, axis=2), _TANGENT_EPS
+        )
         return np.arccos(np.clip(cos, -1.0, 1.0)) / np.pi
 
     def velocity_batch(self, x_world: ArrayLike) -> NDArray[np.float64]:

@@ -114,7 +114,9 @@ class ViewStep:
         return self.outcome in (StepOutcome.STAGNANT, StepOutcome.BLOCKED)
 
 
-def camera_pose(eye_world: ArrayLike, target_world: ArrayLike, T_world_camera_prev: Mat4 | None = None) -> Mat4:
+def camera_pose(
+    eye_world: ArrayLike, target_world: ArrayLike, T_world_camera_prev: Mat4 | None = None
+) -> Mat4:
     """Camera pose at ``eye`` looking at the target.
 
     The image "up" is world up for a first pose and the previous pose's image up afterwards, so the
@@ -170,7 +172,9 @@ def next_view(
     if off_m > params.sphere_tolerance_m:
         on = sphere.project(x)
         p = x + (on - x) * min(1.0, max_step_m / off_m)
-        return ViewStep(p, pose(p), v, speed, StepOutcome.MOVED, f"moving onto the sphere ({off_m:.3f} m off)")
+        return ViewStep(
+            p, pose(p), v, speed, StepOutcome.MOVED, f"moving onto the sphere ({off_m:.3f} m off)"
+        )
     if speed < field.params.stagnation_speed:
         return ViewStep(x, pose(x), v, speed, StepOutcome.STAGNANT, f"stagnation: |v|/M = {speed:.4f}")
     step = v / np.linalg.norm(v) * max_step_m * min(1.0, speed / params.full_speed_at)
@@ -198,7 +202,12 @@ def next_view(
                 f"field step unreachable: detour of {angle:+.0f} deg at {scale:.2f} x length",
             )
     return ViewStep(
-        x, pose(x), v, speed, StepOutcome.BLOCKED, "field points outside the reachable set: no reachable step makes progress along it"
+        x,
+        pose(x),
+        v,
+        speed,
+        StepOutcome.BLOCKED,
+        "field points outside the reachable set: no reachable step makes progress along it",
     )
 
 
@@ -254,7 +263,11 @@ class FieldFollower:
     """
 
     def __init__(
-        self, field: VelocityField, *, is_reachable: ReachabilityFn | None = None, params: MotionParams = MotionParams()
+        self,
+        field: VelocityField,
+        *,
+        is_reachable: ReachabilityFn | None = None,
+        params: MotionParams = MotionParams(),
     ) -> None:
         self.field = field
         self.is_reachable = is_reachable
@@ -275,7 +288,11 @@ class FieldFollower:
         x = np.asarray(x_world, dtype=float)
         self.measured.append(x)
         s = next_view(
-            self.field, x, is_reachable=self.is_reachable, T_world_camera_now=T_world_camera_now, params=self.params
+            self.field,
+            x,
+            is_reachable=self.is_reachable,
+            T_world_camera_now=T_world_camera_now,
+            params=self.params,
         )
         if not s.done and self._stalled():
             s = ViewStep(
@@ -284,7 +301,7 @@ class FieldFollower:
                 s.field_world,
                 s.normalized_speed,
                 StepOutcome.BLOCKED,
-                f"no net progress over {self.params.progress_window} ticks (reach limit): constrained stagnation",
+                f"no net progress over {self.params.progress_window} ticks (reach limit): constrained stop",
             )
         self.steps.append(s)
         if not s.done:
