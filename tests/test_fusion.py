@@ -93,6 +93,16 @@ def test_nearest_grasp_decides_even_when_another_buffered_grasp_would_match() ->
     assert stats.proximal == 0 and len(buf) == 3
 
 
+def test_zero_kappa_grasps_keep_a_unit_baseline() -> None:
+    buf = GraspBuffer(K)
+    buf.update(grasps([0.0, 0.0, 0.05], [0.0, 1.0, 0.0], kappa=0.0), 0.0)
+    buf.update(grasps([0.0, 0.001, 0.05], [0.0, 1.0, 0.1], kappa=0.0), 0.1)
+    g = buf.grasps()
+    assert len(buf) == 1
+    np.testing.assert_allclose(g.baseline_mu[0], [0.0, 1.0, 0.0])
+    assert g.kappa[0] == 0.0
+
+
 def test_quality_stays_bounded_while_evidence_grows() -> None:
     buf = GraspBuffer(K)
     for i in range(20):

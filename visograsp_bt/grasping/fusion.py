@@ -130,6 +130,12 @@ def _normalized(v: NDArray[np.float64]) -> NDArray[np.float64]:
     return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
 
 
+def _normalized_or(v: NDArray[np.float64], fallback: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit rows of ``v``; rows that are (numerically) zero, e.g. all kappa = 0, take ``fallback``."""
+    n = np.linalg.norm(v, axis=1, keepdims=True)
+    return np.where(n > 1e-9, v / np.maximum(n, 1e-12), _normalized(fallback))
+
+
 class GraspBuffer:
     """The fused grasps G_{t-1} as preallocated structure-of-arrays (world frame)."""
 
@@ -252,7 +258,7 @@ class GraspBuffer:
         safe = np.maximum(mass, 1e-12)[:, None]
         self._c[t] = (self._q_mass[t, None] * self._c[t] + qc_sum) / safe
         self._w[t] = (self._q_mass[t] * self._w[t] + qw_sum) / safe[:, 0]
-        self._mu[t] = _normalized(self._kappa[t, None] * self._mu[t] + km_sum)
+        self._mu[t] = _normalized_or(self._kappa[t, None] * self._mu[t] + km_sum, self._mu[t])
         self._kappa[t] += k_sum
         self._delta[t] += d_sum
         self._q_mean[t] = (self._obs[t] * self._q_mean[t] + q_sum) / (self._obs[t] + n_sum)
@@ -283,7 +289,9 @@ class GraspBuffer:
         self._reserve(self._n + m)
         self._c[rows] = _group_sum(inv, weight[:, None] * g.contacts, m) / w_sum[:, None]
         self._w[rows] = _group_sum(inv, weight * g.widths, m) / w_sum
-        self._mu[rows] = _normalized(_group_sum(inv, g.kappa[:, None] * g.baseline_mu, m))
+        self._mu[rows] = _normalized_or(
+            _group_sum(inv, g.kappa[:, None] * g.baseline_mu, m), _group_sum(inv, g.baseline_mu, m)
+        )
         self._kappa[rows] = _group_sum(inv, g.kappa, m)
         self._delta[rows] = _group_sum(inv, g.approach_scores, m)
         self._q_mean[rows] = q_sum / n_sum

@@ -54,6 +54,8 @@ class GeometricParams:
         curved_extension: an inferred width grows by this fraction times the mean tilt (n . d) of the
             normals at the far visible edge (0.24 recovers a sphere's diameter from its part visible at
             45 deg elevation: 1.71 R, edge normals at 45 deg).
+        curved_edge_min_tilt: a far edge whose mean normal has at least this horizontal part is curved;
+            its horizontal direction then stands in for the hidden far normal in the antipodality.
         inferred_antipodality: antipodality credited to an opposite side that was not observed.
         inferred_kappa_factor: kappa multiplier for an inferred opposite side.
         kappa_cap: largest kappa one view can give a grasp.
@@ -79,8 +81,9 @@ class GeometricParams:
     band_height_m: float = 0.08
     band_bin_m: float = 0.005
     band_gap_bins: int = 2
-    inferred_width_extra_m: float = 0.003
+    inferred_width_extra_m: float = 0.01
     curved_extension: float = 0.24
+    curved_edge_min_tilt: float = 0.3
     inferred_antipodality: float = 0.7
     inferred_kappa_factor: float = 0.3
     kappa_cap: float = 200.0
@@ -97,6 +100,16 @@ def vmf_kappa_from_resultant(rbar: NDArray[np.float64], cap: float) -> NDArray[n
     """vMF concentration on S^2 from a mean resultant length (Banerjee et al.'s approximation)."""
     r = np.clip(rbar, 0.0, 1.0 - 1e-9)
     return np.minimum(r * (3.0 - r * r) / (1.0 - r * r), cap)
+
+
+def _cone_score(cos_angle: NDArray[np.float64], cos_cone: float) -> NDArray[np.float64]:
+    """1 for a normal along the baseline, falling linearly to 0 at the friction cone's edge."""
+    return np.clip((cos_angle - cos_cone) / (1.0 - cos_cone), 0.0, 1.0)
+
+
+def _group_sum(index: NDArray[np.int64], values: NDArray[np.float64], size: int) -> NDArray[np.float64]:
+    """Per-group sums of the rows of ``values`` (N, D)."""
+    return np.column_stack([np.bincount(index, weights=values[:, j], minlength=size) for j in range(values.shape[1])])
 
 
 def _pairs(tree: cKDTree, centers: NDArray[np.float64], radius: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -131,14 +144,15 @@ class GeometricGraspGenerator:
         if len(contacts) == 0:
             return GraspSet.empty(p.num_bins)
         tree = cKDTree(search.points)
-        c, mu, width, antipodal, kappa = self._opposites(contacts, search, tree)
+        c, mu, width, nominal_width, antipodal, kappa = self._opposites(contacts, search, tree)
         if len(c) == 0:
             return GraspSet.empty(p.num_bins)
         obstacles = search.points[voxel_subsample(search.points, p.collision_cell_m)]
         scores = self._approach_scores(c, mu, width, obstacles, cKDTree(obstacles))
         g = p.gripper
         clearance = np.minimum(1.0, scores.sum(axis=1) / p.min_free_bins)
-        width_margin = np.clip((g.stroke_m - width) / g.width_margin_m, 0.0, 1.0)
+        # The safety extra of inferred widths is not the object's fault: judge the stroke on the measured width.
+        width_margin = np.clip((g.stroke_m - nominal_width) / g.width_margin_m, 0.0, 1.0)
         quality = antipodal * clearance * width_margin
         return GraspSet(c, mu, kappa, scores, width, quality)
 
@@ -161,7 +175,7 @@ class GeometricGraspGenerator:
     def _opposites(
         self, contacts: SurfaceCloud, search: SurfaceCloud, tree: cKDTree
     ) -> tuple[NDArray[np.float64], ...]:
-        """Contacts, baselines, widths, antipodality and kappa of the grasps with a valid opposite side."""
+        """Contacts, baselines, widths (with and without the inferred safety extra), antipodality, kappa."""
         p = self.params
         g = p.gripper
         cos_cone = 1.0 / np.sqrt(1.0 + p.friction_coefficient**2)
@@ -219,9 +233,15 @@ class GeometricGraspGenerator:
         mu = np.where(observed[:, None], d + n_far, d)
         mu /= np.linalg.norm(mu, axis=1, keepdims=True)
         width = np.where(observed, t_obs, t_inf)
-        s_near = np.clip((np.einsum("ij,ij->i", inward, mu) - cos_cone) / (1.0 - cos_cone), 0.0, 1.0)
-        s_far = np.where(observed, np.clip((np.einsum("ij,ij->i", n_far, mu) - cos_cone) / (1.0 - cos_cone), 0.0, 1.0),
-                         p.inferred_antipodality)
+        s_near = _cone_score(np.einsum("ij,ij->i", inward, mu), cos_cone)
+        # A curved far edge hints at the hidden far normal: the horizontal part of its mean normal.
+        edge_mean = _group_sum(qi[edge], search.normals[pj[edge]], m) / np.maximum(n_edge, 1)[:, None]
+        edge_h = edge_mean * np.array([1.0, 1.0, 0.0])
+        edge_h_norm = np.linalg.norm(edge_h, axis=1)
+        hint = np.einsum("ij,ij->i", edge_h, d) / np.maximum(edge_h_norm, 1e-12)
+        s_hint = np.where(edge_h_norm > p.curved_edge_min_tilt, _cone_score(hint, cos_cone), 1.0)
+        s_far = np.where(observed, _cone_score(np.einsum("ij,ij->i", n_far, mu), cos_cone),
+                         p.inferred_antipodality * s_hint)
         antipodal = np.sqrt(s_near * s_far)
         k_near = vmf_kappa_from_resultant(contacts.consistency, p.kappa_cap) * contacts.view_cos
         k_far = np.where(
@@ -232,7 +252,8 @@ class GeometricGraspGenerator:
         )
         kappa = np.minimum(k_near, k_far) * support / (support + p.support_half_points)
         keep &= antipodal > 0.0
-        return contacts.points[keep], mu[keep], width[keep], antipodal[keep], kappa[keep]
+        nominal = width - np.where(observed, 0.0, p.inferred_width_extra_m)
+        return contacts.points[keep], mu[keep], width[keep], nominal[keep], antipodal[keep], kappa[keep]
 
     def _approach_scores(
         self,
