@@ -156,3 +156,19 @@ def test_support_completion_extends_boxes_down_to_what_they_rest_on() -> None:
     no_support.integrate([table_only], 0.0)
     assert no_support.objects()[0].box.min_z == pytest.approx(0.03, abs=1e-6)
     assert len(r) == 5
+
+
+def test_touching_namesakes_seen_apart_are_fused_but_not_when_seen_together() -> None:
+    front = Observation(ObjectDescription("red cup"), _block_points((0.0, 0.0, 0.0), (0.015, 0.07, 0.09)))
+    back = Observation(ObjectDescription("red cup"), _block_points((0.02, 0.0, 0.0), (0.07, 0.07, 0.09)))
+    objects = ObjectList()
+    [a] = objects.integrate([front], 0.0)
+    [b] = objects.integrate([back], 1.0)
+    assert len(objects) == 1 and b.object_id == a.object_id and b.merged
+    [obj] = objects.objects()
+    assert obj.box.extent_m[0] == pytest.approx(0.07, abs=1e-6) and obj.n_views == 2
+    twins = ObjectList()
+    r = twins.integrate([front, back], 0.0)
+    assert len(twins) == 2 and r[0].object_id != r[1].object_id
+    twins.integrate([back], 1.0)
+    assert len(twins) == 2  # detected side by side once: two cups, never fused

@@ -57,6 +57,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=0.0,
         help="trim box extents to this percentile of the points per side (0 = min/max; ~1 helps --noise)",
     )
+    p.add_argument(
+        "--confuse",
+        action="append",
+        default=[],
+        metavar="TRUE=SAID",
+        help="simulated VLM label confusion, e.g. 'pringles can=red can' (repeatable)",
+    )
+    p.add_argument(
+        "--confusion-probability", type=float, default=0.5, help="per view and object (default 0.5)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=run)
 
@@ -87,14 +97,24 @@ def evaluate(args: argparse.Namespace) -> dict[str, Any]:
         raise UserInputError(f"--views {args.views}: must be at least 1")
     if not 0.0 <= args.extent_percentile < 50.0:
         raise UserInputError(f"--extent-percentile {args.extent_percentile}: must be in [0, 50)")
+    confusions = _parse_confusions(args.confuse)
+    if not 0.0 <= args.confusion_probability <= 1.0:
+        raise UserInputError(f"--confusion-probability {args.confusion_probability}: must be in [0, 1]")
     scene = load_scene(args.scene)
     world_config = SimWorldConfig(camera=SimCameraConfig(depth_noise=args.noise))
     trial = SimTrial.create(scene, seed=args.seed, world_config=world_config)
     try:
         lifting = LiftingParams(box_fit=args.box_fit, extent_percentile=args.extent_percentile)
         config = PerceptionConfig()
+        simulated = replace(
+            config.simulated,
+            label_confusions=confusions,
+            confusion_probability=args.confusion_probability,
+            seed=args.seed,
+        )
         config = replace(
             config,
+            simulated=simulated,
             amov3d=replace(config.amov3d, lifting=lifting, object_list=ObjectListParams(lifting=lifting)),
         )
         amov = build_amov3d(config, segmentation_source=trial.world.camera.last_segmentation)
@@ -132,6 +152,17 @@ def evaluate(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def _parse_confusions(items: list[str]) -> dict[str, str]:
+    """``["pringles can=red can"]`` -> ``{"pringles can": "red can"}``."""
+    out = {}
+    for item in items:
+        true, sep, said = item.partition("=")
+        if not sep or not true.strip() or not said.strip():
+            raise UserInputError(f"--confuse {item!r}: expected TRUE=SAID, e.g. 'pringles can=red can'")
+        out[true.strip()] = said.strip()
+    return out
+
+
 def _score(scene_name: str, truth: dict, amov: Any, max_px: dict[str, int], min_px: int) -> dict[str, Any]:
     from visograsp_bt.perception.box_metrics import box_iou
     from visograsp_bt.perception.labels import label_similarity
@@ -161,6 +192,7 @@ def _score(scene_name: str, truth: dict, amov: Any, max_px: dict[str, int], min_
         if est is not None:
             row.update(
                 estimate_label=est.label,
+                label_votes=amov.objects.label_votes(est.object_id),
                 n_views=est.n_views,
                 center_error_m=float(np.linalg.norm(est.box.center_world - box.center_world)),
                 iou=box_iou(est.box, box),

@@ -13,6 +13,11 @@ Association of a new observation O_i^t with a known object O_j (the φ of Eq. 4)
   is a label confusion ("red can" for the Pringles can). A ball inside a bowl overlaps fully but has a
   small volume ratio, so it stays a separate object.
 * Otherwise add. Within one frame each known object takes at most one observation (greedy by score).
+* Duplicates: a thin sliver seen from an odd angle can start a second object for the same thing; after
+  each frame two objects that were never detected in the same frame and either pass the association
+  test or carry near-identical labels (similarity >= ``fuse_min_label_similarity``) with boxes less than
+  ``fuse_gap_m`` apart (the two sides of one object) are fused into the older one (the lower id
+  survives; :attr:`ObjectList.absorbed` maps the absorbed id to the surviving one).
 
 Label votes: every merge adds ``score * min(1, n_points / vote_full_points)`` to the voted label's weight
 (clear, large views count more). The object's label is the label of largest weight; ties go to the label
@@ -40,7 +45,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from visograsp_bt.core.types import OrientedBox, SceneObject
-from visograsp_bt.perception.box_metrics import overlap_of_smaller
+from visograsp_bt.perception.box_metrics import intersection_volume_m3, overlap_of_smaller
 from visograsp_bt.perception.interfaces import KnownObject, ObjectDescription
 from visograsp_bt.perception.labels import is_container_label, label_similarity
 from visograsp_bt.perception.lifting import LiftingParams, fit_box, voxel_downsample
@@ -68,6 +73,8 @@ class ObjectListParams:
         max_support_gap_m: largest gap between an object's lowest point and its support that is filled (m).
         support_tolerance_m: a surface up to this much above the lowest point still supports it (m).
         container_wall_m: an object fits into a container if it is this much narrower than its opening (m).
+        fuse_min_label_similarity: label similarity above which touching objects are one object.
+        fuse_gap_m: boxes closer than this touch, for fusing duplicates (m).
         lifting: box fit and voxel size for the accumulated points.
 
     """
@@ -86,6 +93,8 @@ class ObjectListParams:
     max_support_gap_m: float = 0.15
     support_tolerance_m: float = 0.01
     container_wall_m: float = 0.01
+    fuse_min_label_similarity: float = 0.8
+    fuse_gap_m: float = 0.01
     lifting: LiftingParams = field(default_factory=LiftingParams)
 
 
@@ -122,11 +131,16 @@ class _Track:
     label_votes: dict[str, float]
     color_votes: dict[str, float]
     pattern_votes: dict[str, float]
+    frames: set[int]
 
 
 def _vote(votes: dict[str, float], key: str, weight: float) -> str:
     """Add a vote and return the winner (largest weight; ties to the earliest key, dict order)."""
     votes[key] = votes.get(key, 0.0) + weight
+    return _winner(votes)
+
+
+def _winner(votes: dict[str, float]) -> str:
     best = max(votes.values())
     return next(k for k, w in votes.items() if w >= best - 1e-12)
 
@@ -138,6 +152,9 @@ class ObjectList:
         self.params = params or ObjectListParams()
         self._tracks: dict[int, _Track] = {}
         self._next_id = 0
+        self._frame = 0
+        self.absorbed: dict[int, int] = {}
+        """Ids fused into another object (duplicate -> surviving id), over the whole run."""
 
     def __len__(self) -> int:
         return len(self._tracks)
@@ -165,7 +182,11 @@ class ObjectList:
         self._tracks.clear()
 
     def integrate(self, observations: list[Observation], stamp_s: float) -> list[MergeResult]:
-        """Merge or add each observation of one view (Eq. 3–4); results are in input order."""
+        """Merge or add each observation of one view (Eq. 3–4); results are in input order.
+
+        Object ids in the results already account for duplicates fused after this frame.
+        """
+        self._frame += 1
         boxes = [fit_box(o.points_world, params=self.params.lifting) for o in observations]
         trees: dict[int, cKDTree] = {}
         candidates: list[tuple[float, int, int]] = []
@@ -191,8 +212,70 @@ class ObjectList:
                 results.append(MergeResult(assigned[i], merged=True))
             else:
                 results.append(MergeResult(self._add(obs, box, stamp_s), merged=False))
+        fused = self._fuse_duplicates()
         self._complete_supports()
-        return results
+        return [
+            MergeResult(fused.get(r.object_id, r.object_id), r.merged or r.object_id in fused)
+            for r in results
+        ]
+
+    def _fuse_duplicates(self) -> dict[int, int]:
+        """Fuse objects that pass the association test and never shared a frame (older id survives)."""
+        fused: dict[int, int] = {}
+        ids = sorted(self._tracks)
+        for i, keep_id in enumerate(ids):
+            for gone_id in ids[i + 1 :]:
+                if keep_id in fused or gone_id in fused:
+                    continue
+                keep, gone = self._tracks[keep_id], self._tracks[gone_id]
+                if keep.frames & gone.frames or not self._may_touch(keep.raw_box, gone.raw_box):
+                    continue
+                as_obs = Observation(
+                    ObjectDescription(gone.obj.label, gone.obj.color, gone.obj.pattern), gone.obj.points_world
+                )
+                tree = cKDTree(keep.obj.points_world)
+                same = self._association_score(as_obs, gone.raw_box, keep, tree) is not None
+                if not same and not self._touching_namesakes(keep, gone):
+                    continue
+                self._absorb(keep, gone)
+                del self._tracks[gone_id]
+                fused[gone_id] = keep_id
+        self.absorbed.update(fused)
+        return fused
+
+    def _touching_namesakes(self, a: _Track, b: _Track) -> bool:
+        """Near-identical labels and boxes within ``fuse_gap_m`` of each other."""
+        p = self.params
+        if label_similarity(a.obj.label, b.obj.label) < p.fuse_min_label_similarity:
+            return False
+        box = a.raw_box
+        grown = OrientedBox(box.center_world, box.R_world_box, box.extent_m + 2.0 * p.fuse_gap_m)
+        return intersection_volume_m3(grown, b.raw_box) > 0.0
+
+    def _absorb(self, keep: _Track, gone: _Track) -> None:
+        for dst, src in (
+            (keep.label_votes, gone.label_votes),
+            (keep.color_votes, gone.color_votes),
+            (keep.pattern_votes, gone.pattern_votes),
+        ):
+            for key, w in src.items():
+                dst[key] = dst.get(key, 0.0) + w
+        keep.obj.label = _winner(keep.label_votes)
+        keep.obj.color = _winner(keep.color_votes)
+        keep.obj.pattern = _winner(keep.pattern_votes)
+        keep.frames |= gone.frames
+        keep.obj.n_views = len(keep.frames)
+        keep.obj.last_seen_s = max(keep.obj.last_seen_s, gone.obj.last_seen_s)
+        self._set_points(keep, np.vstack([keep.obj.points_world, gone.obj.points_world]))
+
+    def _set_points(self, track: _Track, points: NDArray[np.float64]) -> None:
+        """Voxel-downsample, cap and store the accumulated points; refit the raw box."""
+        pts = voxel_downsample(points, self.params.lifting.voxel_size_m)
+        if len(pts) > self.params.max_points:
+            pts = pts[np.linspace(0, len(pts) - 1, self.params.max_points).astype(int)]
+        track.obj.points_world = pts
+        track.raw_box = fit_box(pts, params=self.params.lifting)
+        track.obj.box = track.raw_box
 
     def _complete_supports(self) -> None:
         """Extend every upright box down to its support (see module docstring)."""
@@ -305,7 +388,7 @@ class ObjectList:
         w = self._weight(obs)
         d = obs.description
         obj = SceneObject(oid, d.label, d.color, d.pattern, d.relation, box, obs.points_world, 1, stamp_s)
-        self._tracks[oid] = _Track(obj, box, {d.label: w}, {d.color: w}, {d.pattern: w})
+        self._tracks[oid] = _Track(obj, box, {d.label: w}, {d.color: w}, {d.pattern: w}, {self._frame})
         return oid
 
     def _merge(self, track: _Track, obs: Observation, stamp_s: float) -> None:
@@ -316,14 +399,8 @@ class ObjectList:
         obj.color = _vote(track.color_votes, d.color, w)
         obj.pattern = _vote(track.pattern_votes, d.pattern, w)
         obj.relation = d.relation or obj.relation
-        pts = voxel_downsample(
-            np.vstack([obj.points_world, obs.points_world]), self.params.lifting.voxel_size_m
-        )
-        if len(pts) > self.params.max_points:
-            pts = pts[np.linspace(0, len(pts) - 1, self.params.max_points).astype(int)]
-        obj.points_world = pts
-        track.raw_box = fit_box(pts, params=self.params.lifting)
-        obj.box = track.raw_box
+        self._set_points(track, np.vstack([obj.points_world, obs.points_world]))
+        track.frames.add(self._frame)
         obj.n_views += 1
         obj.last_seen_s = stamp_s
 
