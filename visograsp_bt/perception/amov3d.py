@@ -83,6 +83,8 @@ class PerceptionUpdate:
         target_visible: whether the target was detected in this frame.
         visible_px: object id -> mask pixels in this frame (objects detected now).
         timings_s: stage name ("observe", "describe", "detect", "segment", "lift", "merge") -> seconds.
+        absorbed: ids of O' fused into another object in this frame (duplicate id -> surviving id);
+            a caller holding an absorbed id (e.g. the current grasp target) should switch to the survivor.
 
     """
 
@@ -96,6 +98,7 @@ class PerceptionUpdate:
     target_visible: bool
     visible_px: dict[int, int]
     timings_s: dict[str, float]
+    absorbed: dict[int, int] = field(default_factory=dict)
 
 
 class Amov3D:
@@ -149,6 +152,7 @@ class Amov3D:
         lap("segment")
         observations, skipped = self._lift(masks, frame)
         lap("lift")
+        absorbed_before = set(self.objects.absorbed)
         results = self.objects.integrate(observations, frame.stamp_s)
         lap("merge")
 
@@ -169,6 +173,7 @@ class Amov3D:
             target_visible=target_now is not None,
             visible_px=visible,
             timings_s=timings,
+            absorbed={k: v for k, v in self.objects.absorbed.items() if k not in absorbed_before},
         )
 
     def find_occluder(self, target: str) -> OccluderAnswer:
