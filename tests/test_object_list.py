@@ -12,6 +12,7 @@ from visograsp_bt.perception.box_metrics import box_iou
 from visograsp_bt.perception.interfaces import ObjectDescription
 from visograsp_bt.perception.lifting import LiftingParams, lift_mask
 from visograsp_bt.perception.object_list import ObjectList, ObjectListParams, Observation
+from visograsp_bt.perception.support import SupportParams
 
 INTR = CameraIntrinsics.femto_mega(320, 240)
 BOX = Prim("jello box", (200, 30, 30), (0.0, 0.0, 0.0), (0.10, 0.07, 0.05), yaw_rad=0.3)
@@ -152,7 +153,7 @@ def test_support_completion_extends_boxes_down_to_what_they_rest_on() -> None:
     assert z["sponge"] == pytest.approx((0.05, 0.09), abs=1e-6)  # rests on the block, not on the table
     assert z["tennis ball"] == pytest.approx((0.0, 0.09), abs=1e-6)  # fits through the cup's opening
     assert z["wooden block"] == pytest.approx((0.0, 0.05), abs=1e-6)
-    no_support = ObjectList(params=ObjectListParams(support_z_m=None))
+    no_support = ObjectList(params=ObjectListParams(support=SupportParams(table_z_m=None)))
     no_support.integrate([table_only], 0.0)
     assert no_support.objects()[0].box.min_z == pytest.approx(0.03, abs=1e-6)
     assert len(r) == 5

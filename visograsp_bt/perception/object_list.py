@@ -23,13 +23,8 @@ Label votes: every merge adds ``score * min(1, n_points / vote_full_points)`` to
 (clear, large views count more). The object's label is the label of largest weight; ties go to the label
 seen first. Colour and pattern are voted the same way.
 
-Support completion (gravity prior, upright boxes only): the lower part of an object is often hidden
-(the bottom of a sphere, the base behind a neighbour), so the box is extended down to the surface it
-rests on when the gap is at most ``max_support_gap_m``: the table top ``support_z_m``, the top of an
-object below it (xy footprints overlap), or the floor (min z) of a container whose opening the object
-fits through (largest footprint side <= the container's smaller side - ``container_wall_m``); the
-highest such surface at or below the object's lowest point wins. ``support_z_m=None`` disables it.
-The box fitted to the points alone is kept as ``raw_box`` for association.
+Support completion: boxes are extended down to the surface they rest on
+(:mod:`~visograsp_bt.perception.support`); the box fitted to the points alone is kept for association.
 
 Memory: the accumulated points are voxel-downsampled after every merge and capped at ``max_points`` by
 an evenly spaced subsample; the box is refitted from them (``fit_box``). Objects out of view stay in the
@@ -49,9 +44,7 @@ from visograsp_bt.perception.box_metrics import intersection_volume_m3, overlap_
 from visograsp_bt.perception.interfaces import KnownObject, ObjectDescription
 from visograsp_bt.perception.labels import is_container_label, label_similarity
 from visograsp_bt.perception.lifting import LiftingParams, fit_box, voxel_downsample
-
-UPRIGHT_COS = 0.999
-"""A box whose third axis has at least this cosine with world z is upright (support completion applies)."""
+from visograsp_bt.perception.support import SupportParams, complete_to_support
 
 
 @dataclass(frozen=True)
@@ -69,10 +62,7 @@ class ObjectListParams:
         max_points: cap on the accumulated points per object.
         target_min_similarity: minimum label similarity for :meth:`ObjectList.find_target`.
         alternative_label_discount: factor on the score of a target that matches only a minority label.
-        support_z_m: height of the table top in the world frame (m); None disables support completion.
-        max_support_gap_m: largest gap between an object's lowest point and its support that is filled (m).
-        support_tolerance_m: a surface up to this much above the lowest point still supports it (m).
-        container_wall_m: an object fits into a container if it is this much narrower than its opening (m).
+        support: support completion of the boxes (``SupportParams(table_z_m=None)`` disables it).
         fuse_min_label_similarity: label similarity above which touching objects are one object.
         fuse_gap_m: boxes closer than this touch, for fusing duplicates (m).
         lifting: box fit and voxel size for the accumulated points.
@@ -89,10 +79,7 @@ class ObjectListParams:
     max_points: int = 4000
     target_min_similarity: float = 0.5
     alternative_label_discount: float = 0.9
-    support_z_m: float | None = 0.0
-    max_support_gap_m: float = 0.15
-    support_tolerance_m: float = 0.01
-    container_wall_m: float = 0.01
+    support: SupportParams = field(default_factory=SupportParams)
     fuse_min_label_similarity: float = 0.8
     fuse_gap_m: float = 0.01
     lifting: LiftingParams = field(default_factory=LiftingParams)
@@ -278,39 +265,11 @@ class ObjectList:
         track.obj.box = track.raw_box
 
     def _complete_supports(self) -> None:
-        """Extend every upright box down to its support (see module docstring)."""
-        p = self.params
-        if p.support_z_m is None:
-            return
+        """Extend every upright box down to its support (:mod:`~visograsp_bt.perception.support`)."""
         raws = {oid: t.raw_box for oid, t in self._tracks.items()}
-        for oid, t in self._tracks.items():
-            box = raws[oid]
-            if abs(box.R_world_box[2, 2]) < UPRIGHT_COS:
-                t.obj.box = box
-                continue
-            low = box.min_z
-            surfaces = [p.support_z_m]
-            for other_id, other in raws.items():
-                if other_id == oid or not _xy_overlap(box, other):
-                    continue
-                surfaces.append(other.max_z)
-                label = self._tracks[other_id].obj.label
-                if (
-                    is_container_label(label)
-                    and max(box.extent_m[:2]) <= min(other.extent_m[:2]) - p.container_wall_m
-                ):
-                    surfaces.append(other.min_z)
-            below = [z for z in surfaces if z <= low + p.support_tolerance_m]
-            support = max(below) if below else low
-            gap = low - support
-            if 0.0 < gap <= p.max_support_gap_m:
-                center = box.center_world.copy()
-                center[2] -= gap / 2.0
-                extent = box.extent_m.copy()
-                extent[2] += gap
-                t.obj.box = OrientedBox(center, box.R_world_box, extent)
-            else:
-                t.obj.box = box
+        labels = {oid: t.obj.label for oid, t in self._tracks.items()}
+        for oid, box in complete_to_support(raws, labels, self.params.support).items():
+            self._tracks[oid].obj.box = box
 
     def find_target(self, target: str) -> SceneObject | None:
         """The object that best matches the target prompt, or None when nothing matches well enough.
@@ -407,12 +366,6 @@ class ObjectList:
 
 def _triple(v: NDArray[np.float64]) -> tuple[float, float, float]:
     return float(v[0]), float(v[1]), float(v[2])
-
-
-def _xy_overlap(a: OrientedBox, b: OrientedBox) -> bool:
-    """Whether the xy footprints (axis-aligned bounds of the corners) of two boxes overlap."""
-    ca, cb = a.corners()[:, :2], b.corners()[:, :2]
-    return bool(np.all(ca.min(axis=0) <= cb.max(axis=0)) and np.all(cb.min(axis=0) <= ca.max(axis=0)))
 
 
 def _with_color(label: str, color: str) -> str:
