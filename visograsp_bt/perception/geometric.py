@@ -185,7 +185,7 @@ class GeometricPerception:
             return
         keys = np.floor(pts / p.voxel_size_m).astype(np.int64)
         uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
-        voxel_labels = euclidean_clusters((uniq + 0.5) * p.voxel_size_m, p.cluster_radius_m)
+        voxel_labels = euclidean_clusters((uniq + 0.5).astype(np.float64) * p.voxel_size_m, p.cluster_radius_m)
         labels = voxel_labels[inverse.ravel()]
         shape = frame.depth_m.shape
         found = []
