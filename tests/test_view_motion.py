@@ -65,6 +65,8 @@ def test_camera_off_the_sphere_first_moves_onto_it() -> None:
     assert np.isclose(np.linalg.norm(s.position_world - far), PARAMS.max_speed_mps * PARAMS.dt_s)
     path = follow_field(field, far)
     assert path.reached_stagnation
+    out_of_reach = next_view(field, far, is_reachable=lambda T: False)
+    assert out_of_reach.outcome is StepOutcome.BLOCKED and np.allclose(out_of_reach.position_world, far)
 
 
 def test_unreachable_region_is_never_entered_and_the_step_says_so() -> None:

@@ -66,7 +66,11 @@ def _elevation_azimuth_deg(sphere: Hemisphere, x: np.ndarray) -> list[float]:
 
 
 class _Geometry:
-    """O' and the decision, from perception or from the referee."""
+    """O' and the target's id in it, from perception or from the referee.
+
+    With perception, an object of O' whose label equals the prompt is preferred over AMOV3D's fuzzy
+    target match, which scores e.g. "red can" as high as "pringles can" for the prompt "pringles can".
+    """
 
     def __init__(self, trial: SimTrial, source: BoxesSource) -> None:
         self.trial, self.source = trial, source
@@ -80,7 +84,9 @@ class _Geometry:
         target = self.trial.scene.target
         if self.amov is not None:
             upd = self.amov.update(self.trial.world.camera.capture(), target)
-            return self.amov.objects.objects(), upd.target_id
+            objects = self.amov.objects.objects()
+            exact = [o.object_id for o in objects if o.label == target]
+            return objects, exact[0] if exact else upd.target_id
         boxes = self.trial.referee.ground_truth_boxes()
         objects = [
             SceneObject(i, label, "", "", "", box, np.zeros((0, 3)))

@@ -172,6 +172,8 @@ def next_view(
     if off_m > params.sphere_tolerance_m:
         on = sphere.project(x)
         p = x + (on - x) * min(1.0, max_step_m / off_m)
+        if not reachable(pose(p)):
+            return ViewStep(x, pose(x), v, speed, StepOutcome.BLOCKED, "the sphere is out of reach from here")
         return ViewStep(
             p, pose(p), v, speed, StepOutcome.MOVED, f"moving onto the sphere ({off_m:.3f} m off)"
         )
