@@ -94,3 +94,16 @@ def test_voxel_downsample_keeps_one_point_per_voxel() -> None:
     out = voxel_downsample(pts, 0.005)
     assert len(out) == 2
     assert out[0] == pytest.approx([0.00015, 0.0, 0.0])
+
+
+def test_veil_filter_drops_flying_pixels_between_object_and_background() -> None:
+    from visograsp_bt.perception.lifting import veil_pixels
+
+    depth = np.full((20, 20), 1.0)
+    depth[5:15, 5:15] = 0.5  # a square 0.5 m in front of a wall
+    depth[5:15, 14] = 0.75  # its right column flies half-way to the wall
+    mask = np.zeros((20, 20), dtype=bool)
+    mask[5:15, 5:15] = True
+    veil = veil_pixels(depth, mask, 0.01)
+    assert veil[6:14, 14].all()  # flying column
+    assert not veil[6:14, 6:13].any()  # the surface itself

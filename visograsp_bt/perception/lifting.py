@@ -1,9 +1,11 @@
 """Lift 2D instance masks to 3D world points and fit oriented boxes (paper §IV-B1, Eq. 2).
 
-Pipeline per mask: erode the mask (mask edges mix object and background depth), back-project with
-:func:`visograsp_bt.core.types.backproject_pixels` (Eq. 2), drop depth outliers along the viewing ray
-with a robust z-score on the depth (median / MAD) plus a 3D connectivity check that keeps the largest
-cluster, voxel-downsample, then fit a box.
+Pipeline per mask: erode the mask (mask edges mix object and background depth), drop "veil" pixels
+(flying pixels at depth discontinuities: depth farther than ``veil_jump_m`` from the median of their
+3x3 neighbourhood, as PCL's shadow-point filter), drop depth outliers along the viewing ray with a
+robust z-score on the depth (median / MAD), back-project with
+:func:`visograsp_bt.core.types.backproject_pixels` (Eq. 2), voxel-downsample, and keep the largest 3D
+connected components. Then fit a box.
 
 Two box fits are offered (``LiftingParams.box_fit``):
 
@@ -12,7 +14,7 @@ Two box fits are offered (``LiftingParams.box_fit``):
   minimum-area rectangle of the points' xy footprint (rotating calipers over the convex hull); z spans
   the points' min/max. Partial views of a box (an L-shaped footprint) still give the right yaw, which
   3D PCA does not. This is the default because it scored the higher IoU against the referee's boxes
-  (see README, ``visograsp perceive``).
+  (``visograsp perceive``, figures in docs/amov3d.md).
 """
 
 from __future__ import annotations
@@ -32,6 +34,9 @@ from visograsp_bt.core.types import CameraIntrinsics, OrientedBox, backproject_p
 
 BoxFit = Literal["pca", "upright"]
 
+INVALID_DEPTH_AS_M = 1e3
+"""Invalid depth is treated as this far away by the veil filter (m)."""
+
 MAD_TO_SIGMA = 1.4826
 """Scale from the median absolute deviation to the standard deviation of a normal distribution."""
 
@@ -43,6 +48,7 @@ class LiftingParams:
     Attributes:
         erode_px: mask erosion before lifting (px); 1 removes the mixed-depth edge ring.
         min_mask_px_for_erosion: masks smaller than this are not eroded (erosion would empty them).
+        veil_jump_m: a pixel deviating this much from its 3x3 median depth is a flying pixel (m); 0 = off.
         depth_z_max: points whose depth deviates from the mask's median depth by more than this many
             robust standard deviations (MAD) are dropped (flying pixels behind/before the object).
         depth_min_sigma_m: floor of that robust standard deviation (m), so flat faces keep their points.
@@ -59,6 +65,7 @@ class LiftingParams:
 
     erode_px: int = 1
     min_mask_px_for_erosion: int = 60
+    veil_jump_m: float = 0.01
     depth_z_max: float = 3.5
     depth_min_sigma_m: float = 0.01
     voxel_size_m: float = 0.003
@@ -121,6 +128,26 @@ def largest_clusters(points: NDArray[np.float64], *, params: LiftingParams) -> N
     return points[keep[labels]]
 
 
+def veil_pixels(depth_m: NDArray[np.float64], mask: NDArray[np.bool_], jump_m: float) -> NDArray[np.bool_]:
+    """Pixels of ``mask`` whose depth is more than ``jump_m`` from the median of their 3x3 neighbourhood.
+
+    A flying pixel between a foreground edge and the background differs from both sides and so from
+    the median; a pixel inside a surface matches it. Only the mask's bounding box (plus a 1 px margin)
+    is filtered. Invalid depth (0/NaN) counts as far away.
+    """
+    out = np.zeros_like(mask)
+    vs, us = np.nonzero(mask)
+    if len(vs) == 0:
+        return out
+    v0, v1 = max(vs.min() - 1, 0), vs.max() + 2
+    u0, u1 = max(us.min() - 1, 0), us.max() + 2
+    crop = depth_m[v0:v1, u0:u1]
+    crop = np.where(np.isfinite(crop) & (crop > 0), crop, INVALID_DEPTH_AS_M)
+    med = ndimage.median_filter(crop, size=3, mode="nearest")
+    out[v0:v1, u0:u1] = mask[v0:v1, u0:u1] & (np.abs(crop - med) > jump_m)
+    return out
+
+
 def lift_mask(
     mask: NDArray[np.bool_],
     depth_m: NDArray[np.float32],
@@ -145,6 +172,8 @@ def lift_mask(
     m = erode_mask(mask, params=params)
     d = depth_m.astype(np.float64)
     valid = m & np.isfinite(d) & (d > 0)
+    if params.veil_jump_m > 0.0:
+        valid &= ~veil_pixels(d, m, params.veil_jump_m)
     keep = np.zeros_like(valid)
     keep[valid] = depth_inliers(d[valid], params=params)
     points = backproject_pixels(depth_m, intrinsics, T_world_camera, keep)
