@@ -25,7 +25,7 @@ from visograsp_bt.core.views import INITIAL_AZIMUTH_DEG, INITIAL_ELEVATION_DEG, 
 from visograsp_bt.grasping.fusion import GraspBuffer  # noqa: E402
 from visograsp_bt.grasping.generator import NUM_APPROACH_BINS  # noqa: E402
 from visograsp_bt.grasping.geometric_generator import GeometricGraspGenerator  # noqa: E402
-from visograsp_bt.grasping.synthetic import Box, Cylinder, render_depth  # noqa: E402
+from visograsp_bt.grasping.synthetic import Box, Cylinder, Primitive, render_depth  # noqa: E402
 
 BUFFER_SIZE = 5000
 """Fused grasps already in the buffer."""
@@ -40,7 +40,7 @@ GENERATOR_REPEATS = 30
 VIEW_RADIUS_M = 0.45
 """Camera distance of the initial view (m)."""
 
-SCENE = [
+SCENE: list[Primitive] = [
     Box((0.0, 0.0), (0.05, 0.07, 0.06), yaw_rad=0.4),
     Box((0.08, 0.1), (0.04, 0.04, 0.12)),
     Box((-0.05, -0.12), (0.06, 0.03, 0.04), yaw_rad=1.1),
@@ -80,11 +80,21 @@ def bench_fusion(rng: np.random.Generator) -> dict[str, float]:
         n_re = int(NEW_GRASPS * REOBSERVED_FRACTION)
         pick = rng.choice(len(buffered), size=n_re, replace=False)
         re = buffered.take(pick)
-        jitter = GraspSet(re.contacts + rng.normal(0.0, 0.002, re.contacts.shape), re.baseline_mu, re.kappa,
-                          re.approach_scores, re.widths, re.quality)
+        jitter = GraspSet(
+            re.contacts + rng.normal(0.0, 0.002, re.contacts.shape),
+            re.baseline_mu,
+            re.kappa,
+            re.approach_scores,
+            re.widths,
+            re.quality,
+        )
         fresh = _random_grasps(rng, NEW_GRASPS - n_re)
-        new = GraspSet(*(np.concatenate([getattr(jitter, f), getattr(fresh, f)]) for f in (
-            "contacts", "baseline_mu", "kappa", "approach_scores", "widths", "quality")))
+        new = GraspSet(
+            *(
+                np.concatenate([getattr(jitter, f), getattr(fresh, f)])
+                for f in ("contacts", "baseline_mu", "kappa", "approach_scores", "widths", "quality")
+            )
+        )
         buf = copy.deepcopy(base)
         t0, c0 = time.perf_counter(), time.thread_time()
         stats = buf.update(new, 0.1 * (i + 1))
@@ -92,15 +102,22 @@ def bench_fusion(rng: np.random.Generator) -> dict[str, float]:
         cpu.append(time.thread_time() - c0)
         proximal.append(stats.proximal)
     p50, p99 = _percentiles_ms(times)
-    return {"fusion_update_p50_ms": p50, "fusion_update_p99_ms": p99, "fusion_update_cpu_p99_ms": _percentiles_ms(cpu)[1],
-            "fusion_proximal_mean": float(np.mean(proximal))}
+    return {
+        "fusion_update_p50_ms": p50,
+        "fusion_update_p99_ms": p99,
+        "fusion_update_cpu_p99_ms": _percentiles_ms(cpu)[1],
+        "fusion_proximal_mean": float(np.mean(proximal)),
+    }
 
 
 def bench_generator() -> dict[str, float]:
     """p50/p99 of the geometric generator on a 640x480 frame."""
     intr = CameraIntrinsics.femto_mega(640, 480)
-    frame = render_depth(SCENE, intr, view_on_sphere([0.0, 0.0, 0.03], VIEW_RADIUS_M, INITIAL_ELEVATION_DEG,
-                                                      INITIAL_AZIMUTH_DEG))
+    frame = render_depth(
+        SCENE,
+        intr,
+        view_on_sphere([0.0, 0.0, 0.03], VIEW_RADIUS_M, INITIAL_ELEVATION_DEG, INITIAL_AZIMUTH_DEG),
+    )
     gen = GeometricGraspGenerator()
     gen.generate(frame)
     times, cpu = [], []
@@ -111,14 +128,18 @@ def bench_generator() -> dict[str, float]:
         times.append(time.perf_counter() - t0)
         cpu.append(time.thread_time() - c0)
     p50, p99 = _percentiles_ms(times)
-    return {"generator_p50_ms": p50, "generator_p99_ms": p99, "generator_cpu_p50_ms": _percentiles_ms(cpu)[0],
-            "generator_grasps": n}
+    return {
+        "generator_p50_ms": p50,
+        "generator_p99_ms": p99,
+        "generator_cpu_p50_ms": _percentiles_ms(cpu)[0],
+        "generator_grasps": n,
+    }
 
 
 def main() -> None:
     """Run both measurements and print one JSON line."""
     rng = np.random.default_rng(0)
-    result = {"buffer_size": BUFFER_SIZE, "new_grasps": NEW_GRASPS}
+    result: dict[str, float] = {"buffer_size": BUFFER_SIZE, "new_grasps": NEW_GRASPS}
     result.update(bench_fusion(rng))
     result.update(bench_generator())
     print(json.dumps(result))

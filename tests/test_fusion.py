@@ -18,7 +18,9 @@ def grasps(contacts, mus, *, kappa=10.0, width=0.05, quality=0.8, bins=None) -> 
     mu = np.atleast_2d(np.asarray(mus, dtype=float))
     mu = mu / np.linalg.norm(mu, axis=1, keepdims=True)
     n = len(c)
-    delta = np.tile(np.arange(K, dtype=float) / K, (n, 1)) if bins is None else np.atleast_2d(bins).astype(float)
+    delta = (
+        np.tile(np.arange(K, dtype=float) / K, (n, 1)) if bins is None else np.atleast_2d(bins).astype(float)
+    )
     return GraspSet(c, mu, np.full(n, kappa), delta, np.full(n, width), np.full(n, quality))
 
 
@@ -29,7 +31,9 @@ def test_two_views_of_the_same_grasp_fuse_into_one_with_kappa_summed() -> None:
     assert stats.proximal == 1 and stats.appended == 0 and len(buf) == 1
     g = buf.grasps()
     assert g.kappa[0] == pytest.approx(40.0)
-    expected_mu = 10.0 * np.array([1.0, 0.0, 0.0]) + 30.0 * np.array([1.0, 0.1, 0.0]) / np.linalg.norm([1.0, 0.1, 0.0])
+    expected_mu = 10.0 * np.array([1.0, 0.0, 0.0]) + 30.0 * np.array([1.0, 0.1, 0.0]) / np.linalg.norm(
+        [1.0, 0.1, 0.0]
+    )
     np.testing.assert_allclose(g.baseline_mu[0], expected_mu / np.linalg.norm(expected_mu))
     assert np.linalg.norm(g.baseline_mu[0]) == pytest.approx(1.0)
     # Eq. (8): quality-weighted contact.
@@ -140,7 +144,9 @@ def test_buffer_grows_past_its_initial_capacity() -> None:
 def _frame(depth_value: float) -> RGBDFrame:
     intr = CameraIntrinsics(64, 48, 50.0, 50.0, 32.0, 24.0)
     T = look_at([0.0, 0.0, 0.5], [0.0, 0.0, 0.0], up_world=[1.0, 0.0, 0.0])
-    return RGBDFrame(np.zeros((48, 64, 3), np.uint8), np.full((48, 64), depth_value, np.float32), intr, T, 1.0)
+    return RGBDFrame(
+        np.zeros((48, 64, 3), np.uint8), np.full((48, 64), depth_value, np.float32), intr, T, 1.0
+    )
 
 
 def test_contacts_seen_through_are_carved_away() -> None:
@@ -164,12 +170,25 @@ def test_attribution_best_grasp_and_removal() -> None:
         [[0.0, 0.0, 0.05], [0.0, 0.0, 0.02], [0.3, 0.0, 0.05]],
         [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]],
     )
-    batch = GraspSet(batch.contacts, batch.baseline_mu, np.array([5.0, 50.0, 9.0]), batch.approach_scores,
-                     batch.widths, np.array([0.6, 0.8, 0.9]))
+    batch = GraspSet(
+        batch.contacts,
+        batch.baseline_mu,
+        np.array([5.0, 50.0, 9.0]),
+        batch.approach_scores,
+        batch.widths,
+        np.array([0.6, 0.8, 0.9]),
+    )
     buf.update(batch, 0.0)
     a = _object(1, [[0.0, 0.0, 0.05], [0.0, 0.0, 0.02]])
-    b = SceneObject(2, "o2", "blue", "plain", "", OrientedBox(np.array([0.3, 0.0, 0.05]), np.eye(3), np.full(3, 0.02)),
-                    np.zeros((0, 3)))
+    b = SceneObject(
+        2,
+        "o2",
+        "blue",
+        "plain",
+        "",
+        OrientedBox(np.array([0.3, 0.0, 0.05]), np.eye(3), np.full(3, 0.02)),
+        np.zeros((0, 3)),
+    )
     buf.attribute([a, b])
     best = buf.best_grasp(1)
     assert best is not None and best.object_id == 1
@@ -189,7 +208,15 @@ def test_grasps_not_reobserved_age_out() -> None:
 
 @pytest.mark.parametrize(
     ("q", "kappa", "stagnation", "expected"),
-    [(0.9, 100.0, False, True), (0.9, 10.0, False, False), (0.9, 10.0, True, True), (0.3, 100.0, True, False)],
+    [
+        (0.9, 100.0, False, True),
+        (0.9, 10.0, False, False),
+        (0.9, 10.0, True, True),
+        (0.3, 100.0, True, False),
+    ],
 )
 def test_execution_criteria(q: float, kappa: float, stagnation: bool, expected: bool) -> None:
-    assert should_execute(q, kappa, stagnation, criteria=ExecutionCriteria(q_max=0.5, kappa_max=50.0)) is expected
+    assert (
+        should_execute(q, kappa, stagnation, criteria=ExecutionCriteria(q_max=0.5, kappa_max=50.0))
+        is expected
+    )

@@ -34,8 +34,10 @@ def test_box_yields_grasps_across_both_visible_faces_with_matching_widths(box_gr
     on_y = along[:, 1] > 0.95
     assert on_x.sum() >= 3 and on_y.sum() >= 3
     assert (on_x | on_y).mean() > 0.9
-    np.testing.assert_allclose(np.median(g.widths[on_x]), BOX.size_m[0], atol=0.004)
-    np.testing.assert_allclose(np.median(g.widths[on_y]), BOX.size_m[1], atol=0.004)
+    # From one view the far faces are hidden: widths are the measured extent plus the safety extra.
+    expected = np.array(BOX.size_m[:2]) + GeometricParams().inferred_width_extra_m
+    np.testing.assert_allclose(np.median(g.widths[on_x]), expected[0], atol=0.004)
+    np.testing.assert_allclose(np.median(g.widths[on_y]), expected[1], atol=0.004)
 
 
 def test_outputs_are_well_formed(box_grasps) -> None:
@@ -46,7 +48,7 @@ def test_outputs_are_well_formed(box_grasps) -> None:
     assert np.all(g.kappa > 0.0) and np.all(g.kappa <= GeometricParams().kappa_cap)
     assert np.all((g.widths > 0.0) & (g.widths <= GeometricParams().gripper.stroke_m))
     # Grasp centres lie inside the box (grown a little).
-    half = np.array(BOX.size_m) / 2.0 + 0.005
+    half = np.array(BOX.size_m) / 2.0 + GeometricParams().inferred_width_extra_m
     local = (g.centers[:, :2] - np.array(BOX.center_xy)) @ box_axes(BOX)[:, :2].T
     assert np.all(np.abs(local) <= half[:2]) and np.all(g.centers[:, 2] < BOX.size_m[2] + 0.005)
 
@@ -63,14 +65,21 @@ def test_cylinder_widths_match_its_diameter() -> None:
     cyl = Cylinder((0.02, -0.03), 0.03, 0.1)
     g = GeometricGraspGenerator().generate(render_depth([cyl], INTR, VIEW))
     assert len(g) > 5
-    np.testing.assert_allclose(np.median(g.widths), 2 * cyl.radius_m, atol=0.004)
+    np.testing.assert_allclose(
+        np.median(g.widths), 2 * cyl.radius_m + GeometricParams().inferred_width_extra_m, atol=0.004
+    )
 
 
 def test_depth_noise_lowers_kappa() -> None:
     frame = render_depth([BOX], INTR, VIEW)
     rng = np.random.default_rng(3)
-    noisy = RGBDFrame(frame.color, (frame.depth_m + rng.normal(0.0, 0.002, frame.depth_m.shape)).astype(np.float32),
-                      frame.intrinsics, frame.T_world_camera, 0.0)
+    noisy = RGBDFrame(
+        frame.color,
+        (frame.depth_m + rng.normal(0.0, 0.002, frame.depth_m.shape)).astype(np.float32),
+        frame.intrinsics,
+        frame.T_world_camera,
+        0.0,
+    )
     gen = GeometricGraspGenerator(params=GeometricParams(min_consistency=0.0))
     assert np.median(gen.generate(noisy).kappa) < 0.7 * np.median(gen.generate(frame).kappa)
 

@@ -14,8 +14,14 @@ K = 8
 
 def one_grasp(mu=(1.0, 0.0, 0.0), scores=None, width=0.04) -> GraspSet:
     s = np.ones((1, K)) if scores is None else np.atleast_2d(scores).astype(float)
-    return GraspSet(np.array([[0.1, 0.2, 0.03]]), np.array([mu], dtype=float), np.array([30.0]), s,
-                    np.array([width]), np.array([0.7]))
+    return GraspSet(
+        np.array([[0.1, 0.2, 0.03]]),
+        np.array([mu], dtype=float),
+        np.array([30.0]),
+        s,
+        np.array([width]),
+        np.array([0.7]),
+    )
 
 
 @pytest.mark.parametrize("mu", [(1.0, 0.0, 0.0), (0.0, 0.6, 0.8), (0.3, -0.4, 0.2), (0.0, 0.0, 1.0)])

@@ -87,8 +87,11 @@ def test_checkpoint_round_trip_and_inference(tmp_path) -> None:
         a, b = net.eval()(pts, nrm), gen.model(pts, nrm)
     for key in a:
         assert torch.allclose(a[key], b[key])
-    frame = render_depth([Box((0.0, 0.0), (0.05, 0.05, 0.06))], CameraIntrinsics.femto_mega(320, 240),
-                         view_on_sphere([0.0, 0.0, 0.03], 0.45, 45.0, 180.0))
+    frame = render_depth(
+        [Box((0.0, 0.0), (0.05, 0.05, 0.06))],
+        CameraIntrinsics.femto_mega(320, 240),
+        view_on_sphere([0.0, 0.0, 0.03], 0.45, 45.0, 180.0),
+    )
     gen = LearnedGraspGenerator(str(path), params=LearnedParams(min_graspness=0.0, max_grasps=64))
     g = gen.generate(frame)
     assert gen.num_bins == 19 and len(g) == 64

@@ -23,15 +23,15 @@ from visograsp_bt.core.transforms import make_transform
 from visograsp_bt.core.types import OrientedBox, RGBDFrame, SceneObject, backproject_pixels
 from visograsp_bt.core.views import INITIAL_AZIMUTH_DEG, INITIAL_ELEVATION_DEG, view_on_sphere
 from visograsp_bt.errors import UserInputError
-from visograsp_bt.grasping.fusion import GraspBuffer
+from visograsp_bt.grasping.fusion import UNATTRIBUTED, GraspBuffer
 from visograsp_bt.grasping.geometric_generator import GeometricGraspGenerator
-from visograsp_bt.grasping.poses import select_pose
-from visograsp_bt.scenes.schema import ObjectSpec, Scene
+from visograsp_bt.grasping.poses import Reachable, select_pose
+from visograsp_bt.scenes.schema import ObjectSpec, Scene, Shape
 
 TARGET = "target"
 NEIGHBOUR = "neighbour"
 
-CLASSES: dict[str, tuple[str, tuple[float, float, float]]] = {
+CLASSES: dict[str, tuple[Shape, tuple[float, float, float]]] = {
     "box-small": ("box", (0.04, 0.04, 0.05)),
     "box-flat": ("box", (0.06, 0.09, 0.035)),
     "box-tall": ("box", (0.05, 0.07, 0.12)),
@@ -43,7 +43,7 @@ CLASSES: dict[str, tuple[str, tuple[float, float, float]]] = {
 }
 """Shape/size classes: shape and extents (m) in the object's frame."""
 
-NEIGHBOUR_SPEC: tuple[str, tuple[float, float, float]] = ("box", (0.05, 0.05, 0.08))
+NEIGHBOUR_SPEC: tuple[Shape, tuple[float, float, float]] = ("box", (0.05, 0.05, 0.08))
 """The object placed next to the target in the pair scenes."""
 
 PAIR_OFFSETS_M: tuple[tuple[float, float], ...] = ((0.0, 0.11), (0.11, 0.0), (0.0, -0.11))
@@ -96,7 +96,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     sub.required = True
     ev = sub.add_parser("eval", help="grasp success per shape class, alone and in pairs, 1 and more views")
     ev.add_argument("--trials", type=int, default=3, help="trials per class and layout (default 3)")
-    ev.add_argument("--views", type=int, nargs="+", default=[1, 3], help="numbers of fused views (default 1 3)")
+    ev.add_argument(
+        "--views", type=int, nargs="+", default=[1, 3], help="numbers of fused views (default 1 3)"
+    )
     ev.add_argument("--classes", nargs="+", default=list(CLASSES), help="classes to run (default all)")
     ev.add_argument("--seed", type=int, default=0, help="first trial seed")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
@@ -107,22 +109,40 @@ def make_scene(cls: str, layout: str, trial: int, rng: np.random.Generator) -> S
     """The scene of one trial: the class's object (jittered xy and yaw), plus a neighbour for pairs."""
     shape, size = CLASSES[cls]
     xy = rng.uniform(-PLACEMENT_JITTER_M, PLACEMENT_JITTER_M, size=2)
-    objects = [ObjectSpec(label=TARGET, shape=shape, size=list(size), color="red",
-                          position=[float(xy[0]), float(xy[1]), size[2] / 2.0],
-                          rpy_deg=[0.0, 0.0, float(rng.uniform(0.0, 180.0))])]
+    objects = [
+        ObjectSpec(
+            label=TARGET,
+            shape=shape,
+            size=list(size),
+            color="red",
+            position=[float(xy[0]), float(xy[1]), size[2] / 2.0],
+            rpy_deg=[0.0, 0.0, float(rng.uniform(0.0, 180.0))],
+        )
+    ]
     if layout == "pair":
         dx, dy = PAIR_OFFSETS_M[trial % len(PAIR_OFFSETS_M)]
         n_shape, n_size = NEIGHBOUR_SPEC
-        objects.append(ObjectSpec(label=NEIGHBOUR, shape=n_shape, size=list(n_size), color="blue",
-                                  position=[float(xy[0] + dx), float(xy[1] + dy), n_size[2] / 2.0]))
+        objects.append(
+            ObjectSpec(
+                label=NEIGHBOUR,
+                shape=n_shape,
+                size=list(n_size),
+                color="blue",
+                position=[float(xy[0] + dx), float(xy[1] + dy), n_size[2] / 2.0],
+            )
+        )
     return Scene(name=f"{cls}-{layout}-{trial}", target=TARGET, objects=objects)
 
 
-def _observed_objects(frame: RGBDFrame, trial: SimTrial, points: dict[str, list[np.ndarray]]) -> list[SceneObject]:
+def _observed_objects(
+    frame: RGBDFrame, trial: SimTrial, points: dict[str, list[np.ndarray]]
+) -> list[SceneObject]:
     """Accumulate the simulated detector's instance points per label; objects of O' for attribution."""
     seg = trial.world.camera.last_segmentation()
     for iid, meta in seg.metadata.items():
-        pts = backproject_pixels(frame.depth_m, frame.intrinsics, frame.T_world_camera, seg.instance_ids == iid)
+        pts = backproject_pixels(
+            frame.depth_m, frame.intrinsics, frame.T_world_camera, seg.instance_ids == iid
+        )
         points.setdefault(meta["label"], []).append(pts)
     out = []
     for i, (label, chunks) in enumerate(sorted(points.items())):
@@ -133,7 +153,7 @@ def _observed_objects(frame: RGBDFrame, trial: SimTrial, points: dict[str, list[
     return out
 
 
-def _reachable(trial: SimTrial, backoff_m: float):  # noqa: ANN202 - a closure over the arm
+def _reachable(trial: SimTrial, backoff_m: float) -> Reachable:
     arm = trial.world.arm
 
     def check(T_world_grasp: np.ndarray) -> bool:
@@ -143,7 +163,9 @@ def _reachable(trial: SimTrial, backoff_m: float):  # noqa: ANN202 - a closure o
     return check
 
 
-def run_trial(scene: Scene, seed: int, n_views: int, gen: GeometricGraspGenerator) -> tuple[bool | None, float, float]:
+def run_trial(
+    scene: Scene, seed: int, n_views: int, gen: GeometricGraspGenerator
+) -> tuple[bool | None, float, float]:
     """Fuse ``n_views`` views, execute the best reachable target grasp; (success or None, q*, kappa*)."""
     trial = SimTrial.create(scene, seed=seed)
     try:
@@ -154,8 +176,12 @@ def run_trial(scene: Scene, seed: int, n_views: int, gen: GeometricGraspGenerato
         objects: list[SceneObject] = []
         for v in range(n_views):
             if v > 0:
-                T = view_on_sphere(center, INITIAL_VIEW_RADIUS_M, INITIAL_ELEVATION_DEG + EXTRA_VIEW_ELEVATION_DEG,
-                                   INITIAL_AZIMUTH_DEG + EXTRA_VIEW_AZIMUTH_DEG[(v - 1) % len(EXTRA_VIEW_AZIMUTH_DEG)])
+                T = view_on_sphere(
+                    center,
+                    INITIAL_VIEW_RADIUS_M,
+                    INITIAL_ELEVATION_DEG + EXTRA_VIEW_ELEVATION_DEG,
+                    INITIAL_AZIMUTH_DEG + EXTRA_VIEW_AZIMUTH_DEG[(v - 1) % len(EXTRA_VIEW_AZIMUTH_DEG)],
+                )
                 q = world.arm.solve_ik(world.camera_pose_to_tcp(T))
                 if q is None:
                     continue
@@ -165,12 +191,12 @@ def run_trial(scene: Scene, seed: int, n_views: int, gen: GeometricGraspGenerato
             buffer.update(gen.generate(frame), frame.stamp_s)
             objects = _observed_objects(frame, trial, points)
             buffer.attribute(objects)
-        target_id = next((o.object_id for o in objects if o.label == TARGET), None)
+        target_id = next((o.object_id for o in objects if o.label == TARGET), UNATTRIBUTED)
         params = GraspExecutionParams()
         reachable = _reachable(trial, params.pregrasp_backoff_m)
         grasps = buffer.grasps()
         pose = None
-        for i in buffer.ranked_indices(target_id) if target_id is not None else []:
+        for i in buffer.ranked_indices(target_id) if target_id != UNATTRIBUTED else []:
             pose = select_pose(grasps, int(i), reachable=reachable, object_id=target_id)
             if pose is not None:
                 break
@@ -197,6 +223,7 @@ def evaluate(classes: list[str], trials: int, views: list[int], seed: int) -> di
     """Run every class x layout x view count; the per-class and overall figures."""
     gen = GeometricGraspGenerator()
     results: dict[str, dict[str, ClassResult]] = {}
+    records: list[dict[str, object]] = []
     for cls in classes:
         for layout in ("alone", "pair"):
             for t in range(trials):
@@ -211,17 +238,34 @@ def evaluate(classes: list[str], trials: int, views: list[int], seed: int) -> di
                     if ok is not None:
                         res.kappa.append(kappa)
                         res.quality.append(q)
+                    records.append(
+                        {
+                            "class": cls,
+                            "layout": layout,
+                            "seed": trial_seed,
+                            "views": n,
+                            "success": ok,
+                            "q": q,
+                            "kappa": kappa,
+                        }
+                    )
     out: dict[str, object] = {}
     for key, per_class in results.items():
         alone = [r for name, r in per_class.items() if name.endswith("/alone")]
         out[key] = {
-            "success_rate": sum(r.successes for r in per_class.values()) / max(1, sum(r.attempts for r in per_class.values())),
+            "success_rate": sum(r.successes for r in per_class.values())
+            / max(1, sum(r.attempts for r in per_class.values())),
             "success_rate_alone": sum(r.successes for r in alone) / max(1, sum(r.attempts for r in alone)),
             "classes": {name: r.summary() for name, r in per_class.items()},
         }
     first = out[f"{views[0]}-view"]
     assert isinstance(first, dict)
-    return {"success_rate": first["success_rate"], "classes": first["classes"], "views": out}
+    return {
+        "success_rate": first["success_rate"],
+        "classes": first["classes"],
+        "views": out,
+        "trials": records,
+    }
 
 
 def run_eval(args: argparse.Namespace) -> int:
@@ -239,9 +283,13 @@ def run_eval(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result))
         return 0
-    for key, block in result["views"].items():  # type: ignore[union-attr]
+    views = result["views"]
+    assert isinstance(views, dict)
+    for key, block in views.items():
         print(f"{key}: success {block['success_rate']:.0%} (alone {block['success_rate_alone']:.0%})")
         for name, s in block["classes"].items():
-            print(f"  {name:24s} {s['success_rate']:.0%} of {s['trials']}  q* {s['quality_median']:.2f}  "
-                  f"kappa* {s['kappa_median']:.1f}  no grasp {s['no_grasp']}")
+            print(
+                f"  {name:24s} {s['success_rate']:.0%} of {s['trials']}  q* {s['quality_median']:.2f}  "
+                f"kappa* {s['kappa_median']:.1f}  no grasp {s['no_grasp']}"
+            )
     return 0

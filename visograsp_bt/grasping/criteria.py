@@ -14,6 +14,7 @@ class ExecutionCriteria:
             ``visograsp grasps eval`` on isolated objects; see the README of the grasping package.
         kappa_max: its baseline precision kappa* must exceed this (criterion ii); chosen between the
             typical kappa of a single view and of two fused views of the same grasp.
+
     """
 
     q_max: float = 0.5
@@ -21,7 +22,11 @@ class ExecutionCriteria:
 
 
 def should_execute(
-    q_star: float, kappa_star: float, at_stagnation: bool, *, criteria: ExecutionCriteria = ExecutionCriteria()
+    q_star: float,
+    kappa_star: float,
+    at_stagnation: bool,
+    *,
+    criteria: ExecutionCriteria = ExecutionCriteria(),
 ) -> bool:
     """Whether to execute the current best grasp now.
 
@@ -36,6 +41,7 @@ def should_execute(
 
     Returns:
         True when the grasp should be executed.
+
     """
     good_quality = q_star > criteria.q_max
     return (good_quality and kappa_star > criteria.kappa_max) or (at_stagnation and good_quality)

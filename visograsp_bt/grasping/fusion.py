@@ -38,7 +38,7 @@ from visograsp_bt.core.transforms import apply, invert
 from visograsp_bt.core.types import GraspSet, RGBDFrame, SceneObject, flip_bins
 
 CANONICAL_AXIS = np.array([0.8, 0.5, 0.33166248])
-"""Unit axis that fixes the sign of a baseline for self-fusion (any direction no grasp is ⊥ to in practice)."""
+"""Unit axis fixing the sign of a baseline for self-fusion (no practical grasp is exactly ⊥ to it)."""
 
 CELL_RANGE = 1 << 16
 """Contact cells per axis the self-fusion key can hold (+-327 m at 1 cm cells)."""
@@ -68,6 +68,7 @@ class FusionParams:
         attribution_radius_m: a grasp belongs to the object whose points lie within this distance of
             either contact (m); objects without points use their box grown by this margin.
         initial_capacity: preallocated rows of the buffer (it doubles when full).
+
     """
 
     gamma_d_m: float = 0.01
@@ -100,6 +101,7 @@ class BestGrasp:
         observations: raw grasps fused into it.
         views: updates (frames) that contributed to it.
         object_id: the object of O' it belongs to.
+
     """
 
     grasp: GraspSet
@@ -113,8 +115,10 @@ class BestGrasp:
 def _group_sum(index: NDArray[np.int64], values: NDArray[np.float64], size: int) -> NDArray[np.float64]:
     """Sum rows of ``values`` (N,) or (N, D) into ``size`` groups given by ``index``."""
     if values.ndim == 1:
-        return np.bincount(index, weights=values, minlength=size)
-    return np.column_stack([np.bincount(index, weights=values[:, j], minlength=size) for j in range(values.shape[1])])
+        return np.bincount(index, weights=values, minlength=size).astype(np.float64)
+    return np.column_stack(
+        [np.bincount(index, weights=values[:, j], minlength=size) for j in range(values.shape[1])]
+    )
 
 
 def _flip(grasps: GraspSet, rows: NDArray[np.bool_]) -> GraspSet:
@@ -165,7 +169,19 @@ class GraspBuffer:
 
     @staticmethod
     def _fields() -> tuple[str, ...]:
-        return ("_c", "_mu", "_kappa", "_delta", "_w", "_q_mean", "_q_mass", "_obs", "_views", "_last_s", "_object")
+        return (
+            "_c",
+            "_mu",
+            "_kappa",
+            "_delta",
+            "_w",
+            "_q_mean",
+            "_q_mass",
+            "_obs",
+            "_views",
+            "_last_s",
+            "_object",
+        )
 
     def __len__(self) -> int:
         return self._n
@@ -206,13 +222,20 @@ class GraspBuffer:
 
         Returns:
             Counts of cross-fused grasps and appended clusters.
+
         """
         if new.approach_scores.shape[1] != self.num_bins:
-            raise ValueError(f"grasps have {new.approach_scores.shape[1]} approach bins, buffer has {self.num_bins}")
+            raise ValueError(
+                f"grasps have {new.approach_scores.shape[1]} approach bins, buffer has {self.num_bins}"
+            )
         if len(new) == 0:
             return FusionStats(0, 0, self._n)
         new = GraspSet(
-            new.contacts, _normalized(new.baseline_mu), new.kappa, new.approach_scores, new.widths,
+            new.contacts,
+            _normalized(new.baseline_mu),
+            new.kappa,
+            new.approach_scores,
+            new.widths,
             np.clip(new.quality, 0.0, 1.0),
         )
         match = np.full(len(new), -1, dtype=np.int64)
@@ -326,6 +349,7 @@ class GraspBuffer:
 
         Returns:
             How many grasps were removed.
+
         """
         if self._n == 0:
             return 0
@@ -383,6 +407,7 @@ class GraspBuffer:
 
         Args:
             object_id: restrict to this object of O'; None considers every grasp.
+
         """
         n = self._n
         ok = self._delta[:n].max(axis=1, initial=0.0) > 0.0
@@ -399,6 +424,7 @@ class GraspBuffer:
 
         Returns:
             The grasp and its evidence, or None when the object has no approachable grasp.
+
         """
         ranked = self.ranked_indices(object_id)
         if len(ranked) == 0:

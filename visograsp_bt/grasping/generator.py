@@ -34,5 +34,6 @@ class GraspGenerator(Protocol):
 
         Returns:
             The batch of grasps (possibly empty), quality in [0, 1].
+
         """
         ...

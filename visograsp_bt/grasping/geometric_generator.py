@@ -9,6 +9,8 @@ tilted beyond the friction cone from horizontal gets zero antipodality):
 * *inferred* opposite: otherwise the object's extent along d is read from the points in a band above
   the ray (top faces seen from above, the 2.5-D assumption of tabletop objects), up to the first gap.
 
+The width w is what the fingers must clear: the measured extent, plus ``inferred_width_extra_m`` when
+the far side was only inferred (the grasp centre c + w/2 mu then sits a little deeper on the hidden side).
 Approach bins are scored by a box model of the gripper against the cloud and the table; quality is
 antipodality x clearance x width margin; kappa is the vMF concentration implied by the normals'
 local consistency, scaled down for grazing views, little support and an inferred opposite side.
@@ -66,6 +68,7 @@ class GeometricParams:
         seed: seed of the contact sampling.
         cloud: depth-image to cloud settings.
         gripper: the gripper model.
+
     """
 
     num_bins: int = NUM_APPROACH_BINS
@@ -97,7 +100,7 @@ class GeometricParams:
 
 
 def vmf_kappa_from_resultant(rbar: NDArray[np.float64], cap: float) -> NDArray[np.float64]:
-    """vMF concentration on S^2 from a mean resultant length (Banerjee et al.'s approximation)."""
+    """VMF concentration on S^2 from a mean resultant length (Banerjee et al.'s approximation)."""
     r = np.clip(rbar, 0.0, 1.0 - 1e-9)
     return np.minimum(r * (3.0 - r * r) / (1.0 - r * r), cap)
 
@@ -109,10 +112,14 @@ def _cone_score(cos_angle: NDArray[np.float64], cos_cone: float) -> NDArray[np.f
 
 def _group_sum(index: NDArray[np.int64], values: NDArray[np.float64], size: int) -> NDArray[np.float64]:
     """Per-group sums of the rows of ``values`` (N, D)."""
-    return np.column_stack([np.bincount(index, weights=values[:, j], minlength=size) for j in range(values.shape[1])])
+    return np.column_stack(
+        [np.bincount(index, weights=values[:, j], minlength=size) for j in range(values.shape[1])]
+    )
 
 
-def _pairs(tree: cKDTree, centers: NDArray[np.float64], radius: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+def _pairs(
+    tree: cKDTree, centers: NDArray[np.float64], radius: float
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """(query index, point index) of every point of ``tree`` within ``radius`` of each centre."""
     found = cKDTree(centers).sparse_distance_matrix(tree, radius, output_type="ndarray")
     return found["i"].astype(np.int64), found["j"].astype(np.int64)
@@ -131,7 +138,7 @@ class GeometricGraspGenerator:
         return self.params.num_bins
 
     def generate(self, frame: RGBDFrame, *, roi: OrientedBox | None = None) -> GraspSet:
-        """Grasps on the frame's surface cloud, see :class:`~visograsp_bt.grasping.generator.GraspGenerator`."""
+        """Grasps on the frame's surface cloud (see the ``GraspGenerator`` protocol)."""
         return self.generate_from_cloud(surface_cloud(frame, params=self.params.cloud), roi=roi)
 
     def generate_from_cloud(self, cloud: SurfaceCloud, *, roi: OrientedBox | None = None) -> GraspSet:
@@ -151,7 +158,7 @@ class GeometricGraspGenerator:
         scores = self._approach_scores(c, mu, width, obstacles, cKDTree(obstacles))
         g = p.gripper
         clearance = np.minimum(1.0, scores.sum(axis=1) / p.min_free_bins)
-        # The safety extra of inferred widths is not the object's fault: judge the stroke on the measured width.
+        # The safety extra of inferred widths is not the object's: judge the stroke on the measured width.
         width_margin = np.clip((g.stroke_m - nominal_width) / g.width_margin_m, 0.0, 1.0)
         quality = antipodal * clearance * width_margin
         return GraspSet(c, mu, kappa, scores, width, quality)
@@ -195,7 +202,12 @@ class GeometricGraspGenerator:
         m = len(contacts)
         # Observed opposite: nearest point on the ray cylinder whose normal leaves along d.
         n_dot_d = np.einsum("ij,ij->i", search.normals[pj], d[qi])
-        on_ray = (lat**2 + vert**2 < p.ray_radius_m**2) & (t > g.min_width_m) & (t < g.stroke_m) & (n_dot_d > cos_cone)
+        on_ray = (
+            (lat**2 + vert**2 < p.ray_radius_m**2)
+            & (t > g.min_width_m)
+            & (t < g.stroke_m)
+            & (n_dot_d > cos_cone)
+        )
         t_obs = np.full(m, np.inf)
         np.minimum.at(t_obs, qi[on_ray], t[on_ray])
         first = np.full(m, -1, dtype=np.int64)
@@ -205,7 +217,12 @@ class GeometricGraspGenerator:
         observed = first >= 0
         # Inferred opposite: extent of the band occupancy along d up to the first gap.
         n_bins = int(np.ceil(g.stroke_m / p.band_bin_m)) + p.band_gap_bins + 1
-        in_band = (np.abs(lat) < p.band_half_width_m) & (vert > -p.ray_radius_m) & (vert < p.band_height_m) & (t >= 0.0)
+        in_band = (
+            (np.abs(lat) < p.band_half_width_m)
+            & (vert > -p.ray_radius_m)
+            & (vert < p.band_height_m)
+            & (t >= 0.0)
+        )
         b = np.minimum((t[in_band] / p.band_bin_m).astype(np.int64), n_bins - 1)
         occ = np.zeros((m, n_bins), dtype=bool)
         occ[qi[in_band], b] = True
@@ -223,7 +240,9 @@ class GeometricGraspGenerator:
         # beyond the visible extent; a flat top ending in a sharp edge does not.
         edge = before_gap & (t >= t_inf[qi] - p.band_bin_m)
         n_edge = np.bincount(qi[edge], minlength=m)
-        turn = np.bincount(qi[edge], weights=np.clip(n_dot_d[edge], 0.0, 1.0), minlength=m) / np.maximum(n_edge, 1)
+        turn = np.bincount(qi[edge], weights=np.clip(n_dot_d[edge], 0.0, 1.0), minlength=m) / np.maximum(
+            n_edge, 1
+        )
         # The true edge lies on average half a sampling cell beyond the last point.
         t_inf *= 1.0 + p.curved_extension * turn
         t_inf += 0.5 * p.search_cell_m + p.inferred_width_extra_m
@@ -240,8 +259,11 @@ class GeometricGraspGenerator:
         edge_h_norm = np.linalg.norm(edge_h, axis=1)
         hint = np.einsum("ij,ij->i", edge_h, d) / np.maximum(edge_h_norm, 1e-12)
         s_hint = np.where(edge_h_norm > p.curved_edge_min_tilt, _cone_score(hint, cos_cone), 1.0)
-        s_far = np.where(observed, _cone_score(np.einsum("ij,ij->i", n_far, mu), cos_cone),
-                         p.inferred_antipodality * s_hint)
+        s_far = np.where(
+            observed,
+            _cone_score(np.einsum("ij,ij->i", n_far, mu), cos_cone),
+            p.inferred_antipodality * s_hint,
+        )
         antipodal = np.sqrt(s_near * s_far)
         k_near = vmf_kappa_from_resultant(contacts.consistency, p.kappa_cap) * contacts.view_cos
         k_far = np.where(
@@ -282,20 +304,25 @@ class GeometricGraspGenerator:
         cam_c, cam_h = g.camera_center_m, g.camera_half_extents_m
         # Between the fingers only the palm and the camera, which lie behind the palm face, can be hit.
         behind_face = np.hypot(ru, rs) >= -(g.palm_face_m + g.tcp_depth_m)
-        near = (x <= np.maximum(ho + g.finger_thickness_m, max(g.palm_half_x_m, abs(cam_c[0]) + cam_h[0]))) & (
-            (x >= ho) | behind_face
-        )
+        near = (
+            x <= np.maximum(ho + g.finger_thickness_m, max(g.palm_half_x_m, abs(cam_c[0]) + cam_h[0]))
+        ) & ((x >= ho) | behind_face)
         qi, x, ho = qi[near], x[near, None], ho[near, None]
         ru, rs = ru[near, None].astype(np.float32), rs[near, None].astype(np.float32)
         z = ru * cos_t + rs * sin_t - np.float32(g.tcp_depth_m)
         y = ru * sin_t - rs * cos_t
         slab = (x >= ho) & (x <= ho + g.finger_thickness_m)
         finger = slab & (np.abs(y) <= 0.5 * g.finger_width_m) & (z <= g.tip_m) & (z >= g.palm_face_m)
-        palm = (x <= g.palm_half_x_m) & (np.abs(y) <= g.palm_half_y_m) & (z < g.palm_face_m) & (
-            z >= g.palm_face_m - g.palm_checked_depth_m
+        palm = (
+            (x <= g.palm_half_x_m)
+            & (np.abs(y) <= g.palm_half_y_m)
+            & (z < g.palm_face_m)
+            & (z >= g.palm_face_m - g.palm_checked_depth_m)
         )
-        camera = (np.abs(x - cam_c[0]) <= cam_h[0]) & (np.abs(y - cam_c[1]) <= cam_h[1]) & (
-            np.abs(z - cam_c[2]) <= cam_h[2]
+        camera = (
+            (np.abs(x - cam_c[0]) <= cam_h[0])
+            & (np.abs(y - cam_c[1]) <= cam_h[1])
+            & (np.abs(z - cam_c[2]) <= cam_h[2])
         )
         hit_q, hit_k = np.nonzero(finger | palm | camera)
         hits = np.bincount(qi[hit_q] * K + hit_k, minlength=len(c) * K).reshape(len(c), K)
@@ -320,15 +347,27 @@ class GeometricGraspGenerator:
         bz = np.abs(mu[:, 2:3])
         tcp_z = center[:, 2:3] + g.tcp_depth_m * az
 
-        def lowest(x0: NDArray[np.float64] | float, y0: float, z0: float, h: tuple[float, float, float]) -> NDArray[np.float64]:
-            return tcp_z - np.abs(x0) * bz + y0 * yz + z0 * az - (h[0] * bz + h[1] * np.abs(yz) + h[2] * np.abs(az))
+        def lowest(
+            x0: NDArray[np.float64] | float, y0: float, z0: float, h: tuple[float, float, float]
+        ) -> NDArray[np.float64]:
+            return (
+                tcp_z
+                - np.abs(x0) * bz
+                + y0 * yz
+                + z0 * az
+                - (h[0] * bz + h[1] * np.abs(yz) + h[2] * np.abs(az))
+            )
 
         finger_x = (half_open + 0.5 * g.finger_thickness_m)[:, None]
         finger_h = (0.5 * g.finger_thickness_m, 0.5 * g.finger_width_m, 0.5 * g.finger_length_m)
         palm_h = (g.palm_half_x_m, g.palm_half_y_m, 0.5 * g.palm_checked_depth_m)
-        low = np.minimum.reduce([
-            lowest(finger_x, 0.0, 0.5 * (g.tip_m + g.palm_face_m), finger_h),
-            lowest(0.0, 0.0, g.palm_face_m - 0.5 * g.palm_checked_depth_m, palm_h),
-            lowest(g.camera_center_m[0], g.camera_center_m[1], g.camera_center_m[2], g.camera_half_extents_m),
-        ])
+        low = np.minimum.reduce(
+            [
+                lowest(finger_x, 0.0, 0.5 * (g.tip_m + g.palm_face_m), finger_h),
+                lowest(0.0, 0.0, g.palm_face_m - 0.5 * g.palm_checked_depth_m, palm_h),
+                lowest(
+                    g.camera_center_m[0], g.camera_center_m[1], g.camera_center_m[2], g.camera_half_extents_m
+                ),
+            ]
+        )
         return low > p.cloud.table_z_m + p.table_clearance_m

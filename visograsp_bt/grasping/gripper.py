@@ -36,6 +36,7 @@ class GripperModel:
         camera_half_extents_m: half extents of the housing along the TCP axes (m).
         tcp_depth_m: the TCP sits this far beyond the grasp centre along the approach (m); 0 puts the
             contacts in the middle of the pads.
+
     """
 
     stroke_m: float = ROBOTIQ_2F85_STROKE_M

@@ -36,6 +36,7 @@ class NetConfig:
         log_kappa_min: lower clamp of log kappa.
         log_kappa_max: upper clamp of log kappa.
         max_width_m: widths are predicted in (0, max_width_m).
+
     """
 
     num_bins: int = NUM_APPROACH_BINS
@@ -69,6 +70,7 @@ class VMFContactNet(nn.Module):
         Returns:
             ``mu`` (B, N, 3) unit, ``kappa`` (B, N), ``bin_logits`` (B, N, K), ``width`` (B, N) in m,
             ``graspness_logit`` (B, N).
+
         """
         c = self.config
         f = self.local(torch.cat([points, normals], dim=-1))
@@ -85,7 +87,7 @@ class VMFContactNet(nn.Module):
 
 
 def log_vmf_normalizer(kappa: torch.Tensor) -> torch.Tensor:
-    """log C_3(kappa) = log kappa - log(4 pi sinh kappa), stable for small and large kappa.
+    """Log C_3(kappa) = log kappa - log(4 pi sinh kappa), stable for small and large kappa.
 
     Uses log sinh k = k + log(-expm1(-2k)) - log 2, which neither overflows for large k nor loses
     precision for small k.
@@ -121,9 +123,11 @@ def vmf_contact_loss(
         outputs: the network's outputs (see :meth:`VMFContactNet.forward`).
         targets: ``baseline`` (B, N, 3) unit, ``bin`` (B, N) long, ``width`` (B, N) m,
             ``graspable`` (B, N) float in {0, 1}; baseline, bin and width only count where graspable.
+        weights: weights of the terms in the total.
 
     Returns:
         The terms and their weighted ``total``.
+
     """
     pos = targets["graspable"] > 0.5
     n_pos = pos.sum().clamp(min=1)
@@ -145,6 +149,7 @@ def load_checkpoint(path: str | Path, device: str = "cpu") -> VMFContactNet:
 
     Raises:
         UserInputError: the file is missing or is not such a checkpoint.
+
     """
     p = Path(path)
     if not p.is_file():
@@ -169,6 +174,7 @@ class LearnedParams:
         roi_margin_m: growth of a region of interest (m).
         seed: seed of the point subsampling.
         cloud: depth-image to cloud settings.
+
     """
 
     max_points: int = 4096
@@ -182,7 +188,9 @@ class LearnedParams:
 class LearnedGraspGenerator:
     """A :class:`~visograsp_bt.grasping.generator.GraspGenerator` backed by a :class:`VMFContactNet`."""
 
-    def __init__(self, checkpoint_path: str, device: str = "cpu", *, params: LearnedParams = LearnedParams()) -> None:
+    def __init__(
+        self, checkpoint_path: str, device: str = "cpu", *, params: LearnedParams = LearnedParams()
+    ) -> None:
         """Load the network from a local checkpoint (UserInputError if it is missing or malformed)."""
         self.device = device
         self.params = params

@@ -26,6 +26,7 @@ class CloudParams:
         max_jump_ratio: neighbouring pixels whose depths differ by more than this fraction of the depth
             lie across a depth edge and give no normal.
         normal_window_px: side of the (subsampled) pixel window over which normals are averaged.
+
     """
 
     grid_width_px: int = 320
@@ -48,6 +49,7 @@ class SurfaceCloud:
             (1 = locally flat and noise-free).
         view_cos: (N,) cosine between normal and the ray to the camera (0 = seen edge-on).
         camera_world: (3,) camera position.
+
     """
 
     points: NDArray[np.float64]
@@ -62,7 +64,11 @@ class SurfaceCloud:
     def take(self, index: NDArray[np.int64] | NDArray[np.bool_]) -> SurfaceCloud:
         """The subset selected by an index."""
         return SurfaceCloud(
-            self.points[index], self.normals[index], self.consistency[index], self.view_cos[index], self.camera_world
+            self.points[index],
+            self.normals[index],
+            self.consistency[index],
+            self.view_cos[index],
+            self.camera_world,
         )
 
 
@@ -87,6 +93,7 @@ def surface_cloud(frame: RGBDFrame, *, params: CloudParams = CloudParams()) -> S
 
     Returns:
         The surface cloud in the world frame.
+
     """
     s = max(1, round(frame.intrinsics.width / params.grid_width_px))
     z = np.nan_to_num(frame.depth_m[::s, ::s].astype(np.float32), nan=0.0)
@@ -96,7 +103,9 @@ def surface_cloud(frame: RGBDFrame, *, params: CloudParams = CloudParams()) -> S
     world = pts @ R.T + t
     height = world[..., 2] - params.table_z_m
     keep = (
-        (z > 0) & (height > params.table_margin_m) & (height < params.max_height_m)
+        (z > 0)
+        & (height > params.table_margin_m)
+        & (height < params.max_height_m)
         & (np.abs(world[..., 0]) < params.workspace_half_extent_m)
         & (np.abs(world[..., 1]) < params.workspace_half_extent_m)
     )
@@ -107,8 +116,12 @@ def surface_cloud(frame: RGBDFrame, *, params: CloudParams = CloudParams()) -> S
     zc = z[i, j]
     jump = 2.0 * params.max_jump_ratio * zc
     ok = (
-        (z[i, j + 1] > 0) & (z[i, j - 1] > 0) & (z[i + 1, j] > 0) & (z[i - 1, j] > 0)
-        & (np.abs(dx[:, 2]) < jump) & (np.abs(dy[:, 2]) < jump)
+        (z[i, j + 1] > 0)
+        & (z[i, j - 1] > 0)
+        & (z[i + 1, j] > 0)
+        & (z[i - 1, j] > 0)
+        & (np.abs(dx[:, 2]) < jump)
+        & (np.abs(dy[:, 2]) < jump)
     )
     i, j, dx, dy = i[ok], j[ok], dx[ok], dy[ok]
     n = np.cross(dx, dy)

@@ -12,6 +12,9 @@ from visograsp_bt.core.transforms import Mat4, make_transform
 from visograsp_bt.core.types import GraspPose, GraspSet, approach_directions
 from visograsp_bt.grasping.gripper import GripperModel
 
+DEFAULT_GRIPPER = GripperModel()
+"""The gripper model used when none is given."""
+
 Reachable = Callable[[Mat4], bool]
 """Answers whether the arm can put its TCP at ``T_world_grasp`` (e.g. an IK check)."""
 
@@ -23,6 +26,7 @@ class PoseParams:
     Attributes:
         min_bin_score: smallest mean approach-bin score (collision-free fraction) to consider a bin.
         max_tilt_deg: largest angle between the approach and world "down" (90 = horizontal approach).
+
     """
 
     min_bin_score: float = 0.5
@@ -30,7 +34,12 @@ class PoseParams:
 
 
 def grasp_pose(
-    grasps: GraspSet, index: int, bin_index: int, *, gripper: GripperModel = GripperModel(), object_id: int = -1
+    grasps: GraspSet,
+    index: int,
+    bin_index: int,
+    *,
+    gripper: GripperModel = DEFAULT_GRIPPER,
+    object_id: int = -1,
 ) -> GraspPose:
     """The gripper pose of grasp ``index`` approached along bin ``bin_index``.
 
@@ -47,6 +56,7 @@ def grasp_pose(
     Returns:
         The pose with the estimated object width w (the grasp primitive adds its opening margin),
         q and kappa.
+
     """
     x = grasps.baseline_mu[index] / np.linalg.norm(grasps.baseline_mu[index])
     z = approach_directions(x[None, :], grasps.approach_scores.shape[1])[0, bin_index]
@@ -77,7 +87,7 @@ def select_pose(
     index: int,
     *,
     params: PoseParams = PoseParams(),
-    gripper: GripperModel = GripperModel(),
+    gripper: GripperModel = DEFAULT_GRIPPER,
     reachable: Reachable | None = None,
     object_id: int = -1,
 ) -> GraspPose | None:

@@ -64,7 +64,9 @@ def _ray_cylinder(o: NDArray[np.float64], d: NDArray[np.float64], cyl: Cylinder)
     with np.errstate(invalid="ignore", divide="ignore"):
         t_side = (-b - np.sqrt(disc)) / (2.0 * a)
     z_side = o[2] + t_side * d[:, 2]
-    side = np.where((disc >= 0.0) & (t_side > 0.0) & (z_side >= 0.0) & (z_side <= cyl.height_m), t_side, np.inf)
+    side = np.where(
+        (disc >= 0.0) & (t_side > 0.0) & (z_side >= 0.0) & (z_side <= cyl.height_m), t_side, np.inf
+    )
     with np.errstate(divide="ignore", invalid="ignore"):
         t_top = (cyl.height_m - o[2]) / d[:, 2]
     xt, yt = ox + t_top * d[:, 0], oy + t_top * d[:, 1]
@@ -78,17 +80,30 @@ def render_depth(
     """An RGB-D frame (grey colour) of the primitives on the table seen from ``T_world_camera``."""
     H, W = intrinsics.height, intrinsics.width
     v, u = np.mgrid[0:H, 0:W].astype(np.float64)
-    rays_cam = np.stack([(u + 0.5 - intrinsics.cx) / intrinsics.fx, (v + 0.5 - intrinsics.cy) / intrinsics.fy,
-                         np.ones_like(u)], axis=-1).reshape(-1, 3)
+    rays_cam = np.stack(
+        [
+            (u + 0.5 - intrinsics.cx) / intrinsics.fx,
+            (v + 0.5 - intrinsics.cy) / intrinsics.fy,
+            np.ones_like(u),
+        ],
+        axis=-1,
+    ).reshape(-1, 3)
     d = rays_cam @ T_world_camera[:3, :3].T
     o = T_world_camera[:3, 3]
     with np.errstate(divide="ignore", invalid="ignore"):
         t_table = -o[2] / d[:, 2]
     hit = o + t_table[:, None] * d
-    t = np.where((t_table > 0.0) & (np.abs(hit[:, 0]) <= TABLE_HALF_EXTENT_M)
-                 & (np.abs(hit[:, 1]) <= TABLE_HALF_EXTENT_M), t_table, np.inf)
+    t = np.where(
+        (t_table > 0.0)
+        & (np.abs(hit[:, 0]) <= TABLE_HALF_EXTENT_M)
+        & (np.abs(hit[:, 1]) <= TABLE_HALF_EXTENT_M),
+        t_table,
+        np.inf,
+    )
     for prim in primitives:
         t = np.minimum(t, _ray_box(o, d, prim) if isinstance(prim, Box) else _ray_cylinder(o, d, prim))
     depth = np.where(np.isfinite(t), t, 0.0).reshape(H, W).astype(np.float32)  # rays_cam has z = 1
     color = np.full((H, W, 3), 128, dtype=np.uint8)
-    return RGBDFrame(color=color, depth_m=depth, intrinsics=intrinsics, T_world_camera=T_world_camera, stamp_s=stamp_s)
+    return RGBDFrame(
+        color=color, depth_m=depth, intrinsics=intrinsics, T_world_camera=T_world_camera, stamp_s=stamp_s
+    )
