@@ -1,10 +1,10 @@
 """Lift 2D instance masks to 3D world points and fit oriented boxes (paper §IV-B1, Eq. 2).
 
-Pipeline per mask: erode the mask (mask edges mix object and background depth), drop "veil" pixels
-(flying pixels at depth discontinuities: depth farther than ``veil_jump_m`` from the median of their
-3x3 neighbourhood, as PCL's shadow-point filter), drop depth outliers along the viewing ray with a
-robust z-score on the depth (median / MAD), back-project with
-:func:`visograsp_bt.core.types.backproject_pixels` (Eq. 2), voxel-downsample, and keep the largest 3D
+Pipeline per mask: erode the mask (mask edges mix object and background depth); drop "veil" pixels
+(flying pixels at depth discontinuities: more than ``veil_jump_m`` from their 3x3 median, or behind
+the nearest and in front of the farthest neighbour, in the spirit of PCL's shadow-point filter); drop depth
+outliers along the viewing ray with a robust z-score on the depth (median / MAD); back-project with
+:func:`visograsp_bt.core.types.backproject_pixels` (Eq. 2); voxel-downsample; keep the largest 3D
 connected components. Then fit a box.
 
 Two box fits are offered (``LiftingParams.box_fit``):
@@ -48,7 +48,7 @@ class LiftingParams:
     Attributes:
         erode_px: mask erosion before lifting (px); 1 removes the mixed-depth edge ring.
         min_mask_px_for_erosion: masks smaller than this are not eroded (erosion would empty them).
-        veil_jump_m: a pixel deviating this much from its 3x3 median depth is a flying pixel (m); 0 = off.
+        veil_jump_m: a pixel this far from both its nearest and farthest 3x3 neighbour flies (m); 0 = off.
         depth_z_max: points whose depth deviates from the mask's median depth by more than this many
             robust standard deviations (MAD) are dropped (flying pixels behind/before the object).
         depth_min_sigma_m: floor of that robust standard deviation (m), so flat faces keep their points.
@@ -129,11 +129,13 @@ def largest_clusters(points: NDArray[np.float64], *, params: LiftingParams) -> N
 
 
 def veil_pixels(depth_m: NDArray[np.float64], mask: NDArray[np.bool_], jump_m: float) -> NDArray[np.bool_]:
-    """Pixels of ``mask`` whose depth is more than ``jump_m`` from the median of their 3x3 neighbourhood.
+    """Flying pixels of ``mask``: far (> ``jump_m``) from their 3x3 median, or between both extremes.
 
-    A flying pixel between a foreground edge and the background differs from both sides and so from
-    the median; a pixel inside a surface matches it. Only the mask's bounding box (plus a 1 px margin)
-    is filtered. Invalid depth (0/NaN) counts as far away.
+    "Between" means more than ``jump_m`` behind the nearest and in front of the farthest 3x3 neighbour.
+    A flying pixel between a foreground edge and the background is far from both sides (also when the
+    fliers form a whole line, which the median test misses); a silhouette pixel matches its nearest
+    neighbours, a background pixel its farthest, a surface pixel both. Only the mask's bounding box
+    (plus a 1 px margin) is filtered. Invalid depth (0/NaN) counts as far away.
     """
     out = np.zeros_like(mask)
     vs, us = np.nonzero(mask)
@@ -143,8 +145,11 @@ def veil_pixels(depth_m: NDArray[np.float64], mask: NDArray[np.bool_], jump_m: f
     u0, u1 = max(us.min() - 1, 0), us.max() + 2
     crop = depth_m[v0:v1, u0:u1]
     crop = np.where(np.isfinite(crop) & (crop > 0), crop, INVALID_DEPTH_AS_M)
+    lo = ndimage.minimum_filter(crop, size=3, mode="nearest")
+    hi = ndimage.maximum_filter(crop, size=3, mode="nearest")
     med = ndimage.median_filter(crop, size=3, mode="nearest")
-    out[v0:v1, u0:u1] = mask[v0:v1, u0:u1] & (np.abs(crop - med) > jump_m)
+    between = (crop - lo > jump_m) & (hi - crop > jump_m)
+    out[v0:v1, u0:u1] = mask[v0:v1, u0:u1] & (between | (np.abs(crop - med) > jump_m))
     return out
 
 
