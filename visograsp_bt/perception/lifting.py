@@ -1,11 +1,10 @@
 """Lift 2D instance masks to 3D world points and fit oriented boxes (paper §IV-B1, Eq. 2).
 
-Pipeline per mask: erode the mask (mask edges mix object and background depth); drop "veil" pixels
-(flying pixels at depth discontinuities: more than ``veil_jump_m`` from their 3x3 median, or behind
-the nearest and in front of the farthest neighbour, in the spirit of PCL's shadow-point filter); drop depth
-outliers along the viewing ray with a robust z-score on the depth (median / MAD); back-project with
-:func:`visograsp_bt.core.types.backproject_pixels` (Eq. 2); voxel-downsample; keep the largest 3D
-connected components. Then fit a box.
+Pipeline per mask: erode the mask (mask edges mix object and background depth); optionally drop
+"veil" pixels (flying pixels at depth discontinuities, :func:`veil_pixels`, in the spirit of PCL's
+shadow-point filter); drop depth outliers along the viewing ray with a robust z-score on the depth
+(median / MAD); back-project with :func:`visograsp_bt.core.types.backproject_pixels` (Eq. 2);
+voxel-downsample; keep the largest 3D connected components. Then fit a box.
 
 Two box fits are offered (``LiftingParams.box_fit``):
 
@@ -48,7 +47,10 @@ class LiftingParams:
     Attributes:
         erode_px: mask erosion before lifting (px); 1 removes the mixed-depth edge ring.
         min_mask_px_for_erosion: masks smaller than this are not eroded (erosion would empty them).
-        veil_jump_m: a pixel this far from both its nearest and farthest 3x3 neighbour flies (m); 0 = off.
+        veil_jump_m: flying-pixel threshold of :func:`veil_pixels` (m); 0 = off (default). About 0.01
+            helps against flying pixels of real sensors (perceive with edge artefacts: mean IoU +0.02 to
+            +0.05) but also erases the 1-2 px slivers through which a heavily occluded object shows
+            (paper-2's jello box, 8 views: centre error 0.05 cm -> 2.4 cm), so it is off by default.
         depth_z_max: points whose depth deviates from the mask's median depth by more than this many
             robust standard deviations (MAD) are dropped (flying pixels behind/before the object).
         depth_min_sigma_m: floor of that robust standard deviation (m), so flat faces keep their points.
@@ -65,7 +67,7 @@ class LiftingParams:
 
     erode_px: int = 1
     min_mask_px_for_erosion: int = 60
-    veil_jump_m: float = 0.01
+    veil_jump_m: float = 0.0
     depth_z_max: float = 3.5
     depth_min_sigma_m: float = 0.01
     voxel_size_m: float = 0.003

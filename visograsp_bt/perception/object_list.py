@@ -8,8 +8,9 @@ Association of a new observation O_i^t with a known object O_j (the φ of Eq. 4)
   box centres are closer than ``merge_center_distance_m``.
 * **Semantics agree** when :func:`~visograsp_bt.perception.labels.label_similarity` of the new label to
   any label voted for the object is >= ``label_min_similarity`` ("red mug" joins "red cup").
-* Merge when both agree, or when the geometry agrees *strongly* (overlap >= ``strong_overlap`` and volume
-  ratio >= ``strong_volume_ratio``) whatever the labels: two objects cannot fill the same space, so this
+* Merge when both agree, or when the boxes overlap *strongly* (box overlap >= ``strong_overlap`` and
+  volume ratio >= ``strong_volume_ratio``; near points do not count, touching objects share surfaces)
+  whatever the labels: two objects cannot fill the same space, so this
   is a label confusion ("red can" for the Pringles can). A ball inside a bowl overlaps fully but has a
   small volume ratio, so it stays a separate object.
 * Otherwise add. Within one frame each known object takes at most one observation (greedy by score).
@@ -333,7 +334,7 @@ class ObjectList:
             label_similarity(label, _with_color(lbl, track.obj.color)) for lbl in track.label_votes
         )
         volumes = sorted([box.volume_m3, old.volume_m3])
-        strong = geometry >= p.strong_overlap and volumes[0] >= p.strong_volume_ratio * volumes[1]
+        strong = overlap >= p.strong_overlap and volumes[0] >= p.strong_volume_ratio * volumes[1]
         if semantic < p.label_min_similarity and not strong:
             return None
         return geometry + semantic
