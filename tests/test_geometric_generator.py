@@ -54,11 +54,15 @@ def test_outputs_are_well_formed(box_grasps) -> None:
 
 
 def test_top_down_approach_is_free_for_a_box_but_bottom_approaches_are_not(box_grasps) -> None:
-    good = box_grasps.quality > 0.0
-    scores = box_grasps.approach_scores[good]
-    K = scores.shape[1]
-    assert scores[:, 0].mean() > 0.9  # bin 0: from above
-    assert scores[:, K // 2].max() == 0.0  # from below: through the table
+    g = GeometricParams().gripper
+    # From above, the palm face stays clear of the box top when the grasp centre is within finger reach.
+    reach = BOX.size_m[2] + g.palm_face_m
+    high = (box_grasps.quality > 0.0) & (box_grasps.centers[:, 2] > reach)
+    low = (box_grasps.quality > 0.0) & (box_grasps.centers[:, 2] < reach - 0.01)
+    K = box_grasps.approach_scores.shape[1]
+    assert high.sum() > 5 and box_grasps.approach_scores[high, 0].mean() > 0.9  # bin 0: from above
+    assert box_grasps.approach_scores[low, 0].max(initial=0.0) == 0.0  # palm would hit the top
+    assert box_grasps.approach_scores[:, K // 2].max() == 0.0  # from below: through the table
 
 
 def test_cylinder_widths_match_its_diameter() -> None:

@@ -15,7 +15,7 @@ K = 8
 def one_grasp(mu=(1.0, 0.0, 0.0), scores=None, width=0.04) -> GraspSet:
     s = np.ones((1, K)) if scores is None else np.atleast_2d(scores).astype(float)
     return GraspSet(
-        np.array([[0.1, 0.2, 0.03]]),
+        np.array([[0.1, 0.2, 0.08]]),
         np.array([mu], dtype=float),
         np.array([30.0]),
         s,
@@ -67,3 +67,21 @@ def test_select_pose_skips_unreachable_approaches() -> None:
     pose = select_pose(g, 0, reachable=lambda T: not np.allclose(T, blocked))
     assert pose is not None and not np.allclose(pose.T_world_grasp, blocked)
     assert select_pose(g, 0, reachable=lambda T: False) is None
+
+
+def test_low_grasps_back_off_to_clear_the_table() -> None:
+    g = GraspSet(
+        np.array([[0.0, 0.0, 0.012]]),
+        np.array([[1.0, 0.0, 0.0]]),
+        np.array([5.0]),
+        np.ones((1, K)),
+        np.array([0.04]),
+        np.array([0.8]),
+    )
+    gripper = GripperModel()
+    params = PoseParams()
+    pose = grasp_pose(g, 0, 0, params=params, gripper=gripper)
+    tcp_z = pose.T_world_grasp[2, 3]
+    # Top-down: the fingertips (tip_m ahead of the TCP) end exactly at the clearance height.
+    assert tcp_z - gripper.tip_m == pytest.approx(params.table_z_m + params.table_clearance_m)
+    assert 0.0 < tcp_z - 0.012 <= gripper.max_tcp_rise_m

@@ -338,36 +338,10 @@ class GeometricGraspGenerator:
         cos_t: NDArray[np.float32],
         sin_t: NDArray[np.float32],
     ) -> NDArray[np.bool_]:
-        """(N, K) whether fingers, palm and camera stay above the table for every approach bin."""
+        """(N, K) whether the gripper clears the table for every approach bin (backing off if allowed)."""
         p = self.params
         g = p.gripper
         a = cos_t[None, :, None] * r[:, None, :] + sin_t[None, :, None] * s[:, None, :]
-        az = a[..., 2]
         yz = np.cross(a, mu[:, None, :])[..., 2]
-        bz = np.abs(mu[:, 2:3])
-        tcp_z = center[:, 2:3] + g.tcp_depth_m * az
-
-        def lowest(
-            x0: NDArray[np.float64] | float, y0: float, z0: float, h: tuple[float, float, float]
-        ) -> NDArray[np.float64]:
-            return (
-                tcp_z
-                - np.abs(x0) * bz
-                + y0 * yz
-                + z0 * az
-                - (h[0] * bz + h[1] * np.abs(yz) + h[2] * np.abs(az))
-            )
-
-        finger_x = (half_open + 0.5 * g.finger_thickness_m)[:, None]
-        finger_h = (0.5 * g.finger_thickness_m, 0.5 * g.finger_width_m, 0.5 * g.finger_length_m)
-        palm_h = (g.palm_half_x_m, g.palm_half_y_m, 0.5 * g.palm_checked_depth_m)
-        low = np.minimum.reduce(
-            [
-                lowest(finger_x, 0.0, 0.5 * (g.tip_m + g.palm_face_m), finger_h),
-                lowest(0.0, 0.0, g.palm_face_m - 0.5 * g.palm_checked_depth_m, palm_h),
-                lowest(
-                    g.camera_center_m[0], g.camera_center_m[1], g.camera_center_m[2], g.camera_half_extents_m
-                ),
-            ]
-        )
-        return low > p.cloud.table_z_m + p.table_clearance_m
+        low = g.lowest_z_m(center[:, 2:3], half_open[:, None], mu[:, 2:3], yz, a[..., 2])
+        return np.isfinite(g.tcp_rise_m(low, a[..., 2], p.cloud.table_z_m + p.table_clearance_m))

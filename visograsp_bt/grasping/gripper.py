@@ -8,6 +8,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import NDArray
+
 ROBOTIQ_2F85_STROKE_M = 0.085
 """Largest opening of the Robotiq 2F-85 (m)."""
 
@@ -36,6 +39,8 @@ class GripperModel:
         camera_half_extents_m: half extents of the housing along the TCP axes (m).
         tcp_depth_m: the TCP sits this far beyond the grasp centre along the approach (m); 0 puts the
             contacts in the middle of the pads.
+        max_tcp_rise_m: near the table the TCP may back off this far against the approach, so the
+            fingertips clear the table while the contacts stay on the pads (m).
 
     """
 
@@ -52,6 +57,7 @@ class GripperModel:
     camera_center_m: tuple[float, float, float] = (0.0, 0.075, -0.08)
     camera_half_extents_m: tuple[float, float, float] = (0.0575, 0.02, 0.0325)
     tcp_depth_m: float = 0.0
+    max_tcp_rise_m: float = 0.015
 
     @property
     def tip_m(self) -> float:
@@ -66,6 +72,67 @@ class GripperModel:
     def opening_m(self, width_m: float) -> float:
         """Pre-shape opening for an object of ``width_m``: the width plus margin, at most the stroke."""
         return min(self.stroke_m, width_m + self.width_margin_m)
+
+    def lowest_z_m(
+        self,
+        center_z: NDArray[np.float64],
+        half_open: NDArray[np.float64],
+        baseline_z: NDArray[np.float64],
+        y_z: NDArray[np.float64],
+        approach_z: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """Lowest world z of fingers, palm and camera, from the grasp centre and the frame axes' z parts.
+
+        Args:
+            center_z: grasp centre height (m).
+            half_open: half the pre-shape opening (m).
+            baseline_z: z component of the grasp frame's x axis (closing direction).
+            y_z: z component of its y axis.
+            approach_z: z component of its z axis (approach).
+
+        Returns:
+            The lowest height (m), broadcast over the inputs.
+
+        """
+        bz = np.abs(baseline_z)
+        tcp_z = center_z + self.tcp_depth_m * approach_z
+
+        def lowest(
+            x0: NDArray[np.float64] | float, y0: float, z0: float, h: tuple[float, float, float]
+        ) -> NDArray[np.float64]:
+            spread = h[0] * bz + h[1] * np.abs(y_z) + h[2] * np.abs(approach_z)
+            return tcp_z - np.abs(x0) * bz + y0 * y_z + z0 * approach_z - spread
+
+        finger_x = half_open + 0.5 * self.finger_thickness_m
+        finger_h = (0.5 * self.finger_thickness_m, 0.5 * self.finger_width_m, 0.5 * self.finger_length_m)
+        palm_h = (self.palm_half_x_m, self.palm_half_y_m, 0.5 * self.palm_checked_depth_m)
+        cx, cy, cz = self.camera_center_m
+        return np.minimum.reduce(
+            [
+                lowest(finger_x, 0.0, 0.5 * (self.tip_m + self.palm_face_m), finger_h),
+                lowest(0.0, 0.0, self.palm_face_m - 0.5 * self.palm_checked_depth_m, palm_h),
+                lowest(cx, cy, cz, self.camera_half_extents_m),
+            ]
+        )
+
+    def tcp_rise_m(
+        self, lowest_z: NDArray[np.float64], approach_z: NDArray[np.float64], floor_z_m: float
+    ) -> NDArray[np.float64]:
+        """Back-off against the approach that lifts the lowest point to ``floor_z_m``; inf beyond the limit.
+
+        Args:
+            lowest_z: lowest point of the gripper without back-off (m), see :meth:`lowest_z_m`.
+            approach_z: z component of the approach.
+            floor_z_m: the height the gripper must stay above (table plus clearance, m).
+
+        Returns:
+            The back-off (m), 0 where none is needed, inf where more than ``max_tcp_rise_m`` would be.
+
+        """
+        need = np.maximum(0.0, floor_z_m - lowest_z)
+        down = np.maximum(-approach_z, 0.0)
+        rise = np.where(need > 0.0, need / np.maximum(down, 1e-9), 0.0)
+        return np.where(rise <= self.max_tcp_rise_m, rise, np.inf)
 
     def reach_m(self) -> float:
         """Radius around the TCP that contains every checked box (m)."""

@@ -26,11 +26,16 @@ class PoseParams:
     Attributes:
         min_bin_score: smallest mean approach-bin score (collision-free fraction) to consider a bin.
         max_tilt_deg: largest angle between the approach and world "down" (90 = horizontal approach).
+        table_z_m: height of the table top (m).
+        table_clearance_m: the gripper stays this high above the table; near it the TCP backs off
+            against the approach by up to the gripper's ``max_tcp_rise_m`` (m).
 
     """
 
     min_bin_score: float = 0.5
     max_tilt_deg: float = 80.0
+    table_z_m: float = 0.0
+    table_clearance_m: float = 0.003
 
 
 def grasp_pose(
@@ -38,18 +43,21 @@ def grasp_pose(
     index: int,
     bin_index: int,
     *,
+    params: PoseParams = PoseParams(),
     gripper: GripperModel = DEFAULT_GRIPPER,
     object_id: int = -1,
 ) -> GraspPose:
     """The gripper pose of grasp ``index`` approached along bin ``bin_index``.
 
     The grasp centre is t = c + (w/2) mu; the TCP (between the fingers, in the middle of the pads)
-    sits ``gripper.tcp_depth_m`` beyond it along the approach.
+    sits ``gripper.tcp_depth_m`` beyond it along the approach, backed off against the approach where the
+    fingertips would otherwise come closer to the table than ``params.table_clearance_m``.
 
     Args:
         grasps: the grasp set (world frame).
         index: row of the grasp.
         bin_index: approach bin, see :func:`approach_directions`.
+        params: table height and clearance.
         gripper: the gripper model.
         object_id: object of O' the grasp belongs to.
 
@@ -62,7 +70,12 @@ def grasp_pose(
     z = approach_directions(x[None, :], grasps.approach_scores.shape[1])[0, bin_index]
     y = np.cross(z, x)
     center = grasps.contacts[index] + 0.5 * grasps.widths[index] * x
-    tcp = center + gripper.tcp_depth_m * z
+    half_open = 0.5 * gripper.opening_m(float(grasps.widths[index]))
+    low = gripper.lowest_z_m(
+        np.array(center[2]), np.array(half_open), np.array(x[2]), np.array(y[2]), np.array(z[2])
+    )
+    rise = gripper.tcp_rise_m(low, np.array(z[2]), params.table_z_m + params.table_clearance_m)
+    tcp = center + (gripper.tcp_depth_m - float(np.where(np.isfinite(rise), rise, 0.0))) * z
     return GraspPose(
         T_world_grasp=make_transform(np.column_stack([x, y, z]), tcp),
         width_m=float(grasps.widths[index]),
@@ -93,7 +106,7 @@ def select_pose(
 ) -> GraspPose | None:
     """The best acceptable, reachable approach of grasp ``index`` as a pose, or None if there is none."""
     for k in ranked_bins(grasps, index, params=params):
-        pose = grasp_pose(grasps, index, int(k), gripper=gripper, object_id=object_id)
+        pose = grasp_pose(grasps, index, int(k), params=params, gripper=gripper, object_id=object_id)
         if reachable is None or reachable(pose.T_world_grasp):
             return pose
     return None
