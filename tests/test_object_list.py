@@ -173,3 +173,15 @@ def test_touching_namesakes_seen_apart_are_fused_but_not_when_seen_together() ->
     assert len(twins) == 2 and r[0].object_id != r[1].object_id
     twins.integrate([back], 1.0)
     assert len(twins) == 2  # detected side by side once: two cups, never fused
+
+
+def test_a_generic_look_alike_does_not_confirm_a_specific_target() -> None:
+    from visograsp_bt.perception.labels import query_similarity
+
+    assert query_similarity("pringles can", "red can") < 0.6 <= query_similarity("red can", "pringles can")
+    assert query_similarity("red cup", "red mug") == pytest.approx(0.8)
+    objects = ObjectList()
+    soda = Prim("red can", (200, 0, 0), (0.0, 0.0, 0.0), radius=0.033, size=(0, 0, 0.12))
+    [r] = objects.integrate([observe(soda, 180.0, "red can")], 0.0)
+    assert objects.find_target("pringles can") is None  # the paper's look-alike: not the target
+    assert objects.find_target("red can").object_id == r.object_id

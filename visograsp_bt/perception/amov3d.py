@@ -29,7 +29,7 @@ from visograsp_bt.perception.interfaces import (
     Segmenter,
     VisionLanguageModel,
 )
-from visograsp_bt.perception.labels import label_similarity
+from visograsp_bt.perception.labels import query_similarity
 from visograsp_bt.perception.lifting import LiftingParams, lift_mask
 from visograsp_bt.perception.object_list import MergeResult, ObjectList, ObjectListParams, Observation
 
@@ -56,7 +56,7 @@ class Amov3DParams:
 
     lifting: LiftingParams = field(default_factory=LiftingParams)
     object_list: ObjectListParams = field(default_factory=ObjectListParams)
-    target_min_similarity: float = 0.5
+    target_min_similarity: float = 0.6
 
 
 @dataclass(frozen=True)
@@ -233,7 +233,7 @@ class Amov3D:
         best: tuple[float, int] | None = None
         for r, o in zip(results, observations, strict=True):
             s = max(
-                label_similarity(target, o.description.prompt()),
+                query_similarity(target, o.description.prompt()),
                 self.objects.target_similarity(target, r.object_id),
             )
             if s >= self.params.target_min_similarity and (best is None or s > best[0]):

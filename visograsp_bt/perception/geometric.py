@@ -15,7 +15,7 @@ reasons with the heuristic MoRE of :mod:`~visograsp_bt.perception.occlusion_reas
    (hue is circular; low saturation maps to white/gray/black by value).
 
 Labels are "<colour> object"; a target prompt like "red cup" matches them by colour word
-(:func:`~visograsp_bt.perception.labels.label_similarity`).
+(:func:`~visograsp_bt.perception.labels.query_similarity`).
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from visograsp_bt.perception.interfaces import (
     OccluderAnswer,
     RemovalOrder,
 )
-from visograsp_bt.perception.labels import label_similarity
+from visograsp_bt.perception.labels import query_similarity
 from visograsp_bt.perception.lifting import euclidean_clusters
 from visograsp_bt.perception.occlusion_reasoning import ReasoningParams, find_occluder, removal_order
 
@@ -185,7 +185,8 @@ class GeometricPerception:
             return
         keys = np.floor(pts / p.voxel_size_m).astype(np.int64)
         uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
-        voxel_labels = euclidean_clusters((uniq + 0.5).astype(np.float64) * p.voxel_size_m, p.cluster_radius_m)
+        centres = (uniq + 0.5).astype(np.float64) * p.voxel_size_m
+        voxel_labels = euclidean_clusters(centres, p.cluster_radius_m)
         labels = voxel_labels[inverse.ravel()]
         shape = frame.depth_m.shape
         found = []
@@ -210,7 +211,7 @@ class GeometricPerception:
     def describe(self, image: NDArray[np.uint8], target: str) -> list[ObjectDescription]:
         """The clusters of the observed frame, largest first, the best colour match of the target first."""
         descs = [c.description for c in self.clusters]
-        scores = [label_similarity(target, dsc.label) for dsc in descs]
+        scores = [query_similarity(target, dsc.label) for dsc in descs]
         if descs and max(scores) >= self.params.match_min_similarity:
             descs.insert(0, descs.pop(int(np.argmax(scores))))
         return descs
@@ -223,7 +224,7 @@ class GeometricPerception:
         out = []
         for dsc in descriptions:
             scored = [
-                (label_similarity(dsc.prompt(), c.description.label), -i)
+                (query_similarity(dsc.prompt(), c.description.label), -i)
                 for i, c in enumerate(self.clusters)
                 if i not in used
             ]

@@ -60,6 +60,7 @@ CONTAINER_NOUNS: frozenset[str] = frozenset(
 SAME_GROUP_SCORE = 0.8
 COLOR_CONFLICT_PENALTY = 0.3
 SPECIFIC_CONFLICT_PENALTY = 0.3
+MISSING_SPECIFIC_PENALTY = 0.3
 WORD_OVERLAP_WEIGHT = 0.6
 GENERIC_COLOR_SCORE = 0.6
 STOP_WORDS: frozenset[str] = frozenset(
@@ -130,6 +131,20 @@ def label_similarity(a: str, b: str) -> float:
     sb = {w for w in wb if w not in STOP_WORDS}
     union = sa | sb
     return WORD_OVERLAP_WEIGHT * len(sa & sb) / len(union) if union else 0.0
+
+
+def query_similarity(query: str, candidate: str) -> float:
+    """How well ``candidate`` answers ``query`` (a target prompt or detector prompt), in [0, 1].
+
+    :func:`label_similarity`, minus ``MISSING_SPECIFIC_PENALTY`` when the query names specific words
+    that a generic candidate lacks: "pringles can" is not confirmed by a plain "red can" (0.5), while
+    "red cup" is answered by "red mug" (0.8). Not symmetric.
+    """
+    score = label_similarity(query, candidate)
+    sq, sc = specific_words(query), specific_words(candidate)
+    if sq and not sc and head_noun(candidate):
+        score -= MISSING_SPECIFIC_PENALTY
+    return max(0.0, score)
 
 
 def is_container_label(label: str) -> bool:

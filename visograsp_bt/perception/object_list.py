@@ -43,7 +43,7 @@ from scipy.spatial import cKDTree
 from visograsp_bt.core.types import OrientedBox, SceneObject
 from visograsp_bt.perception.box_metrics import intersection_volume_m3, overlap_of_smaller
 from visograsp_bt.perception.interfaces import KnownObject, ObjectDescription
-from visograsp_bt.perception.labels import is_container_label, label_similarity
+from visograsp_bt.perception.labels import is_container_label, label_similarity, query_similarity
 from visograsp_bt.perception.lifting import LiftingParams, fit_box, voxel_downsample
 from visograsp_bt.perception.support import SupportParams, complete_to_support
 
@@ -61,7 +61,8 @@ class ObjectListParams:
         strong_volume_ratio: ... provided the smaller box has at least this fraction of the larger volume.
         vote_full_points: an observation with this many points casts a full-weight label vote.
         max_points: cap on the accumulated points per object.
-        target_min_similarity: minimum label similarity for :meth:`ObjectList.find_target`.
+        target_min_similarity: minimum :func:`~visograsp_bt.perception.labels.query_similarity` for
+            :meth:`ObjectList.find_target`.
         alternative_label_discount: factor on the score of a target that matches only a minority label.
         support: support completion of the boxes (``SupportParams(table_z_m=None)`` disables it).
         fuse_min_label_similarity: label similarity above which touching objects are one object.
@@ -78,7 +79,7 @@ class ObjectListParams:
     strong_volume_ratio: float = 0.3
     vote_full_points: int = 200
     max_points: int = 4000
-    target_min_similarity: float = 0.5
+    target_min_similarity: float = 0.6
     alternative_label_discount: float = 0.9
     support: SupportParams = field(default_factory=SupportParams)
     fuse_min_label_similarity: float = 0.8
@@ -290,8 +291,8 @@ class ObjectList:
         t = self._tracks.get(object_id)
         if t is None:
             return 0.0
-        main = label_similarity(target, _with_color(t.obj.label, t.obj.color))
-        others = [label_similarity(target, lbl) for lbl in t.label_votes if lbl != t.obj.label]
+        main = query_similarity(target, _with_color(t.obj.label, t.obj.color))
+        others = [query_similarity(target, lbl) for lbl in t.label_votes if lbl != t.obj.label]
         return max([main] + [self.params.alternative_label_discount * s for s in others])
 
     def known_objects(self, visible_px: dict[int, int] | None = None) -> list[KnownObject]:

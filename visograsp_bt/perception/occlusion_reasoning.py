@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from visograsp_bt.perception.interfaces import KnownObject, ObjectDescription, OccluderAnswer, RemovalOrder
-from visograsp_bt.perception.labels import head_noun, label_similarity
+from visograsp_bt.perception.labels import head_noun, query_similarity
 
 TYPICAL_SIZE_M: dict[str, float] = {
     "ball": 0.07,
@@ -108,7 +108,7 @@ def split_target(
 
     Candidates are the other objects visible now, or all other objects when none is visible.
     """
-    scored = [(label_similarity(target, f"{o.color} {o.label}"), i) for i, o in enumerate(objects)]
+    scored = [(query_similarity(target, f"{o.color} {o.label}"), i) for i, o in enumerate(objects)]
     best = max(scored, default=(0.0, -1))
     known_target = objects[best[1]] if best[0] >= params.target_match else None
     others = [o for o in objects if o is not known_target]

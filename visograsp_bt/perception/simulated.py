@@ -36,7 +36,7 @@ from visograsp_bt.perception.interfaces import (
     OccluderAnswer,
     RemovalOrder,
 )
-from visograsp_bt.perception.labels import label_similarity
+from visograsp_bt.perception.labels import query_similarity
 from visograsp_bt.perception.occlusion_reasoning import ReasoningParams, find_occluder, removal_order
 
 SegmentationSource = Callable[[], InstanceSegmentation]
@@ -144,7 +144,7 @@ class SimulatedVLM:
     def describe(self, image: NDArray[np.uint8], target: str) -> list[ObjectDescription]:
         """Visible objects as (label, colour, pattern, relation); the best target match first."""
         descs = [v.description for v in visible_instances(self.source(), self.params, relations=True)]
-        scores = [label_similarity(target, d.prompt()) for d in descs]
+        scores = [query_similarity(target, d.prompt()) for d in descs]
         if descs and max(scores) >= self.params.match_min_similarity:
             first = int(np.argmax(scores))
             descs.insert(0, descs.pop(first))
@@ -175,7 +175,7 @@ class SimulatedVLM:
         visible = [o for o in objects if o.visible_px >= self.params.min_visible_px]
         hidden = [o for o in objects if o.visible_px < self.params.min_visible_px]
         match = self.params.reasoning.target_match
-        scored = [(label_similarity(target, f"{o.color} {o.label}"), i) for i, o in enumerate(hidden)]
+        scored = [(query_similarity(target, f"{o.color} {o.label}"), i) for i, o in enumerate(hidden)]
         best = max(scored, default=(0.0, -1))
         return visible + ([hidden[best[1]]] if best[0] >= match else [])
 
@@ -211,7 +211,7 @@ class SimulatedDetector:
             for v in pool:
                 said = v.description
                 exact = (said.label, said.color, said.pattern) == (d.label, d.color, d.pattern)
-                score = 1.0 if exact else label_similarity(d.prompt(), said.prompt())
+                score = 1.0 if exact else query_similarity(d.prompt(), said.prompt())
                 if score >= p.match_min_similarity:
                     pairs.append((score, v.pixels, i, v))
         pairs.sort(key=lambda t: (-t[0], -t[1], t[2]))
