@@ -19,6 +19,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "visograsp_bt.cli.field_cmd",
     "visograsp_bt.cli.grasps_cmd",
     "visograsp_bt.cli.perceive_cmd",
+    "visograsp_bt.cli.run_cmd",
 )
 """Sub-command modules, in the order ``visograsp --help`` lists them."""
 

@@ -18,7 +18,7 @@ from rich.console import Console
 from rich.table import Table
 
 from visograsp_bt.errors import UserInputError
-from visograsp_bt.scenes.random_scenes import random_scene_from_name
+from visograsp_bt.scenes.resolve import resolve_scene
 from visograsp_bt.scenes.schema import Scene, bundled_scene_names, load_scene
 
 SHOW_WIDTH_PX = 640
@@ -58,14 +58,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     gen.add_argument("--objects", type=int, default=6, help="number of objects")
     gen.add_argument("--out", type=Path, required=True, help="scene file to write (YAML)")
     gen.set_defaults(func=generate_scene)
-
-
-def resolve_scene(name: str) -> tuple[Scene, bool]:
-    """The scene a SCENE argument names, and whether its target must be chosen after settling."""
-    generated = random_scene_from_name(name)
-    if generated is not None:
-        return generated, True
-    return load_scene(name), False
 
 
 def list_scenes(args: argparse.Namespace) -> int:

@@ -25,7 +25,12 @@ import py_trees
 from behaviours.base import Leaf
 from visograsp_bt.executive.builtin_nodes import BUILTIN_COMPOSITES, BUILTIN_DECORATORS
 
-LEAF_MODULES: tuple[str, ...] = ("behaviours.generic",)
+LEAF_MODULES: tuple[str, ...] = (
+    "behaviours.generic",
+    "behaviours.perception",
+    "behaviours.planning",
+    "behaviours.grasping",
+)
 """Modules whose ``LEAVES`` tuple is registered by :func:`default_registry` (class name = YAML tag)."""
 
 MAX_SUGGESTIONS = 3

@@ -6,7 +6,7 @@ description: Green pear lying behind a box among other fruit (pile, blocking)
 target: green pear
 objects:
   - {label: green pear, shape: ellipsoid, size: [0.065, 0.065, 0.10], color: yellowgreen, position: [0.06, 0.0, 0.0335], rpy_deg: [90, 0, 0], mass: 0.18}
-  - {label: brown box, shape: box, size: [0.07, 0.18, 0.10], color: sienna, position: [-0.02, 0.0, 0.051], mass: 0.3}
+  - {label: brown box, shape: box, size: [0.07, 0.18, 0.15], color: sienna, position: [-0.02, 0.0, 0.076], mass: 0.35}
   - {label: red apple, shape: sphere, size: [0.075, 0.075, 0.075], color: firebrick, position: [0.06, 0.09, 0.038], mass: 0.15}
   - {label: orange, shape: sphere, size: [0.07, 0.07, 0.07], color: darkorange, position: [0.06, -0.086, 0.036], mass: 0.14}
   - {label: yellow lemon, shape: ellipsoid, size: [0.07, 0.05, 0.05], color: gold, position: [0.13, 0.0, 0.026], mass: 0.09}

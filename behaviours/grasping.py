@@ -1,0 +1,330 @@
+"""Grasping leaves: per-frame grasp generation, RT-UMGF fusion, execution criteria, grasp execution.
+
+Services (``setup`` kwargs): ``world`` (arm, gripper), ``grasp_generator``
+(:class:`visograsp_bt.grasping.generator.GraspGenerator`), ``grasp_buffer``
+(:class:`visograsp_bt.grasping.fusion.GraspBuffer`), ``amov3d`` (to forget an object grasped away).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from py_trees.common import Status
+
+from behaviours.base import ErrorCode, Leaf, Port
+from drivers.grasp_execution import GraspExecution, GraspExecutionParams, GraspOutcome, GraspPhase
+from drivers.protocols import MotionError
+from visograsp_bt.core.transforms import Mat4, rotation_angle_rad
+from visograsp_bt.core.types import GraspPose, GraspSet, RGBDFrame, SceneObject
+from visograsp_bt.grasping.criteria import ExecutionCriteria, should_execute
+from visograsp_bt.grasping.fusion import GraspBuffer
+from visograsp_bt.grasping.generator import GraspGenerator
+from visograsp_bt.grasping.poses import PoseParams, select_pose
+from visograsp_bt.perception.amov3d import Amov3D
+
+MAX_RANKED_GRASPS = 20
+"""Fused grasps of the current target tried, best first, before SelectGrasp gives up (IK, bins)."""
+
+
+class GenerateGrasps(Leaf):
+    """Run the grasp generator on the latest frame (contact grasps with baseline vMF, §IV-D). SUCCESS.
+
+    Usage in YAML: ``- GenerateGrasps: {name: Generate}``
+    """
+
+    READS = {"frame": Port(RGBDFrame, "latest RGB-D frame")}
+    WRITES = {"frame_grasps": Port(GraspSet, "this frame's grasps (world frame)")}
+
+    def setup(self, **kwargs: Any) -> None:
+        """Receive the ``grasp_generator``."""
+        super().setup(**kwargs)
+        self.generator: GraspGenerator = self.require(kwargs, "grasp_generator")
+
+    def update(self) -> Status:
+        """Generate."""
+        grasps = self.generator.generate(self.read("frame"))
+        self.write("frame_grasps", grasps)
+        return self.succeed("grasps generated" if len(grasps) else "no grasp in this frame")
+
+
+class FuseGrasps(Leaf):
+    """RT-UMGF update (Eqs. 7-11): fuse this frame's grasps into the buffer, age out seen-through ones,
+    attribute grasps to O' and publish each object's best (q*, kappa*). SUCCESS.
+
+    Evidence comes from views: a frame taken from (almost) the same camera pose as the last fused one
+    repeats that observation, so it is not fused again (kappa would otherwise grow with the frame rate
+    at a standing camera) until the camera moves or a grasp attempt changed the scene.
+    With ``fuse: false`` the buffer holds only the latest frame's grasps (the *w/o GF* ablation).
+    Usage in YAML: ``- FuseGrasps: {name: Fuse, fuse: true}``
+    """
+
+    READS = {
+        "frame": Port(RGBDFrame, "latest RGB-D frame (for free-space carving)"),
+        "frame_grasps": Port(GraspSet, "this frame's grasps"),
+        "objects": Port(list, "the object list O' (for attribution)"),
+        "grasp_attempt": Port(dict, "the latest grasp attempt (a new one re-enables fusion at the same view)"),
+    }
+    WRITES = {
+        "fused_grasps": Port(GraspSet, "the fused grasp buffer"),
+        "grasp_quality": Port(dict, "object id -> (q*, kappa*) of its best fused grasp"),
+    }
+
+    @dataclass(frozen=True)
+    class Params:
+        """Parameters of FuseGrasps."""
+
+        fuse: bool = True
+        """Fuse across frames (RT-UMGF); false keeps only the latest frame's grasps."""
+        new_view_m: float = 0.01
+        """A frame is a new view when the camera moved this far since the last fused frame (m)..."""
+        new_view_deg: float = 3.0
+        """... or turned this much (deg)."""
+
+    def setup(self, **kwargs: Any) -> None:
+        """Receive the ``grasp_buffer``."""
+        super().setup(**kwargs)
+        self.buffer: GraspBuffer = self.require(kwargs, "grasp_buffer")
+        self._last_view: tuple[Mat4, int] | None = None
+
+    def _new_view(self, frame: RGBDFrame) -> bool:
+        attempt = int((self.read("grasp_attempt", None) or {}).get("number", 0))
+        if self._last_view is not None:
+            T_last, attempt_last = self._last_view
+            moved = np.linalg.norm(frame.T_world_camera[:3, 3] - T_last[:3, 3]) > self.params.new_view_m
+            turned = np.degrees(rotation_angle_rad(T_last[:3, :3], frame.T_world_camera[:3, :3]))
+            if not moved and turned <= self.params.new_view_deg and attempt == attempt_last:
+                return False
+        self._last_view = (frame.T_world_camera, attempt)
+        return True
+
+    def update(self) -> Status:
+        """Fuse (new views only), carve, attribute, rank."""
+        frame: RGBDFrame = self.read("frame")
+        objects: list[SceneObject] = self.read("objects", [])
+        if not self.params.fuse:
+            self.buffer.prune(float("inf"))
+            stats = self.buffer.update(self.read("frame_grasps"), frame.stamp_s)
+            message = f"latest frame only: {stats.size} grasps"
+        elif self._new_view(frame):
+            self.buffer.carve_free_space(frame)
+            stats = self.buffer.update(self.read("frame_grasps"), frame.stamp_s)
+            message = f"fused a new view: {stats.size} grasps"
+        else:
+            message = f"same view: {len(self.buffer)} grasps kept"
+        self.buffer.attribute(objects)
+        quality: dict[int, tuple[float, float]] = {}
+        for obj in objects:
+            best = self.buffer.best_grasp(obj.object_id)
+            if best is not None:
+                quality[obj.object_id] = (best.quality, best.kappa)
+        self.write("fused_grasps", self.buffer.grasps())
+        self.write("grasp_quality", quality)
+        return self.succeed(message.split(":")[0])
+
+
+class GraspCriteriaMet(Leaf):
+    """SUCCESS when the current target's best fused grasp meets the execution criteria (§IV-D):
+    q* > q_max and kappa* > kappa_max, or q* > q_max alone at a stagnation point; else FAILURE (NO_GRASP).
+
+    Usage in YAML: ``- GraspCriteriaMet: {name: ReadyToGrasp, q_max: ${q_max}, kappa_max: ${kappa_max}}``
+    """
+
+    READS = {
+        "current_target_id": Port(object, "id in O' of the object to grasp now"),
+        "grasp_quality": Port(dict, "object id -> (q*, kappa*)"),
+        "at_stagnation": Port(bool, "the V-NBV field has stagnated"),
+    }
+
+    @dataclass(frozen=True)
+    class Params:
+        """Parameters of GraspCriteriaMet."""
+
+        q_max: float = ExecutionCriteria.q_max
+        """Quality threshold q_max (criterion i)."""
+        kappa_max: float = ExecutionCriteria.kappa_max
+        """Baseline-precision threshold kappa_max (criterion ii)."""
+
+    def update(self) -> Status:
+        """Check the criteria."""
+        target = self.read("current_target_id", None)
+        best = self.read("grasp_quality", {}).get(target)
+        if best is None:
+            return self.fail(ErrorCode.NO_GRASP, "no fused grasp on the current target")
+        q, kappa = best
+        at_stagnation = bool(self.read("at_stagnation", False))
+        criteria = ExecutionCriteria(q_max=self.params.q_max, kappa_max=self.params.kappa_max)
+        if should_execute(q, kappa, at_stagnation, criteria=criteria):
+            return self.succeed("grasp criteria met" + (" at stagnation" if at_stagnation else ""))
+        return self.fail(ErrorCode.NO_GRASP, "best grasp below q_max/kappa_max")
+
+
+class SelectGrasp(Leaf):
+    """Turn the current target's best fused grasps into a reachable 6-DoF gripper pose. SUCCESS with
+    ``grasp_pose``; FAILURE (NO_GRASP / NO_IK) when no grasp has an acceptable, reachable approach.
+
+    Usage in YAML: ``- SelectGrasp: {name: Select}``
+    """
+
+    READS = {"current_target_id": Port(object, "id in O' of the object to grasp now")}
+    WRITES = {"grasp_pose": Port(GraspPose, "the chosen gripper pose (TCP frame at the grasp)")}
+
+    @dataclass(frozen=True)
+    class Params:
+        """Parameters of SelectGrasp."""
+
+        max_tilt_deg: float = PoseParams.max_tilt_deg
+        """Largest angle between the approach and world down (deg)."""
+        min_bin_score: float = PoseParams.min_bin_score
+        """Smallest collision-free score of an approach bin."""
+
+    def setup(self, **kwargs: Any) -> None:
+        """Receive the ``grasp_buffer``."""
+        super().setup(**kwargs)
+        self.buffer: GraspBuffer = self.require(kwargs, "grasp_buffer")
+
+    def update(self) -> Status:
+        """Pick the best reachable grasp."""
+        assert self.world is not None
+        target = self.read("current_target_id", None)
+        ranked = self.buffer.ranked_indices(target)[:MAX_RANKED_GRASPS]
+        if len(ranked) == 0:
+            return self.fail(ErrorCode.NO_GRASP, "no fused grasp with an approachable bin on the target")
+        grasps = self.buffer.grasps()
+        arm = self.world.arm
+
+        def reachable(T_world_tcp: Mat4) -> bool:
+            return arm.solve_ik(T_world_tcp) is not None
+
+        params = PoseParams(min_bin_score=self.params.min_bin_score, max_tilt_deg=self.params.max_tilt_deg)
+        for i in ranked:
+            pose = select_pose(grasps, int(i), params=params, reachable=reachable, object_id=int(target))
+            if pose is not None:
+                self.write("grasp_pose", pose)
+                return self.succeed("grasp selected")
+        return self.fail(ErrorCode.NO_IK, f"none of the {len(ranked)} best grasps is reachable")
+
+
+class ExecuteGrasp(Leaf):
+    """Execute ``grasp_pose``: pre-grasp, approach, close, lift (non-blocking, one phase step per tick).
+
+    RUNNING while executing; SUCCESS when the gripper reports an object after the lift; FAILURE
+    (GRASP_FAILED: nothing held; NO_IK: pre-grasp unreachable; MOTION_FAILED: protective stop).
+    Writes ``grasp_attempt`` when an attempt starts and ends (what an experimenter watching the robot
+    sees), and ``grasp_outcome``. Stops the arm when pre-empted.
+    Usage in YAML: ``- ExecuteGrasp: {name: Execute, lift_height_m: 0.15}``
+    """
+
+    MOVES_ARM = True
+    READS = {"grasp_pose": Port(GraspPose, "the gripper pose to execute")}
+    WRITES = {
+        "grasp_attempt": Port(dict, "{'number', 'phase': 'started'|'finished', 'held', 'object_id'}"),
+        "grasp_outcome": Port(GraspOutcome, "what the robot knows after the attempt"),
+    }
+
+    @dataclass(frozen=True)
+    class Params:
+        """Parameters of ExecuteGrasp."""
+
+        pregrasp_backoff_m: float = GraspExecutionParams.pregrasp_backoff_m
+        """Pre-grasp distance back along the approach (m)."""
+        lift_height_m: float = GraspExecutionParams.lift_height_m
+        """Height of the final lift (m)."""
+        grip_force_n: float = GraspExecutionParams.grip_force_n
+        """Force limit of the close (N)."""
+
+    def setup(self, **kwargs: Any) -> None:
+        """Build the grasp primitive on the world's arm and gripper."""
+        super().setup(**kwargs)
+        assert self.world is not None
+        params = GraspExecutionParams(
+            pregrasp_backoff_m=self.params.pregrasp_backoff_m,
+            lift_height_m=self.params.lift_height_m,
+            grip_force_n=self.params.grip_force_n,
+        )
+        self.execution = GraspExecution(self.world.arm, self.world.gripper, params)
+        self.attempts = 0
+
+    def initialise(self) -> None:
+        """Start the attempt; an unreachable pre-grasp fails before any motion (no attempt)."""
+        pose: GraspPose = self.read("grasp_pose")
+        self._pose = pose
+        self.execution.start(pose.T_world_grasp, pose.width_m)
+        self._announced = self.execution.phase is not GraspPhase.FAILED
+        if self._announced:
+            self.attempts += 1
+            self.write("grasp_attempt", self._attempt("started", held=False))
+
+    def _attempt(self, phase: str, *, held: bool) -> dict[str, Any]:
+        return {"number": self.attempts, "phase": phase, "held": held, "object_id": self._pose.object_id}
+
+    def update(self) -> Status:
+        """Advance the primitive."""
+        phase = self.execution.update()
+        if phase not in (GraspPhase.DONE, GraspPhase.FAILED):
+            return self.running(f"grasp: {phase.value}")
+        outcome = self.execution.outcome
+        assert outcome is not None
+        self.write("grasp_outcome", outcome)
+        if not self._announced:
+            return self.fail(ErrorCode.NO_IK, outcome.message)
+        self.write("grasp_attempt", self._attempt("finished", held=outcome.held))
+        if outcome.held:
+            return self.succeed("object held")
+        if outcome.error is not MotionError.NONE:
+            return self.fail(ErrorCode.MOTION_FAILED, outcome.message)
+        return self.fail(ErrorCode.GRASP_FAILED, outcome.message)
+
+
+class ReleaseObject(Leaf):
+    """After an attempt: open the gripper and update what the robot believes. RUNNING while opening,
+    then SUCCESS. A held object counts as removed: it leaves O' and the grasp buffer, and if it was
+    the prompted target ``target_held`` becomes true. After a failed attempt the object's fused grasps
+    are dropped (they were wrong) so the next cycle re-observes it.
+
+    Usage in YAML: ``- ReleaseObject: {name: Release}``
+    """
+
+    READS = {
+        "grasp_outcome": Port(GraspOutcome, "what the robot knows after the attempt"),
+        "grasp_pose": Port(GraspPose, "the executed pose (its object id)"),
+        "target_id": Port(object, "id of the prompted target in O'"),
+    }
+    WRITES = {
+        "target_held": Port(bool, "the prompted target was grasped and lifted"),
+        "objects": Port(list, "the object list O' after removing a grasped object"),
+    }
+
+    def setup(self, **kwargs: Any) -> None:
+        """Receive ``grasp_buffer`` and ``amov3d``."""
+        super().setup(**kwargs)
+        self.buffer: GraspBuffer = self.require(kwargs, "grasp_buffer")
+        self.amov3d: Amov3D = self.require(kwargs, "amov3d")
+
+    def initialise(self) -> None:
+        """Update beliefs and start opening."""
+        assert self.world is not None
+        outcome: GraspOutcome | None = self.read("grasp_outcome", None)
+        pose: GraspPose | None = self.read("grasp_pose", None)
+        object_id = -1 if pose is None else pose.object_id
+        self.buffer.remove_object(object_id)
+        self._held = bool(outcome is not None and outcome.held)
+        if self._held:
+            self.amov3d.remove(object_id)
+            self.write("objects", self.amov3d.objects.objects())
+            if object_id == self.read("target_id", None):
+                self.write("target_held", True)
+        self.world.gripper.open()
+
+    def update(self) -> Status:
+        """Wait for the gripper."""
+        assert self.world is not None
+        if self.world.gripper.is_moving():
+            return self.running("opening the gripper")
+        return self.succeed("object removed" if self._held else "failed attempt cleared")
+
+
+LEAVES: tuple[type[Leaf], ...] = (GenerateGrasps, FuseGrasps, GraspCriteriaMet, SelectGrasp, ExecuteGrasp, ReleaseObject)
+"""Leaves registered by :func:`visograsp_bt.executive.registry.default_registry`."""
+

@@ -1,0 +1,97 @@
+"""``visograsp run --scene SCENE [--tree FILE] [--seed N] [--out DIR] [--set k=v ...]``: one trial."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+from visograsp_bt import REPO_ROOT
+from visograsp_bt.errors import UserInputError
+from visograsp_bt.executive.loader import parse_set_args
+from visograsp_bt.executive.sim_trial_run import DEFAULT_TREE, TrialOptions, run_trial
+from visograsp_bt.perception.config import PerceptionConfig
+from visograsp_bt.scenes.resolve import resolve_scene
+
+LOGS_DIR = REPO_ROOT / "logs"
+"""Default parent of run folders."""
+
+
+def add_trial_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options shared by ``run`` and ``bench``: backends, noise, budgets."""
+    parser.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
+        help="override a tree parameter, e.g. q_max=0.6 (repeatable)",
+    )
+    parser.add_argument(
+        "--perception", type=Path, metavar="FILE",
+        help="YAML with AMOV3D backends: vlm, detector, segmenter, grounding_dino_dir, sam2_dir, http_vlm",
+    )
+    parser.add_argument("--grasp-checkpoint", metavar="PATH", help="learned grasp generator checkpoint (local file)")
+    parser.add_argument("--depth-noise", action="store_true", help="simulate depth-sensor noise")
+    parser.add_argument("--max-sim-time", type=float, default=TrialOptions.max_sim_time_s, help="sim-time budget (s)")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add ``run``."""
+    parser = subparsers.add_parser("run", help="run one trial of a tree on a scene in simulation")
+    parser.add_argument("--scene", required=True, help="bundled name, scene file, or random-pile:SEED / random-packed:SEED")
+    parser.add_argument("--tree", type=Path, default=DEFAULT_TREE, help="tree file (default: trees/viso_grasp.yaml)")
+    parser.add_argument("--seed", type=int, default=0, help="trial seed")
+    parser.add_argument("--out", type=Path, help="output folder (default: a new folder under logs/)")
+    parser.add_argument("--no-record", action="store_true", help="skip the MCAP recording")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_trial_arguments(parser)
+    parser.set_defaults(func=run_command)
+
+
+def perception_config(path: Path | None) -> PerceptionConfig:
+    """The AMOV3D backends from a YAML file, or the simulated defaults."""
+    if path is None:
+        return PerceptionConfig()
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise UserInputError(f"{path}: cannot read perception config: {exc}") from exc
+    if not isinstance(data, dict):
+        raise UserInputError(f"{path}: perception config must be a mapping of keys to values")
+    return PerceptionConfig.from_dict(data, where=str(path))
+
+
+def trial_options(args: argparse.Namespace, *, tree: Path, seed: int, progress: bool, record: bool) -> TrialOptions:
+    """TrialOptions from the shared command-line arguments."""
+    return TrialOptions(
+        tree=tree,
+        seed=seed,
+        overrides=parse_set_args(args.overrides),
+        perception=perception_config(args.perception),
+        grasp_checkpoint=args.grasp_checkpoint,
+        depth_noise=args.depth_noise,
+        max_sim_time_s=args.max_sim_time,
+        progress=progress,
+        record=record,
+    )
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """Run the trial; exit 0 when the target was held, 1 when not, 2 on bad input."""
+    try:
+        scene, hidden = resolve_scene(args.scene)
+        options = trial_options(args, tree=args.tree, seed=args.seed, progress=not args.quiet, record=not args.no_record)
+        out = args.out or LOGS_DIR / f"{time.strftime('%Y%m%d-%H%M%S')}-{scene.name}-{args.tree.stem}-s{args.seed}"
+        result = run_trial(scene, options, out, hidden_target=hidden)
+    except UserInputError as exc:
+        print(f"visograsp: {exc}", file=sys.stderr)
+        return 2
+    summary = {
+        k: getattr(result, k)
+        for k in ("scene", "target", "final_success", "grasp_attempts", "grasp_successes", "abort_reason",
+                  "sim_time_s", "wall_time_s", "median_tick_ms")
+    }
+    print(json.dumps(summary, default=str))
+    print(f"run folder: {out}", file=sys.stderr)
+    return 0 if result.final_success else 1

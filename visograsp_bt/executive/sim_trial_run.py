@@ -1,0 +1,213 @@
+"""One simulated trial of a tree on a scene: what ``visograsp run`` and ``visograsp bench`` execute.
+
+Builds the world and the referee (:class:`drivers.pybullet.trial.SimTrial`), the services the leaves
+use (AMOV3D, the grasp generator, the RT-UMGF buffer), loads the tree, runs it on the sim clock with
+the tick log, the MCAP recording and the experimenter (:class:`TrialReferee`) attached, and writes
+``result.json``. The decision logic receives only the world's devices and these services.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drivers.pybullet.camera import SimCameraConfig
+from drivers.pybullet.trial import SimTrial
+from drivers.pybullet.world import SimWorldConfig
+from visograsp_bt import REPO_ROOT
+from visograsp_bt.executive.loader import load_tree
+from visograsp_bt.executive.observers import Observer, TickInfo, TickLogger
+from visograsp_bt.executive.progress import ProgressPrinter
+from visograsp_bt.executive.recorder import McapRecorder
+from visograsp_bt.executive.result import RunResult
+from visograsp_bt.executive.runner import EndReason, run_tree
+from visograsp_bt.executive.trial_referee import RefereedWorld, TrialReferee
+from visograsp_bt.grasping.fusion import GraspBuffer
+from visograsp_bt.grasping.generator import GraspGenerator
+from visograsp_bt.grasping.geometric_generator import GeometricGraspGenerator
+from visograsp_bt.perception.config import PerceptionConfig, build_amov3d
+from visograsp_bt.scenes.schema import Scene
+
+DEFAULT_TREE = REPO_ROOT / "trees" / "viso_grasp.yaml"
+"""The paper's strategy."""
+
+PROVIDED_KEYS = ("target_label", "view_center")
+"""Blackboard keys the trial writes before the first tick."""
+
+PROGRESS_KEYS = ("current_target_label", "grasp_attempt_number")
+"""Keys the terminal progress line shows (written by :class:`_RunStats`)."""
+
+VIEW_CHANGE_M = 0.02
+"""A frame counts as a new view when the camera moved this far since the last counted view (m)."""
+
+
+@dataclass(frozen=True)
+class TrialOptions:
+    """Everything one trial needs besides the scene.
+
+    Attributes:
+        tree: tree file.
+        seed: trial seed (initial-view jitter, depth noise, simulated-VLM confusions).
+        overrides: ``--set`` parameter overrides of the tree.
+        perception: AMOV3D backends.
+        grasp_checkpoint: a learned grasp generator's checkpoint (local path); the geometric one when None.
+        depth_noise: switch the simulated depth noise on.
+        max_sim_time_s: sim-time budget of the trial (s).
+        progress: print progress lines to stderr.
+        record: write ``run.mcap``.
+    """
+
+    tree: Path = DEFAULT_TREE
+    seed: int = 0
+    overrides: Mapping[str, str] = field(default_factory=dict)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    grasp_checkpoint: str | None = None
+    depth_noise: bool = False
+    max_sim_time_s: float = 240.0
+    progress: bool = True
+    record: bool = True
+
+
+class _RunStats:
+    """Observer counting views and VLM questions, and naming the current target for progress lines."""
+
+    def __init__(self) -> None:
+        self.views = 0
+        self.vlm_calls = 0
+        self.perception_updates = 0
+        self._last_view: np.ndarray | None = None
+        self.labels: dict[int, str] = {}
+
+    def on_tick(self, info: TickInfo) -> None:
+        """Count what this tick wrote."""
+        written = info.written
+        frame = written.get("frame")
+        if frame is not None:
+            x = frame.T_world_camera[:3, 3]
+            if self._last_view is None or np.linalg.norm(x - self._last_view) > VIEW_CHANGE_M:
+                self.views += 1
+                self._last_view = x
+        if "perception" in written:
+            self.perception_updates += 1
+        if "vlm_log" in written:
+            self.vlm_calls += 1
+        for obj in written.get("objects") or ():
+            self.labels[obj.object_id] = obj.label
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+class _ProgressWithLabels(ProgressPrinter):
+    """Progress lines with the current target's label instead of its id."""
+
+    def __init__(self, stats: _RunStats) -> None:
+        super().__init__(keys=("current_target_id", "grasp_attempt"))
+        self.stats = stats
+
+    def on_tick(self, info: TickInfo) -> None:
+        """Print when the branch, the current target or the attempt changes."""
+        current = info.blackboard.get("current_target_id")
+        attempt = info.blackboard.get("grasp_attempt") or {}
+        view = {
+            **dict(info.blackboard),
+            "current_target_id": self.stats.labels.get(current, current),
+            "grasp_attempt": attempt.get("number", 0),
+        }
+        super().on_tick(TickInfo(**{**info.__dict__, "blackboard": view}))
+
+
+def build_services(trial: SimTrial, options: TrialOptions) -> dict[str, Any]:
+    """The services the leaves receive in ``setup`` (perception, grasp generation and fusion)."""
+    amov3d = build_amov3d(options.perception, segmentation_source=trial.world.camera.last_segmentation)
+    generator: GraspGenerator
+    if options.grasp_checkpoint:
+        from visograsp_bt.grasping.learned_generator import LearnedGraspGenerator
+
+        generator = LearnedGraspGenerator(options.grasp_checkpoint)
+    else:
+        generator = GeometricGraspGenerator()
+    return {
+        "amov3d": amov3d,
+        "grasp_generator": generator,
+        "grasp_buffer": GraspBuffer(generator.num_bins),
+        "vlm_blocking": options.perception.vlm != "http",
+    }
+
+
+def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidden_target: bool = False) -> RunResult:
+    """Run one trial and write its files to ``out_dir`` (nothing written when None).
+
+    Args:
+        scene: the validated scene.
+        options: tree, seed, backends and budgets.
+        out_dir: where ``result.json``, ``ticks.jsonl`` and ``run.mcap`` go.
+        hidden_target: choose the target after settling (generated random scenes).
+
+    Returns:
+        The run's result (also written as ``out_dir/result.json``).
+
+    Raises:
+        UserInputError: a bad tree file, override, scene or model path.
+    """
+    t0 = time.perf_counter()
+    tree = load_tree(options.tree, overrides=options.overrides, provided_keys=PROVIDED_KEYS)
+    world_config = SimWorldConfig(camera=SimCameraConfig(depth_noise=options.depth_noise))
+    trial = SimTrial.create(scene, seed=options.seed, world_config=world_config, hidden_target=hidden_target)
+    scene = trial.scene
+    try:
+        world = RefereedWorld(trial.world, trial.referee)
+        supervisor = TrialReferee(world, trial.referee)
+        stats = _RunStats()
+        observers: list[Observer] = [stats, supervisor]
+        if out_dir is not None:
+            observers.append(TickLogger(out_dir, tree.name))
+            if options.record:
+                observers.append(McapRecorder(out_dir))
+        if options.progress:
+            observers.append(_ProgressWithLabels(stats))
+        services = build_services(trial, options)
+        center = trial.T_world_camera_initial[:3, 3] + 0.5 * trial.T_world_camera_initial[:3, 2]
+        outcome = run_tree(
+            tree,
+            world,  # type: ignore[arg-type]
+            stop_when=supervisor.stop_condition,
+            observers=observers,
+            max_sim_time_s=options.max_sim_time_s,
+            initial_blackboard={"target_label": scene.target, "view_center": center},
+            services=services,
+        )
+        referee = trial.referee
+        abort = referee.abort_reason
+        if abort is None and not referee.target_held:
+            abort = f"{outcome.reason.value}: {outcome.detail}" if outcome.detail else outcome.reason.value
+        result = RunResult.from_outcome(
+            outcome,
+            scene=scene.name,
+            tree=str(options.tree),
+            seed=options.seed,
+            target=scene.target,
+            final_success=bool(referee.target_held),
+            grasp_attempts=referee.attempts,
+            grasp_successes=referee.successful_grasps,
+            aborted=not referee.target_held,
+            abort_reason="" if referee.target_held else str(abort),
+            events=supervisor.events,
+            views=stats.views,
+            camera_path_m=float(outcome.blackboard.get("camera_path_m", 0.0)),
+            vlm_calls=stats.vlm_calls,
+            parameters=dict(tree.parameters),
+        )
+        result.wall_time_s = time.perf_counter() - t0
+        if outcome.reason is EndReason.EXCEPTION:
+            result.events.append({"t_s": outcome.sim_time_s, "kind": "exception", "traceback": outcome.traceback})
+    finally:
+        trial.world.close()
+    if out_dir is not None:
+        result.write(out_dir)
+    return result
