@@ -39,6 +39,15 @@ INVALID_DEPTH_AS_M = 1e3
 MAD_TO_SIGMA = 1.4826
 """Scale from the median absolute deviation to the standard deviation of a normal distribution."""
 
+WINDOW_MARGIN_PX = 2
+"""Margin of the image window that :func:`lift_mask` works on, around the mask's bounding box (px)."""
+
+MAX_GRID_CELLS = 2_000_000
+"""Largest dense occupancy grid (cells) that :func:`euclidean_clusters` labels; beyond it, pair tests only."""
+
+GRID_CELL_SHRINK = 1e-9
+"""Relative shrink of the clustering grid cell, so rounding never puts linked-for-sure points too far apart."""
+
 
 @dataclass(frozen=True)
 class LiftingParams:
@@ -96,28 +105,71 @@ def depth_inliers(depth_m: NDArray[np.float64], *, params: LiftingParams) -> NDA
     return np.abs(depth_m - med) <= params.depth_z_max * sigma
 
 
+def voxel_keys(points: NDArray[np.float64], cell_m: float) -> NDArray[np.int64]:
+    """(N,) integer key of each point's grid cell; keys sort like the (x, y, z) cell indices (lexicographic).
+
+    The cell indices are shifted to start at 0 and packed into one integer (row-major over the occupied
+    bounding grid), so sorting or hashing works on one int64 instead of rows of three.
+    """
+    cells = np.floor(points / cell_m).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    return (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+
+
 def voxel_downsample(points: NDArray[np.float64], voxel_size_m: float) -> NDArray[np.float64]:
     """One point per occupied voxel: the centroid of the points inside it (order: by voxel key)."""
     if len(points) == 0 or voxel_size_m <= 0.0:
         return points
-    keys = np.floor(points / voxel_size_m).astype(np.int64)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    sums = np.zeros((len(counts), 3))
-    np.add.at(sums, inverse.ravel(), points)
+    _, inverse, counts = np.unique(voxel_keys(points, voxel_size_m), return_inverse=True, return_counts=True)
+    sums = np.column_stack([np.bincount(inverse, weights=points[:, k], minlength=len(counts)) for k in range(3)])
     return sums / counts[:, None]
+
+
+def _grid_components(points: NDArray[np.float64], radius_m: float) -> NDArray[np.int64]:
+    """A partition of the points finer than (or equal to) the components of the radius graph.
+
+    Points are binned into cubic cells of edge ``radius_m / (2 sqrt 3)``; two points in the same or in
+    26-adjacent cells are closer than ``radius_m``, so 26-connected groups of occupied cells (labelled on a
+    dense occupancy grid) lie inside one component. Where that grid would exceed ``MAX_GRID_CELLS``, every
+    point is its own part.
+    """
+    cell = radius_m / (2.0 * np.sqrt(3.0)) * (1.0 - GRID_CELL_SHRINK)
+    cells = np.floor(points / cell).astype(np.int64)
+    cells -= cells.min(axis=0)
+    dims = cells.max(axis=0) + 1
+    if int(np.prod(dims)) > MAX_GRID_CELLS:
+        return np.arange(len(points), dtype=np.int64)
+    grid = np.zeros(tuple(dims), dtype=bool)
+    grid[cells[:, 0], cells[:, 1], cells[:, 2]] = True
+    labels, _ = ndimage.label(grid, structure=np.ones((3, 3, 3), dtype=bool))
+    return labels[cells[:, 0], cells[:, 1], cells[:, 2]].astype(np.int64) - 1
 
 
 def euclidean_clusters(points: NDArray[np.float64], radius_m: float) -> NDArray[np.int64]:
     """Euclidean clustering: connected components of the graph linking points closer than ``radius_m``.
 
+    Exact, but cheaper than testing every pair: :func:`_grid_components` groups points that are surely
+    linked; then only the points outside the largest group look for neighbours (within ``radius_m``) in
+    other groups, and linked groups are joined.
+
     Returns:
         (N,) cluster label per point, 0 .. n_clusters - 1.
 
     """
-    pairs = cKDTree(points).query_pairs(radius_m, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(points),) * 2)
-    _, labels = connected_components(graph, directed=False)
-    return labels.astype(np.int64)
+    if len(points) == 0:
+        return np.zeros(0, dtype=np.int64)
+    parts = _grid_components(points, radius_m)
+    n_parts = int(parts.max()) + 1
+    if n_parts == 1:
+        return parts
+    others = np.flatnonzero(parts != np.argmax(np.bincount(parts)))
+    near = cKDTree(points[others]).sparse_distance_matrix(cKDTree(points), radius_m, output_type="ndarray")
+    a, b = parts[others[near["i"]]], parts[near["j"]]
+    cross = a != b
+    graph = coo_matrix((np.ones(int(cross.sum())), (a[cross], b[cross])), shape=(n_parts, n_parts))
+    _, joined = connected_components(graph, directed=False)
+    return joined[parts].astype(np.int64)
 
 
 def largest_clusters(points: NDArray[np.float64], *, params: LiftingParams) -> NDArray[np.float64]:
@@ -176,16 +228,32 @@ def lift_mask(
         (N, 3) world points (possibly fewer than ``params.min_points``; the caller decides).
 
     """
-    m = erode_mask(mask, params=params)
-    d = depth_m.astype(np.float64)
+    window = _mask_window(mask)
+    if window is None:
+        return np.zeros((0, 3))
+    m = erode_mask(mask[window], params=params)
+    d = depth_m[window].astype(np.float64)
     valid = m & np.isfinite(d) & (d > 0)
     if params.veil_jump_m > 0.0:
         valid &= ~veil_pixels(d, m, params.veil_jump_m)
-    keep = np.zeros_like(valid)
-    keep[valid] = depth_inliers(d[valid], params=params)
+    keep = np.zeros_like(mask)
+    keep[window][valid] = depth_inliers(d[valid], params=params)
     points = backproject_pixels(depth_m, intrinsics, T_world_camera, keep)
     points = voxel_downsample(points, params.voxel_size_m)
     return largest_clusters(points, params=params)
+
+
+def _mask_window(mask: NDArray[np.bool_]) -> tuple[slice, slice] | None:
+    """The mask's bounding box grown by ``WINDOW_MARGIN_PX`` (clipped to the image), None if empty.
+
+    Erosion, the depth filters and the veil filter (its own 3x3 window included) give the same pixels on
+    this window as on the whole image, at a fraction of the cost.
+    """
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if len(rows) == 0:
+        return None
+    v0, u0 = max(int(rows[0]) - WINDOW_MARGIN_PX, 0), max(int(cols[0]) - WINDOW_MARGIN_PX, 0)
+    return slice(v0, int(rows[-1]) + 1 + WINDOW_MARGIN_PX), slice(u0, int(cols[-1]) + 1 + WINDOW_MARGIN_PX)
 
 
 def _pca_rotation(points: NDArray[np.float64]) -> NDArray[np.float64]:
