@@ -8,6 +8,8 @@ below about 0.01 IoU for boxes of comparable size (tested against analytic axis-
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -17,19 +19,41 @@ IOU_GRID_CELLS = 16
 """Grid cells per box axis for the sampled intersection volume (16^3 = 4096 samples per box)."""
 
 
-def box_grid_points(box: OrientedBox, cells: int = IOU_GRID_CELLS) -> NDArray[np.float64]:
-    """Centres of a regular ``cells``^3 grid filling ``box`` (world frame), shape (cells^3, 3)."""
+@cache
+def _unit_grid(cells: int) -> NDArray[np.float64]:
+    """Cell centres of the ``cells``^3 grid over the unit cube centred at 0, shape (cells^3, 3), read-only."""
     ticks = (np.arange(cells) + 0.5) / cells - 0.5
     gx, gy, gz = np.meshgrid(ticks, ticks, ticks, indexing="ij")
-    local = np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()]) * box.extent_m
-    return box.center_world + local @ box.R_world_box.T
+    grid = np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()])
+    grid.flags.writeable = False
+    return grid
+
+
+def box_grid_points(box: OrientedBox, cells: int = IOU_GRID_CELLS) -> NDArray[np.float64]:
+    """Centres of a regular ``cells``^3 grid filling ``box`` (world frame), shape (cells^3, 3)."""
+    return box.center_world + (_unit_grid(cells) * box.extent_m) @ box.R_world_box.T
+
+
+def separated(a: OrientedBox, b: OrientedBox) -> bool:
+    """Whether a plane separates the two boxes (separating-axis test over the 15 candidate axes).
+
+    Separated boxes share no grid cell centre (those lie strictly inside their box), so their sampled
+    intersection is 0; :func:`intersection_volume_m3` skips the sampling for them.
+    """
+    Ra, Rb = a.R_world_box, b.R_world_box
+    crosses = np.cross(Ra.T[:, None, :], Rb.T[None, :, :]).reshape(9, 3)
+    axes = np.vstack([Ra.T, Rb.T, crosses])
+    reach_a = np.abs(axes @ Ra) @ (0.5 * a.extent_m)
+    reach_b = np.abs(axes @ Rb) @ (0.5 * b.extent_m)
+    gap = np.abs(axes @ (b.center_world - a.center_world))
+    return bool(np.any(gap > reach_a + reach_b))
 
 
 def intersection_volume_m3(a: OrientedBox, b: OrientedBox, cells: int = IOU_GRID_CELLS) -> float:
     """Estimated volume of ``a ∩ b`` (m^3): the mean of the two one-sided grid estimates."""
     if np.linalg.norm(a.center_world - b.center_world) > 0.5 * (
         np.linalg.norm(a.extent_m) + np.linalg.norm(b.extent_m)
-    ):
+    ) or separated(a, b):
         return 0.0
     in_b = float(np.mean(b.contains(box_grid_points(a, cells)))) * a.volume_m3
     in_a = float(np.mean(a.contains(box_grid_points(b, cells)))) * b.volume_m3

@@ -150,8 +150,8 @@ def euclidean_clusters(points: NDArray[np.float64], radius_m: float) -> NDArray[
     """Euclidean clustering: connected components of the graph linking points closer than ``radius_m``.
 
     Exact, but cheaper than testing every pair: :func:`_grid_components` groups points that are surely
-    linked; then only the points outside the largest group look for neighbours (within ``radius_m``) in
-    other groups, and linked groups are joined.
+    linked; then only the points outside the largest group look for neighbours (within ``radius_m``, among
+    the points in reach of their bounding box) in other groups, and linked groups are joined.
 
     Returns:
         (N,) cluster label per point, 0 .. n_clusters - 1.
@@ -164,8 +164,12 @@ def euclidean_clusters(points: NDArray[np.float64], radius_m: float) -> NDArray[
     if n_parts == 1:
         return parts
     others = np.flatnonzero(parts != np.argmax(np.bincount(parts)))
-    near = cKDTree(points[others]).sparse_distance_matrix(cKDTree(points), radius_m, output_type="ndarray")
-    a, b = parts[others[near["i"]]], parts[near["j"]]
+    lo, hi = points[others].min(axis=0) - radius_m, points[others].max(axis=0) + radius_m
+    reach = np.flatnonzero(np.all((points >= lo) & (points <= hi), axis=1))
+    near = cKDTree(points[others]).sparse_distance_matrix(
+        cKDTree(points[reach]), radius_m, output_type="ndarray"
+    )
+    a, b = parts[others[near["i"]]], parts[reach[near["j"]]]
     cross = a != b
     graph = coo_matrix((np.ones(int(cross.sum())), (a[cross], b[cross])), shape=(n_parts, n_parts))
     _, joined = connected_components(graph, directed=False)
@@ -298,8 +302,11 @@ def fit_box(points: NDArray[np.float64], *, params: LiftingParams) -> OrientedBo
     """
     R = _pca_rotation(points) if params.box_fit == "pca" and len(points) >= 3 else _upright_rotation(points)
     local = points @ R
-    lo = np.percentile(local, params.extent_percentile, axis=0)
-    hi = np.percentile(local, 100.0 - params.extent_percentile, axis=0)
+    if params.extent_percentile > 0.0:
+        lo = np.percentile(local, params.extent_percentile, axis=0)
+        hi = np.percentile(local, 100.0 - params.extent_percentile, axis=0)
+    else:
+        lo, hi = local.min(axis=0), local.max(axis=0)
     center_local = 0.5 * (lo + hi)
     extent = np.maximum(hi - lo, params.min_extent_m)
     return OrientedBox(center_world=R @ center_local, R_world_box=R, extent_m=extent)

@@ -121,6 +121,14 @@ class _Track:
     color_votes: dict[str, float]
     pattern_votes: dict[str, float]
     frames: set[int]
+    tree: cKDTree | None = None
+    """KD-tree of ``obj.points_world``, built on first use after the points changed."""
+
+    def points_tree(self) -> cKDTree:
+        """KD-tree of the accumulated points (cached until they change)."""
+        if self.tree is None:
+            self.tree = cKDTree(self.obj.points_world)
+        return self.tree
 
 
 def _vote(votes: dict[str, float], key: str, weight: float) -> str:
@@ -177,15 +185,12 @@ class ObjectList:
         """
         self._frame += 1
         boxes = [fit_box(o.points_world, params=self.params.lifting) for o in observations]
-        trees: dict[int, cKDTree] = {}
         candidates: list[tuple[float, int, int]] = []
         for i, (obs, box) in enumerate(zip(observations, boxes, strict=True)):
             for oid, track in self._tracks.items():
                 if not self._may_touch(box, track.raw_box):
                     continue
-                if oid not in trees:
-                    trees[oid] = cKDTree(track.obj.points_world)
-                score = self._association_score(obs, box, track, trees[oid])
+                score = self._association_score(obs, box, track)
                 if score is not None:
                     candidates.append((score, i, oid))
         assigned: dict[int, int] = {}
@@ -222,8 +227,7 @@ class ObjectList:
                 as_obs = Observation(
                     ObjectDescription(gone.obj.label, gone.obj.color, gone.obj.pattern), gone.obj.points_world
                 )
-                tree = cKDTree(keep.obj.points_world)
-                same = self._association_score(as_obs, gone.raw_box, keep, tree) is not None
+                same = self._association_score(as_obs, gone.raw_box, keep) is not None
                 if not same and not self._touching_namesakes(keep, gone):
                     continue
                 self._absorb(keep, gone)
@@ -263,6 +267,7 @@ class ObjectList:
         if len(pts) > self.params.max_points:
             pts = pts[np.linspace(0, len(pts) - 1, self.params.max_points).astype(int)]
         track.obj.points_world = pts
+        track.tree = None
         track.raw_box = fit_box(pts, params=self.params.lifting)
         track.obj.box = track.raw_box
 
@@ -319,13 +324,11 @@ class ObjectList:
         reach = 0.5 * float(np.linalg.norm(a.extent_m) + np.linalg.norm(b.extent_m))
         return float(np.linalg.norm(a.center_world - b.center_world)) <= reach + self.params.point_near_m
 
-    def _association_score(
-        self, obs: Observation, box: OrientedBox, track: _Track, tree: cKDTree
-    ) -> float | None:
+    def _association_score(self, obs: Observation, box: OrientedBox, track: _Track) -> float | None:
         p = self.params
         old = track.raw_box
         overlap = overlap_of_smaller(box, old)
-        near = _near_fraction(obs.points_world, tree, p.point_near_m)
+        near = _near_fraction(obs.points_world, track.points_tree(), p.point_near_m)
         geometry = max(overlap, near)
         close = float(np.linalg.norm(box.center_world - old.center_world)) <= p.merge_center_distance_m
         if geometry < p.merge_min_overlap and not close:
@@ -381,5 +384,6 @@ def _near_fraction(new: NDArray[np.float64], old: cKDTree, radius_m: float) -> f
     """Fraction of ``new`` points within ``radius_m`` of some point of the ``old`` tree."""
     if len(new) == 0 or old.n == 0:
         return 0.0
-    dist, _ = old.query(new, k=1, distance_upper_bound=radius_m)
-    return float(np.mean(np.isfinite(dist)))
+    in_reach = np.all((new >= old.mins - radius_m) & (new <= old.maxes + radius_m), axis=1)
+    dist, _ = old.query(new[in_reach], k=1, distance_upper_bound=radius_m)
+    return float(np.count_nonzero(np.isfinite(dist)) / len(new))
