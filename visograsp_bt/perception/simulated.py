@@ -94,10 +94,59 @@ def _rng(params: SimulatedParams, seq: int, instance_id: int, stream: int) -> np
     return np.random.default_rng([params.seed, seq, instance_id, stream])
 
 
-def _neighbour(iid: int, masks: dict[int, NDArray[np.bool_]]) -> int | None:
-    """The visible instance with the longest shared mask border with ``iid``, None if none touches."""
-    grown = ndimage.binary_dilation(masks[iid], iterations=NEIGHBOUR_GAP_PX)
-    contact = {j: int((grown & m).sum()) for j, m in masks.items() if j != iid}
+@dataclass(frozen=True)
+class _InstanceGeometry:
+    """Mask, size and image box of one visible instance (shared, read-only mask)."""
+
+    instance_id: int
+    mask: NDArray[np.bool_]
+    pixels: int
+    box_xyxy: tuple[float, float, float, float]
+
+
+_last_geometry: list[tuple[InstanceSegmentation, int, tuple[_InstanceGeometry, ...]]] = []
+"""Memo of :func:`_instance_geometry` for the latest segmentation (the VLM, detector and segmenter of a
+frame all ask for the same one)."""
+
+
+def _instance_geometry(seg: InstanceSegmentation, min_visible_px: int) -> tuple[_InstanceGeometry, ...]:
+    """Instances with at least ``min_visible_px`` pixels, largest first (ties: lower id), memoised per frame."""
+    if _last_geometry and _last_geometry[0][0] is seg and _last_geometry[0][1] == min_visible_px:
+        return _last_geometry[0][2]
+    ids, counts = np.unique(seg.instance_ids[seg.instance_ids >= 0], return_counts=True)
+    kept = [
+        (int(i), int(c))
+        for i, c in zip(ids, counts, strict=True)
+        if c >= min_visible_px and int(i) in seg.metadata
+    ]
+    kept.sort(key=lambda ic: (-ic[1], ic[0]))
+    out = []
+    for i, c in kept:
+        mask = seg.instance_ids == i
+        mask.flags.writeable = False
+        rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+        box = (float(cols[0]), float(rows[0]), float(cols[-1] + 1), float(rows[-1] + 1))
+        out.append(_InstanceGeometry(i, mask, c, box))
+    _last_geometry[:] = [(seg, min_visible_px, tuple(out))]
+    return tuple(out)
+
+
+def _neighbour(instance: _InstanceGeometry, instances: Sequence[_InstanceGeometry]) -> int | None:
+    """The visible instance with the longest shared mask border with ``instance``, None if none touches.
+
+    The dilation runs on the instance's box grown by ``NEIGHBOUR_GAP_PX`` (all it can reach).
+    """
+    x0, y0, x1, y1 = (int(c) for c in instance.box_xyxy)
+    window = (
+        slice(max(y0 - NEIGHBOUR_GAP_PX, 0), y1 + NEIGHBOUR_GAP_PX),
+        slice(max(x0 - NEIGHBOUR_GAP_PX, 0), x1 + NEIGHBOUR_GAP_PX),
+    )
+    grown = ndimage.binary_dilation(instance.mask[window], iterations=NEIGHBOUR_GAP_PX)
+    contact = {
+        g.instance_id: int(np.count_nonzero(grown & g.mask[window]))
+        for g in instances
+        if g.instance_id != instance.instance_id
+    }
     best = max(contact.items(), key=lambda kv: (kv[1], -kv[0]), default=(None, 0))
     return best[0] if best[1] > 0 else None
 
@@ -108,29 +157,22 @@ def visible_instances(
     """Instances with at least ``min_visible_px`` pixels, largest first, with the VLM's (confused) naming.
 
     The "next to X" relation costs a mask dilation per instance, so it is filled in only on request.
+    The masks are read-only and shared between calls for the same segmentation.
     """
-    ids, counts = np.unique(seg.instance_ids[seg.instance_ids >= 0], return_counts=True)
-    kept = [
-        (int(i), int(c))
-        for i, c in zip(ids, counts, strict=True)
-        if c >= params.min_visible_px and int(i) in seg.metadata
-    ]
-    kept.sort(key=lambda ic: (-ic[1], ic[0]))
-    masks = {i: seg.instance_ids == i for i, _ in kept}
-    labels = {i: seg.metadata[i].get("label", "object") for i, _ in kept}
+    instances = _instance_geometry(seg, params.min_visible_px)
+    labels = {g.instance_id: seg.metadata[g.instance_id].get("label", "object") for g in instances}
     out = []
-    for i, c in kept:
+    for g in instances:
+        i = g.instance_id
         meta = seg.metadata[i]
         said = labels[i]
         wrong = params.label_confusions.get(said)
         if wrong is not None and _rng(params, seg.seq, i, 0).random() < params.confusion_probability:
             said = wrong
-        nb = _neighbour(i, masks) if relations else None
+        nb = _neighbour(g, instances) if relations else None
         rel = f"next to {labels[nb]}" if nb is not None else ""
-        vs, us = np.nonzero(masks[i])
-        box = (float(us.min()), float(vs.min()), float(us.max() + 1), float(vs.max() + 1))
         desc = ObjectDescription(said, meta.get("color", "unknown"), meta.get("pattern", "plain"), rel)
-        out.append(VisibleInstance(i, masks[i], c, box, desc, labels[i]))
+        out.append(VisibleInstance(i, g.mask, g.pixels, g.box_xyxy, desc, labels[i]))
     return out
 
 
