@@ -78,10 +78,23 @@ def test_low_grasps_back_off_to_clear_the_table() -> None:
         np.array([0.04]),
         np.array([0.8]),
     )
-    gripper = GripperModel()
+    gripper = GripperModel(max_tcp_rise_m=0.015)
     params = PoseParams()
     pose = grasp_pose(g, 0, 0, params=params, gripper=gripper)
     tcp_z = pose.T_world_grasp[2, 3]
     # Top-down: the fingertips (tip_m ahead of the TCP) end exactly at the clearance height.
     assert tcp_z - gripper.tip_m == pytest.approx(params.table_z_m + params.table_clearance_m)
     assert 0.0 < tcp_z - 0.012 <= gripper.max_tcp_rise_m
+
+
+def test_without_allowed_back_off_a_low_grasp_keeps_its_centre() -> None:
+    g = GraspSet(
+        np.array([[0.0, 0.0, 0.012]]),
+        np.array([[1.0, 0.0, 0.0]]),
+        np.array([5.0]),
+        np.ones((1, K)),
+        np.array([0.04]),
+        np.array([0.8]),
+    )
+    pose = grasp_pose(g, 0, 0, gripper=GripperModel(max_tcp_rise_m=0.0))
+    np.testing.assert_allclose(pose.T_world_grasp[:3, 3], [0.02, 0.0, 0.012])

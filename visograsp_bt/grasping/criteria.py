@@ -10,15 +10,17 @@ class ExecutionCriteria:
     """Thresholds of the execution criteria (the public code has no values; ours were measured).
 
     Attributes:
-        q_max: the best grasp's quality q* must exceed this (criterion i). Default from
-            ``visograsp grasps eval`` on isolated objects; see the README of the grasping package.
-        kappa_max: its baseline precision kappa* must exceed this (criterion ii); chosen between the
-            typical kappa of a single view and of two fused views of the same grasp.
-
+        q_max: the best grasp's quality q* must exceed this (criterion i). In ``visograsp grasps eval``
+            (8 trials x 8 classes x alone/pair) executed grasps with q* in [0.5, 0.8) all succeeded,
+            so 0.5 rejects only grasps with little antipodality or clearance left.
+        kappa_max: its baseline precision kappa* must exceed this (criterion ii). Measured in the same
+            evaluation: 30 lies near the 90th percentile of kappa* after one view (30.8) and the 75th
+            after three fused views (32.3); grasps above it succeeded 93 % after one view (n = 15) and
+            36 of 36 after three. Below it the tree keeps moving to better views until stagnation.
     """
 
     q_max: float = 0.5
-    kappa_max: float = 60.0
+    kappa_max: float = 30.0
 
 
 def should_execute(

@@ -40,7 +40,9 @@ class GripperModel:
         tcp_depth_m: the TCP sits this far beyond the grasp centre along the approach (m); 0 puts the
             contacts in the middle of the pads.
         max_tcp_rise_m: near the table the TCP may back off this far against the approach, so the
-            fingertips clear the table while the contacts stay on the pads (m).
+            fingertips clear the table while the contacts stay on the pads (m). Off by default: 15 mm
+            lowered ``visograsp grasps eval`` success (ellipsoids, thin cylinders: the low grasps it
+            enables are worse than the grasps it displaces).
 
     """
 
@@ -57,7 +59,7 @@ class GripperModel:
     camera_center_m: tuple[float, float, float] = (0.0, 0.075, -0.08)
     camera_half_extents_m: tuple[float, float, float] = (0.0575, 0.02, 0.0325)
     tcp_depth_m: float = 0.0
-    max_tcp_rise_m: float = 0.015
+    max_tcp_rise_m: float = 0.0
 
     @property
     def tip_m(self) -> float:
