@@ -17,6 +17,7 @@ class ExecutionCriteria:
             evaluation: 30 lies near the 90th percentile of kappa* after one view (30.8) and the 75th
             after three fused views (32.3); grasps above it succeeded 93 % after one view (n = 15) and
             36 of 36 after three. Below it the tree keeps moving to better views until stagnation.
+
     """
 
     q_max: float = 0.5
