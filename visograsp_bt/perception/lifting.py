@@ -18,7 +18,7 @@ Two box fits are offered (``LiftingParams.box_fit``):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -240,9 +240,14 @@ def lift_mask(
     valid = m & np.isfinite(d) & (d > 0)
     if params.veil_jump_m > 0.0:
         valid &= ~veil_pixels(d, m, params.veil_jump_m)
-    keep = np.zeros_like(mask)
-    keep[window][valid] = depth_inliers(d[valid], params=params)
-    points = backproject_pixels(depth_m, intrinsics, T_world_camera, keep)
+    keep = np.zeros_like(valid)
+    keep[valid] = depth_inliers(d[valid], params=params)
+    rows, cols = window
+    height, width = keep.shape
+    shifted = replace(
+        intrinsics, width=width, height=height, cx=intrinsics.cx - cols.start, cy=intrinsics.cy - rows.start
+    )
+    points = backproject_pixels(depth_m[window], shifted, T_world_camera, keep)
     points = voxel_downsample(points, params.voxel_size_m)
     return largest_clusters(points, params=params)
 
@@ -251,7 +256,8 @@ def _mask_window(mask: NDArray[np.bool_]) -> tuple[slice, slice] | None:
     """The mask's bounding box grown by ``WINDOW_MARGIN_PX`` (clipped to the image), None if empty.
 
     Erosion, the depth filters and the veil filter (its own 3x3 window included) give the same pixels on
-    this window as on the whole image, at a fraction of the cost.
+    this window as on the whole image, at a fraction of the cost; the window is back-projected with the
+    principal point shifted by its corner (the same pixel rays).
     """
     rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
     if len(rows) == 0:

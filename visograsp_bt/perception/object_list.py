@@ -38,13 +38,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from visograsp_bt.core.types import OrientedBox, SceneObject
 from visograsp_bt.perception.box_metrics import intersection_volume_m3, overlap_of_smaller
 from visograsp_bt.perception.interfaces import KnownObject, ObjectDescription
 from visograsp_bt.perception.labels import is_container_label, label_similarity, query_similarity
 from visograsp_bt.perception.lifting import LiftingParams, fit_box, voxel_downsample
+from visograsp_bt.perception.near_points import NearPointIndex
 from visograsp_bt.perception.support import SupportParams, complete_to_support
 
 
@@ -121,14 +121,16 @@ class _Track:
     color_votes: dict[str, float]
     pattern_votes: dict[str, float]
     frames: set[int]
-    tree: cKDTree | None = None
-    """KD-tree of ``obj.points_world``, built on first use after the points changed."""
+    index: NearPointIndex | None = None
+    """Near-point index of ``obj.points_world``, built on first use after the points changed."""
 
-    def points_tree(self) -> cKDTree:
-        """KD-tree of the accumulated points (cached until they change)."""
-        if self.tree is None:
-            self.tree = cKDTree(self.obj.points_world)
-        return self.tree
+    def near_index(self, params: ObjectListParams) -> NearPointIndex:
+        """The near-point index of the accumulated points (cached until they change)."""
+        if self.index is None:
+            self.index = NearPointIndex(
+                self.obj.points_world, radius_m=params.point_near_m, voxel_m=params.lifting.voxel_size_m
+            )
+        return self.index
 
 
 def _vote(votes: dict[str, float], key: str, weight: float) -> str:
@@ -267,7 +269,7 @@ class ObjectList:
         if len(pts) > self.params.max_points:
             pts = pts[np.linspace(0, len(pts) - 1, self.params.max_points).astype(int)]
         track.obj.points_world = pts
-        track.tree = None
+        track.index = None
         track.raw_box = fit_box(pts, params=self.params.lifting)
         track.obj.box = track.raw_box
 
@@ -328,11 +330,6 @@ class ObjectList:
         p = self.params
         old = track.raw_box
         overlap = overlap_of_smaller(box, old)
-        near = _near_fraction(obs.points_world, track.points_tree(), p.point_near_m)
-        geometry = max(overlap, near)
-        close = float(np.linalg.norm(box.center_world - old.center_world)) <= p.merge_center_distance_m
-        if geometry < p.merge_min_overlap and not close:
-            return None
         label = _with_color(obs.description.label, obs.description.color)
         semantic = max(
             label_similarity(label, _with_color(lbl, track.obj.color)) for lbl in track.label_votes
@@ -340,6 +337,12 @@ class ObjectList:
         volumes = sorted([box.volume_m3, old.volume_m3])
         strong = overlap >= p.strong_overlap and volumes[0] >= p.strong_volume_ratio * volumes[1]
         if semantic < p.label_min_similarity and not strong:
+            return None
+        # The near-point test (a KD-tree query) runs last, and not at all when the boxes already nest.
+        near = track.near_index(p).near_fraction(obs.points_world) if overlap < 1.0 else 0.0
+        geometry = max(overlap, near)
+        close = float(np.linalg.norm(box.center_world - old.center_world)) <= p.merge_center_distance_m
+        if geometry < p.merge_min_overlap and not close:
             return None
         return geometry + semantic
 
@@ -378,12 +381,3 @@ def _with_color(label: str, color: str) -> str:
     if not color or color == "unknown" or color.lower() in label.lower():
         return label
     return f"{color} {label}"
-
-
-def _near_fraction(new: NDArray[np.float64], old: cKDTree, radius_m: float) -> float:
-    """Fraction of ``new`` points within ``radius_m`` of some point of the ``old`` tree."""
-    if len(new) == 0 or old.n == 0:
-        return 0.0
-    in_reach = np.all((new >= old.mins - radius_m) & (new <= old.maxes + radius_m), axis=1)
-    dist, _ = old.query(new[in_reach], k=1, distance_upper_bound=radius_m)
-    return float(np.count_nonzero(np.isfinite(dist)) / len(new))
