@@ -6,6 +6,7 @@ Services (``setup`` kwargs): ``world`` (arm). The view centre of the fixed views
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -70,6 +71,8 @@ class DecideGraspOrder(Leaf):
         """Below: tolerated overlap of the lower object's top and the upper one's bottom (m)."""
         gamma_hl_m: float = RelationParams.high_low_threshold_m
         """High/Low: top-height difference threshold gamma_HL (m)."""
+        view_planning: bool = True
+        """False: High occluders never trigger V-NBV (fixed-view ablations); the view is final."""
 
     def update(self) -> Status:
         """Decide for the current focus."""
@@ -95,6 +98,10 @@ class DecideGraspOrder(Leaf):
             at_stagnation=bool(self.read("at_stagnation", False)),
             params=params,
         )
+        if decision.kind is DecisionKind.VIEW_PLAN and not self.params.view_planning:
+            decision = dataclasses.replace(
+                decision, kind=DecisionKind.GRASP_TARGET, reason="fixed view: V-NBV disabled, view is final"
+            )
         current = decision.object_id
         removal = self.read("removal_id", None)
         stagnant_without_grasp = bool(self.read("at_stagnation", False)) and not (
@@ -223,8 +230,10 @@ class MoveToView(Leaf):
     top-down view. RUNNING while moving, SUCCESS when there (``at_stagnation`` reset to False),
     FAILURE (NO_IK / MOTION_FAILED) when the view cannot be reached.
 
-    ``initial`` returns to the joint configuration the run started in (the robot's observation pose),
-    which avoids a jump to another IK branch. Stops the arm when pre-empted.
+    A TCP below ``safe_height_m`` (after a grasp, or a protective stop in the clutter) first retreats
+    straight up, so the joint-space move does not sweep through the objects. ``initial`` returns to the
+    joint configuration the run started in (the robot's observation pose), which avoids a jump to
+    another IK branch. Stops the arm when pre-empted.
     Usage in YAML: ``- MoveToView: {name: ReturnToInitialView, view: initial}``
     """
 
@@ -240,6 +249,8 @@ class MoveToView(Leaf):
         """"initial" (the pose the run started in) or "top_down"."""
         radius_m: float = 0.5
         """Distance of the top-down view from the view centre (m)."""
+        safe_height_m: float = 0.30
+        """TCP height above the table from which joint-space moves are safe (m)."""
 
     def __init__(self, name: str, params: Any = None, *, remap: Any = None) -> None:
         super().__init__(name, params, remap=remap)
@@ -254,9 +265,23 @@ class MoveToView(Leaf):
         self._q_initial = self.world.arm.joint_state().positions.copy()
 
     def initialise(self) -> None:
-        """Start the move."""
+        """Retreat upward if low, else start the move to the view."""
+        assert self.world is not None
+        T_world_tcp = self.world.arm.tcp_pose()
+        self._retreating = T_world_tcp[2, 3] < self.params.safe_height_m
+        if self._retreating:
+            T_up = T_world_tcp.copy()
+            T_up[2, 3] = self.params.safe_height_m
+            self._state = self.world.arm.move_to_pose(T_up, linear=True)
+            if self._state.error is not MotionError.NONE:
+                self._retreating = False
+        if not self._retreating:
+            self._start_view_move()
+
+    def _start_view_move(self) -> None:
         assert self.world is not None and self._q_initial is not None
         arm = self.world.arm
+        self._retreating = False
         if self.params.view == "initial":
             self._state = arm.move_to_joints(self._q_initial)
         else:
@@ -265,15 +290,18 @@ class MoveToView(Leaf):
             self._state = arm.move_to_pose(camera_to_tcp(T_world_camera, arm.T_tcp_camera))
 
     def update(self) -> Status:
-        """Poll the move."""
+        """Poll the move (retreat first)."""
         assert self.world is not None
         state = self.world.arm.motion_state() if self._state.error is MotionError.NONE else self._state
+        if self._retreating and not state.active:
+            self._start_view_move()
+            return self.running(f"moving to the {self.params.view} view")
         if state.error is MotionError.UNREACHABLE:
             return self.fail(ErrorCode.NO_IK, f"{self.params.view} view unreachable: {state.message}")
-        if state.error not in (MotionError.NONE,):
+        if state.error is not MotionError.NONE:
             return self.fail(ErrorCode.MOTION_FAILED, f"move to {self.params.view} view failed: {state.message}")
         if state.active:
-            return self.running(f"moving to the {self.params.view} view")
+            return self.running("retreating upward" if self._retreating else f"moving to the {self.params.view} view")
         self.write("at_stagnation", False)
         return self.succeed(f"at the {self.params.view} view")
 

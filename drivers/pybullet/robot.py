@@ -64,6 +64,10 @@ class SimArmConfig:
         twist: limits of Cartesian velocity commands.
         protective_stop_force_n: normal force on any robot link (except exempt finger pads) that stops
             the motion with ``MotionError.COLLISION`` (N), as a real UR's protective stop does.
+        recovery_force_n: the protective-stop force during the first ``recovery_grace_s`` of the motion
+            that follows a protective stop, so the arm can back away from what it is pressing on (a
+            UR likewise lets the operator move out of a protective stop) (N).
+        recovery_grace_s: duration of that recovery allowance (s).
         position_gain: PyBullet position-control gain of the joint motors.
         velocity_gain: PyBullet velocity-control gain of the joint motors.
 
@@ -82,6 +86,8 @@ class SimArmConfig:
     workspace_max_world: tuple[float, float, float] = (0.7, 0.7, 1.2)
     twist: TwistLimits = field(default_factory=TwistLimits)
     protective_stop_force_n: float = 30.0
+    recovery_force_n: float = 300.0
+    recovery_grace_s: float = 0.5
     position_gain: float = 0.3
     velocity_gain: float = 1.0
 
@@ -142,6 +148,7 @@ class SimArm:
         self._stopping = False
         self._twist: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         self._state = MotionState(active=False, reached=True, message="idle")
+        self._recovery_until_s = -1.0
 
     @property
     def T_tcp_camera(self) -> Mat4:
@@ -333,6 +340,8 @@ class SimArm:
         return (q + qd_new * dt_s, qd_new, qdd), state
 
     def _start(self, traj: Trajectory, message: str) -> MotionState:
+        if self._state.error is MotionError.COLLISION:
+            self._recovery_until_s = self._clock() + self._config.recovery_grace_s
         self._traj, self._traj_start_s, self._stopping, self._twist = traj, self._clock(), False, None
         self._state = MotionState(active=True, reached=False, message=message)
         return self._state
@@ -358,7 +367,10 @@ class SimArm:
             if body_b == self._body or link_a in exempt:
                 continue
             forces[(link_a, body_b)] = forces.get((link_a, body_b), 0.0) + cp[9]
+        limit = self._config.protective_stop_force_n
+        if self._clock() < self._recovery_until_s:
+            limit = self._config.recovery_force_n
         for (link, other), force in sorted(forces.items()):
-            if force > self._config.protective_stop_force_n:
+            if force > limit:
                 return f"protective stop: robot link {link} pressed on body {other} with {force:.1f} N"
         return None

@@ -16,7 +16,10 @@ from drivers.pybullet.world import SimWorld
 from visograsp_bt.executive.observers import TickInfo
 
 OPEN_FOR_RESTORE_M = 0.07
-"""The gripper counts as open (safe to restore the scene under it) beyond this width (m)."""
+"""The gripper counts as open (safe to restore the scene under it) beyond this width (m)..."""
+
+CLEAR_FOR_RESTORE_M = 0.25
+"""... and the TCP as clear of the objects above this height (m)."""
 
 
 class RefereedWorld:
@@ -69,7 +72,8 @@ class TrialReferee:
                 self._finish(info.sim_time_s, bool(attempt.get("held")))
         if self._restore_pending:
             gripper = self.world.gripper
-            if not gripper.is_moving() and gripper.width_m() > OPEN_FOR_RESTORE_M:
+            clear = self.world.arm.tcp_pose()[2, 3] > CLEAR_FOR_RESTORE_M
+            if clear and not gripper.is_moving() and gripper.width_m() > OPEN_FOR_RESTORE_M:
                 self.referee.restore()
                 self._restore_pending = False
                 self.events.append({"t_s": info.sim_time_s, "kind": "scene_restored"})

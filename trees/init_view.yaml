@@ -1,0 +1,10 @@
+# Init view (paper §V): VISO-Grasp without V-NBV. Same as viso_grasp.yaml, except that the camera stays
+# at the initial 45 deg view: High occluders never move the camera, the view counts as final at once,
+# and the removal order is asked when no grasp there is good enough.
+tree: init_view
+
+parameters:
+  view_planning: false
+
+root:
+  include: {file: common.yaml, subtree: FetchTarget}
