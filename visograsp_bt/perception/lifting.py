@@ -42,6 +42,9 @@ MAD_TO_SIGMA = 1.4826
 WINDOW_MARGIN_PX = 2
 """Margin of the image window that :func:`lift_mask` works on, around the mask's bounding box (px)."""
 
+HULL_INSIDE_MARGIN_M = 1e-9
+"""A footprint point must lie this far inside the octagon of extreme points to skip the hull (m)."""
+
 MAX_GRID_CELLS = 2_000_000
 """Largest dense occupancy grid (cells) that :func:`euclidean_clusters` labels; beyond it, pair tests only."""
 
@@ -276,10 +279,32 @@ def _pca_rotation(points: NDArray[np.float64]) -> NDArray[np.float64]:
     return R
 
 
+def _maybe_on_hull(xy: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Points that may be convex-hull vertices: all but those inside the octagon of extreme points.
+
+    The points extreme along x, x+y, y, y-x and their opposites, in counter-clockwise order, span a
+    convex polygon inside the hull (Akl-Toussaint); a point inside it by more than ``HULL_INSIDE_MARGIN_M``
+    (against rounding) is no hull vertex, so qhull only needs the rest.
+    """
+    x, y = xy[:, 0], xy[:, 1]
+    s, d = x + y, y - x
+    order = [x.argmax(), s.argmax(), y.argmax(), d.argmax(), x.argmin(), s.argmin(), y.argmin(), d.argmin()]
+    extremes = np.array(order)
+    distinct = extremes[extremes != np.roll(extremes, 1)]
+    if len(distinct) < 3:
+        return np.ones(len(xy), dtype=bool)
+    corners = xy[distinct]
+    inside = np.ones(len(xy), dtype=bool)
+    for (cx, cy), (ex, ey) in zip(corners, np.roll(corners, -1, axis=0) - corners, strict=True):
+        inside &= ex * (y - cy) - ey * (x - cx) > HULL_INSIDE_MARGIN_M * np.hypot(ex, ey)
+    return ~inside
+
+
 def min_area_yaw(xy: NDArray[np.float64]) -> float:
     """Yaw (rad) of the minimum-area rectangle around 2D points (rotating calipers on the hull edges)."""
     try:
-        hull = xy[ConvexHull(xy).vertices]
+        candidates = xy[_maybe_on_hull(xy)]
+        hull = candidates[ConvexHull(candidates).vertices]
     except (QhullError, ValueError):
         centered = xy - xy.mean(axis=0)
         _, _, vt = np.linalg.svd(centered, full_matrices=False)

@@ -329,16 +329,19 @@ class ObjectList:
     def _association_score(self, obs: Observation, box: OrientedBox, track: _Track) -> float | None:
         p = self.params
         old = track.raw_box
-        overlap = overlap_of_smaller(box, old)
         label = _with_color(obs.description.label, obs.description.color)
         semantic = max(
             label_similarity(label, _with_color(lbl, track.obj.color)) for lbl in track.label_votes
         )
         volumes = sorted([box.volume_m3, old.volume_m3])
-        strong = overlap >= p.strong_overlap and volumes[0] >= p.strong_volume_ratio * volumes[1]
-        if semantic < p.label_min_similarity and not strong:
+        comparable = volumes[0] >= p.strong_volume_ratio * volumes[1]
+        if semantic < p.label_min_similarity and not comparable:
             return None
-        # The near-point test (a KD-tree query) runs last, and not at all when the boxes already nest.
+        # Cheap tests first: the box overlap is sampled, the near-point test queries a KD-tree (skipped
+        # when the boxes already nest).
+        overlap = overlap_of_smaller(box, old)
+        if semantic < p.label_min_similarity and overlap < p.strong_overlap:
+            return None
         near = track.near_index(p).near_fraction(obs.points_world) if overlap < 1.0 else 0.0
         geometry = max(overlap, near)
         close = float(np.linalg.norm(box.center_world - old.center_world)) <= p.merge_center_distance_m
