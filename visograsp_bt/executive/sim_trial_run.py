@@ -20,6 +20,7 @@ from drivers.pybullet.camera import SimCameraConfig
 from drivers.pybullet.trial import SimTrial
 from drivers.pybullet.world import SimWorldConfig
 from visograsp_bt import REPO_ROOT
+from visograsp_bt.core.types import OrientedBox
 from visograsp_bt.executive.loader import load_tree
 from visograsp_bt.executive.observers import Observer, TickInfo, TickLogger
 from visograsp_bt.executive.progress import ProgressPrinter
@@ -122,6 +123,25 @@ class _ProgressWithLabels(ProgressPrinter):
         super().on_tick(TickInfo(**{**info.__dict__, "blackboard": view}))
 
 
+PRIVILEGED_NEIGHBOUR_M = 0.15
+"""Breyer's baseline is given the boxes of the objects this close to the target's box (gap, m)."""
+
+
+def privileged_target_boxes(trial: SimTrial, *, radius_m: float = PRIVILEGED_NEIGHBOUR_M) -> dict[str, OrientedBox]:
+    """PRIVILEGED INPUT of Breyer's baseline only (hand-annotated in the paper): the referee's true boxes
+    of the target and of the objects whose axis-aligned boxes lie within ``radius_m`` of the target's."""
+    boxes = trial.referee.ground_truth_boxes()
+    if trial.scene.target not in boxes:
+        return {}
+    lo, hi = boxes[trial.scene.target].corners().min(axis=0), boxes[trial.scene.target].corners().max(axis=0)
+
+    def gap_m(box: OrientedBox) -> float:
+        c = box.corners()
+        return float(np.linalg.norm(np.maximum(0.0, np.maximum(c.min(axis=0) - hi, lo - c.max(axis=0)))))
+
+    return {label: box for label, box in boxes.items() if gap_m(box) <= radius_m}
+
+
 def build_services(trial: SimTrial, options: TrialOptions) -> dict[str, Any]:
     """The services the leaves receive in ``setup`` (perception, grasp generation and fusion)."""
     amov3d = build_amov3d(options.perception, segmentation_source=trial.world.camera.last_segmentation)
@@ -137,6 +157,7 @@ def build_services(trial: SimTrial, options: TrialOptions) -> dict[str, Any]:
         "grasp_generator": generator,
         "grasp_buffer": GraspBuffer(generator.num_bins),
         "vlm_blocking": options.perception.vlm != "http",
+        "privileged_target_boxes": privileged_target_boxes(trial),
     }
 
 
