@@ -19,13 +19,12 @@ Two box fits are offered (``LiftingParams.box_fit``):
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from collections.abc import Iterable
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from visograsp_bt.core.transforms import Mat4
@@ -173,10 +172,26 @@ def euclidean_clusters(points: NDArray[np.float64], radius_m: float) -> NDArray[
         cKDTree(points[reach]), radius_m, output_type="ndarray"
     )
     a, b = parts[others[near["i"]]], parts[reach[near["j"]]]
-    cross = a != b
-    graph = coo_matrix((np.ones(int(cross.sum())), (a[cross], b[cross])), shape=(n_parts, n_parts))
-    _, joined = connected_components(graph, directed=False)
-    return joined[parts].astype(np.int64)
+    links = np.unique(np.minimum(a, b) * n_parts + np.maximum(a, b))
+    root = _union(n_parts, zip((links // n_parts).tolist(), (links % n_parts).tolist(), strict=True))
+    return np.unique(root, return_inverse=True)[1].astype(np.int64)[parts]
+
+
+def _union(n: int, links: Iterable[tuple[int, int]]) -> NDArray[np.int64]:
+    """Union-find over ``n`` nodes: the root of each node after joining every linked pair (a few parts)."""
+    root = list(range(n))
+
+    def find(i: int) -> int:
+        while root[i] != i:
+            root[i] = root[root[i]]
+            i = root[i]
+        return i
+
+    for i, j in links:
+        ri, rj = find(i), find(j)
+        if ri != rj:
+            root[max(ri, rj)] = min(ri, rj)
+    return np.array([find(i) for i in range(n)], dtype=np.int64)
 
 
 def largest_clusters(points: NDArray[np.float64], *, params: LiftingParams) -> NDArray[np.float64]:
