@@ -1,0 +1,250 @@
+"""Domain leaves against the fake world: perception, planning and grasping adapters."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pytest
+from py_trees.blackboard import Blackboard
+from py_trees.common import Status
+
+from behaviours.base import ErrorCode, Leaf
+from behaviours.grasping import ExecuteGrasp, FuseGrasps, GraspCriteriaMet, ReleaseObject
+from behaviours.perception import CaptureFrame, FindOccluder
+from behaviours.planning import DecideGraspOrder, MoveAlongField, MoveToView
+from drivers.fake import FakeWorld
+from visograsp_bt.core.transforms import make_transform
+from visograsp_bt.core.types import GraspPose, GraspSet, OrientedBox, RGBDFrame, SceneObject
+from visograsp_bt.grasping.fusion import GraspBuffer
+from visograsp_bt.perception.interfaces import OccluderAnswer
+from visograsp_bt.planning.rules import DecisionKind, PlanningDecision
+
+
+@pytest.fixture(autouse=True)
+def clean_blackboard() -> Iterator[None]:
+    Blackboard.storage.clear()
+    yield
+    Blackboard.storage.clear()
+    Blackboard.clients.clear()
+
+
+def _obj(object_id: int, label: str, center: tuple[float, float, float], extent: tuple[float, float, float]) -> SceneObject:
+    box = OrientedBox(np.array(center), np.eye(3), np.array(extent))
+    return SceneObject(object_id, label, "red", "plain", "", box, np.zeros((0, 3)))
+
+
+def _bb(**values: Any) -> None:
+    for key, value in values.items():
+        Blackboard.set("/" + key, value)
+
+
+def _get(key: str) -> Any:
+    return Blackboard.get("/" + key)
+
+
+def _tick(leaf: Leaf, times: int = 1) -> list[Status]:
+    """Tick up to ``times`` times, stopping after the first tick that is not RUNNING."""
+    out = []
+    for _ in range(times):
+        leaf.tick_once()
+        out.append(leaf.status)
+        if leaf.status != Status.RUNNING:
+            break
+    return out
+
+
+@dataclass
+class StubAmov3D:
+    """Stands in for Amov3D: a fixed object list and a fixed occluder answer."""
+
+    objects_by_label: dict[str, SceneObject]
+    occluder: str | None = None
+    removed: list[int] = field(default_factory=list)
+
+    def find_occluder(self, target: str) -> OccluderAnswer:
+        return OccluderAnswer(self.occluder, {self.occluder or "": 3}, {"spatial": "covers it"}, "stub")
+
+    def find_object(self, label: str) -> SceneObject | None:
+        return self.objects_by_label.get(label)
+
+    def remove(self, object_id: int) -> bool:
+        self.removed.append(object_id)
+        return True
+
+    @property
+    def objects(self) -> Any:
+        stub = self
+
+        class _List:
+            def objects(self) -> list[SceneObject]:
+                return [o for o in stub.objects_by_label.values() if o.object_id not in stub.removed]
+
+        return _List()
+
+
+def test_capture_frame_writes_frame_and_rejects_empty_depth() -> None:
+    world = FakeWorld()
+    leaf = CaptureFrame("Capture")
+    leaf.setup(world=world)
+    # Expect: SUCCESS with a frame on the blackboard
+    assert _tick(leaf) == [Status.SUCCESS]
+    assert isinstance(_get("frame"), RGBDFrame)
+    empty = world.camera.capture()
+    world.camera.capture = lambda: RGBDFrame(  # type: ignore[method-assign]
+        empty.color, np.zeros_like(empty.depth_m), empty.intrinsics, empty.T_world_camera, 0.1, 2
+    )
+    # Expect: FAILURE (INVALID_INPUT) on a frame without valid depth
+    assert _tick(leaf) == [Status.FAILURE]
+    assert _get("error_code") is ErrorCode.INVALID_INPUT
+
+
+def test_decide_grasp_order_removes_object_lying_on_target_first() -> None:
+    target = _obj(1, "red cup", (0.0, 0.0, 0.05), (0.08, 0.08, 0.10))
+    ball = _obj(2, "tennis ball", (0.0, 0.0, 0.13), (0.065, 0.065, 0.065))
+    _bb(objects=[target, ball], target_id=1, occluder_id=None, removal_id=None, at_stagnation=False, grasp_quality={})
+    leaf = DecideGraspOrder("Decide")
+    leaf.setup(world=FakeWorld())
+    assert _tick(leaf) == [Status.SUCCESS]
+    assert _get("decision").kind is DecisionKind.REMOVE_OBJECT_ABOVE
+    assert _get("current_target_id") == 2
+
+
+def test_decide_grasp_order_uses_occluder_then_removal_order() -> None:
+    block = _obj(5, "wooden block", (-0.1, 0.0, 0.075), (0.05, 0.15, 0.15))
+    _bb(objects=[block], target_id=None, occluder_id=None, removal_id=None, at_stagnation=False, grasp_quality={})
+    leaf = DecideGraspOrder("Decide")
+    leaf.setup(world=FakeWorld())
+    # Expect: FAILURE while neither the target nor a presumed occluder is known
+    assert _tick(leaf) == [Status.FAILURE]
+    assert _get("error_code") is ErrorCode.TARGET_NOT_FOUND
+    other = _obj(6, "blue box", (0.2, 0.0, 0.03), (0.06, 0.06, 0.06))
+    _bb(objects=[block, other], occluder_id=5, removal_id=6, at_stagnation=True, grasp_quality={5: (0.2, 1.0)})
+    # Expect: the occluder is the focus; at stagnation without a good grasp the VLM's removal choice wins
+    assert _tick(leaf) == [Status.SUCCESS]
+    assert _get("current_target_id") == 6
+
+
+def test_fixed_view_turns_view_planning_into_grasping() -> None:
+    target = _obj(1, "pear", (0.0, 0.0, 0.03), (0.06, 0.06, 0.06))
+    tall = _obj(2, "cereal box", (-0.08, 0.0, 0.12), (0.05, 0.2, 0.24))
+    _bb(objects=[target, tall], target_id=1, occluder_id=None, removal_id=None, at_stagnation=False, grasp_quality={})
+    moving = DecideGraspOrder("Decide")
+    moving.setup(world=FakeWorld())
+    _tick(moving)
+    assert _get("decision").kind is DecisionKind.VIEW_PLAN
+    fixed = DecideGraspOrder("DecideFixed", DecideGraspOrder.Params(view_planning=False))
+    fixed.setup(world=FakeWorld())
+    _tick(fixed)
+    assert _get("decision").kind is DecisionKind.GRASP_TARGET
+
+
+def test_grasp_criteria_thresholds_and_stagnation() -> None:
+    leaf = GraspCriteriaMet("Ready", GraspCriteriaMet.Params(q_max=0.5, kappa_max=30.0))
+    leaf.setup(world=FakeWorld())
+    _bb(current_target_id=3, grasp_quality={3: (0.7, 10.0)}, at_stagnation=False)
+    assert _tick(leaf) == [Status.FAILURE]  # kappa* too low while the view still improves
+    _bb(at_stagnation=True)
+    assert _tick(leaf) == [Status.SUCCESS]  # criterion iii: q* alone at stagnation
+    _bb(grasp_quality={3: (0.4, 100.0)})
+    assert _tick(leaf) == [Status.FAILURE]  # q* below q_max never executes
+
+
+def test_find_occluder_asks_off_thread_and_writes_the_occluder() -> None:
+    block = _obj(5, "wooden block", (-0.1, 0.0, 0.075), (0.05, 0.15, 0.15))
+    stub = StubAmov3D({"wooden block": block}, occluder="wooden block")
+    _bb(target_label="red cup", vlm_log=[])
+    leaf = FindOccluder("AskVLM")
+    leaf.setup(world=FakeWorld(), amov3d=stub, vlm_blocking=False)
+    statuses = _tick(leaf, 50)  # bounded: the worker answers within a few ticks
+    # Expect: RUNNING ... then SUCCESS with the occluder's id and a log entry
+    assert statuses[-1] == Status.SUCCESS
+    assert _get("occluder_id") == 5
+    assert _get("vlm_log")[-1]["answer"] == "wooden block"
+
+
+def test_find_occluder_fails_when_the_vlm_names_nothing_known() -> None:
+    stub = StubAmov3D({}, occluder="ghost")
+    _bb(target_label="red cup", vlm_log=[])
+    leaf = FindOccluder("AskVLM")
+    leaf.setup(world=FakeWorld(), amov3d=stub, vlm_blocking=True)
+    assert _tick(leaf) == [Status.FAILURE]
+    assert _get("error_code") is ErrorCode.NO_OCCLUDER
+
+
+def test_move_to_view_and_move_along_field_without_occluders() -> None:
+    world = FakeWorld()
+    world.arm._tcp = make_transform(t=[0.0, 0.0, 0.5])
+    _bb(view_center=np.zeros(3), at_stagnation=True)
+    move = MoveToView("Return")
+    move.setup(world=world)
+    assert _tick(move) == [Status.SUCCESS]
+    assert _get("at_stagnation") is False
+    _bb(objects=[], decision=PlanningDecision(DecisionKind.GRASP_TARGET, 1), camera_path=None)
+    field_leaf = MoveAlongField("Field")
+    field_leaf.setup(world=world)
+    # Expect: nothing to plan -> SUCCESS at once, the view is final
+    assert _tick(field_leaf) == [Status.SUCCESS]
+    assert _get("at_stagnation") is True
+
+
+def _grasps(n: int, offset: float = 0.0) -> GraspSet:
+    # on the fake camera's depth surface (through the origin), so free-space carving keeps them
+    contacts = np.column_stack([np.full(n, offset), np.linspace(0, 0.05, n), np.zeros(n)])
+    mu = np.tile([1.0, 0.0, 0.0], (n, 1))
+    return GraspSet(contacts, mu, np.full(n, 10.0), np.ones((n, 4)), np.full(n, 0.05), np.full(n, 0.8))
+
+
+def test_fuse_grasps_fuses_new_views_only() -> None:
+    world = FakeWorld()
+    buffer = GraspBuffer(4)
+    leaf = FuseGrasps("Fuse")
+    leaf.setup(world=world, grasp_buffer=buffer)
+    frame = world.camera.capture()
+    _bb(frame=frame, frame_grasps=_grasps(3), objects=[], grasp_attempt={"number": 0})
+    _tick(leaf)
+    kappa_once = buffer.grasps().kappa.copy()
+    _tick(leaf)  # same camera pose: a repeated observation is not new evidence
+    np.testing.assert_allclose(buffer.grasps().kappa, kappa_once)
+    _bb(grasp_attempt={"number": 1})  # the scene may have changed: fuse again
+    _tick(leaf)
+    assert np.all(buffer.grasps().kappa > kappa_once)
+
+
+def test_execute_grasp_then_release_marks_target_held() -> None:
+    world = FakeWorld()
+    world.gripper.holds = True
+    target = _obj(1, "red cup", (0.0, 0.0, 0.05), (0.08, 0.08, 0.10))
+    stub = StubAmov3D({"red cup": target})
+    buffer = GraspBuffer(4)
+    _bb(grasp_pose=GraspPose(make_transform(t=[0.0, 0.0, 0.1]), 0.05, 0.8, 50.0, object_id=1), target_id=1)
+    execute = ExecuteGrasp("Execute")
+    execute.setup(world=world)
+    statuses = _tick(execute, 20)
+    # Expect: RUNNING through pre-grasp, approach, close, lift, then SUCCESS with the object held
+    assert Status.RUNNING in statuses and statuses[-1] == Status.SUCCESS
+    assert _get("grasp_attempt") == {"number": 1, "phase": "finished", "held": True, "object_id": 1}
+    release = ReleaseObject("Release")
+    release.setup(world=world, grasp_buffer=buffer, amov3d=stub)
+    assert _tick(release) == [Status.SUCCESS]
+    assert _get("target_held") is True and stub.removed == [1]
+
+
+def test_execute_grasp_reports_nothing_held() -> None:
+    world = FakeWorld()
+    _bb(grasp_pose=GraspPose(make_transform(t=[0.0, 0.0, 0.1]), 0.05, 0.8, 50.0, object_id=4))
+    execute = ExecuteGrasp("Execute")
+    execute.setup(world=world)
+    statuses = _tick(execute, 20)
+    assert statuses[-1] == Status.FAILURE
+    assert _get("error_code") is ErrorCode.GRASP_FAILED
+    assert _get("grasp_attempt")["held"] is False
+
+
+def test_leaves_register_their_types() -> None:
+    from visograsp_bt.executive.registry import default_registry
+
+    names = set(default_registry().names())
+    assert {"CaptureFrame", "UpdateObjectList", "DecideGraspOrder", "MoveAlongField", "ExecuteGrasp"} <= names
