@@ -11,12 +11,13 @@ class ExecutionCriteria:
 
     Attributes:
         q_max: the best grasp's quality q* must exceed this (criterion i). In ``visograsp grasps eval``
-            (8 trials x 8 classes x alone/pair) executed grasps with q* in [0.5, 0.8) all succeeded,
-            so 0.5 rejects only grasps with little antipodality or clearance left.
-        kappa_max: its baseline precision kappa* must exceed this (criterion ii). Measured in the same
-            evaluation: 30 lies near the 90th percentile of kappa* after one view (30.8) and the 75th
-            after three fused views (32.3); grasps above it succeeded 93 % after one view (n = 15) and
-            36 of 36 after three. Below it the tree keeps moving to better views until stagnation.
+            (8 classes x alone/pair x 8 seeds) executed grasps succeeded at 93-100 % in every q* bucket
+            from 0.5 up (n = 25-53 per bucket), so 0.5 rejects only grasps with little antipodality,
+            depth or clearance left.
+        kappa_max: its baseline precision kappa* must exceed this (criterion ii). In the same
+            evaluation 30 lies at the 90th percentile of kappa* after one view (32) and near the 75th
+            after three fused views (29); grasps above it succeeded 94 % after one view (n = 16) and
+            100 % after two or three (n = 19, 30). Below it the tree keeps moving to better views.
 
     """
 

@@ -12,7 +12,8 @@ tilted beyond the friction cone from horizontal gets zero antipodality):
 The width w is what the fingers must clear: the measured extent, plus ``inferred_width_extra_m`` when
 the far side was only inferred (the grasp centre c + w/2 mu then sits a little deeper on the hidden side).
 Approach bins are scored by a box model of the gripper against the cloud and the table; quality is
-antipodality x clearance x width margin; kappa is the vMF concentration implied by the normals'
+antipodality x grasp depth (how far the face rises above the contact) x clearance x
+width margin; kappa is the vMF concentration implied by the normals'
 local consistency, scaled down for grazing views, little support and an inferred opposite side.
 """
 
@@ -58,6 +59,8 @@ class GeometricParams:
             45 deg elevation: 1.71 R, edge normals at 45 deg).
         curved_edge_min_tilt: a far edge whose mean normal has at least this horizontal part is curved;
             its horizontal direction then stands in for the hidden far normal in the antipodality.
+        full_depth_m: a face rising this far above the contact earns the full grasp-depth score (m).
+        depth_weight: share of the quality that the grasp-depth score can take away.
         inferred_antipodality: antipodality credited to an opposite side that was not observed.
         inferred_kappa_factor: kappa multiplier for an inferred opposite side.
         kappa_cap: largest kappa one view can give a grasp.
@@ -87,6 +90,8 @@ class GeometricParams:
     inferred_width_extra_m: float = 0.01
     curved_extension: float = 0.24
     curved_edge_min_tilt: float = 0.3
+    full_depth_m: float = 0.03
+    depth_weight: float = 0.2
     inferred_antipodality: float = 0.7
     inferred_kappa_factor: float = 0.3
     kappa_cap: float = 200.0
@@ -182,7 +187,7 @@ class GeometricGraspGenerator:
     def _opposites(
         self, contacts: SurfaceCloud, search: SurfaceCloud, tree: cKDTree
     ) -> tuple[NDArray[np.float64], ...]:
-        """Contacts, baselines, widths (with and without the inferred safety extra), antipodality, kappa."""
+        """Contacts, baselines, widths (with and without the safety extra), antipodality x depth, kappa."""
         p = self.params
         g = p.gripper
         cos_cone = 1.0 / np.sqrt(1.0 + p.friction_coefficient**2)
@@ -228,6 +233,11 @@ class GeometricGraspGenerator:
         occ[qi[in_band], b] = True
         occ[:, 0] = True
         support = np.bincount(qi[in_band], minlength=m).astype(np.float64)
+        # Grasp depth: how far the near face rises above the contact (deep grasps hold, shallow ones tip).
+        near_face = in_band & (t < p.band_bin_m * p.band_gap_bins)
+        above = np.zeros(m)
+        np.maximum.at(above, qi[near_face], vert[near_face])
+        depth_score = np.clip(above / p.full_depth_m, 0.0, 1.0)
         empty = ~occ
         gap = np.ones((m, n_bins - p.band_gap_bins), dtype=bool)
         for k in range(p.band_gap_bins):
@@ -275,7 +285,8 @@ class GeometricGraspGenerator:
         kappa = np.minimum(k_near, k_far) * support / (support + p.support_half_points)
         keep &= antipodal > 0.0
         nominal = width - np.where(observed, 0.0, p.inferred_width_extra_m)
-        return contacts.points[keep], mu[keep], width[keep], nominal[keep], antipodal[keep], kappa[keep]
+        grip = antipodal * (1.0 - p.depth_weight + p.depth_weight * depth_score)
+        return contacts.points[keep], mu[keep], width[keep], nominal[keep], grip[keep], kappa[keep]
 
     def _approach_scores(
         self,
