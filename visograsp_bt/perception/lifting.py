@@ -18,8 +18,8 @@ Two box fits are offered (``LiftingParams.box_fit``):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
 from collections.abc import Iterable
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -48,7 +48,7 @@ MAX_GRID_CELLS = 2_000_000
 """Largest dense occupancy grid (cells) that :func:`euclidean_clusters` labels; beyond it, pair tests only."""
 
 GRID_CELL_SHRINK = 1e-9
-"""Relative shrink of the clustering grid cell, so rounding never puts linked-for-sure points too far apart."""
+"""Relative shrink of the clustering grid cell, so rounding never puts surely linked points too far apart."""
 
 
 @dataclass(frozen=True)
@@ -124,7 +124,9 @@ def voxel_downsample(points: NDArray[np.float64], voxel_size_m: float) -> NDArra
     if len(points) == 0 or voxel_size_m <= 0.0:
         return points
     _, inverse, counts = np.unique(voxel_keys(points, voxel_size_m), return_inverse=True, return_counts=True)
-    sums = np.column_stack([np.bincount(inverse, weights=points[:, k], minlength=len(counts)) for k in range(3)])
+    sums = np.column_stack(
+        [np.bincount(inverse, weights=points[:, k], minlength=len(counts)) for k in range(3)]
+    )
     return sums / counts[:, None]
 
 

@@ -46,7 +46,7 @@ class NearPointIndex:
         return (cells[:, 0] * self._dims[1] + cells[:, 1]) * self._dims[2] + cells[:, 2]
 
     def near_fraction(self, new: NDArray[np.float64]) -> float:
-        """Fraction of ``new`` points (N, 3) within ``radius_m`` of some indexed point (0 if either is empty)."""
+        """Fraction of ``new`` points (N, 3) within ``radius_m`` of an indexed point (0 if none or empty)."""
         if len(new) == 0 or self.tree.n == 0:
             return 0.0
         candidates = new[np.all((new >= self._lo) & (new <= self._hi), axis=1)]

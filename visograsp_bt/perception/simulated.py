@@ -110,7 +110,7 @@ frame all ask for the same one)."""
 
 
 def _instance_geometry(seg: InstanceSegmentation, min_visible_px: int) -> tuple[_InstanceGeometry, ...]:
-    """Instances with at least ``min_visible_px`` pixels, largest first (ties: lower id), memoised per frame."""
+    """Instances with at least ``min_visible_px`` pixels, largest first (ties: lower id); memoised."""
     if _last_geometry and _last_geometry[0][0] is seg and _last_geometry[0][1] == min_visible_px:
         return _last_geometry[0][2]
     ids, counts = np.unique(seg.instance_ids[seg.instance_ids >= 0], return_counts=True)

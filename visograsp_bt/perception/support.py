@@ -41,28 +41,63 @@ class SupportParams:
     container_wall_m: float = 0.01
 
 
+@dataclass(frozen=True)
+class _Bounds:
+    """Axis-aligned bounds of a box's corners: xy footprint and z range (world frame, m)."""
+
+    lo_xy: np.ndarray
+    hi_xy: np.ndarray
+    min_z: float
+    max_z: float
+
+    @staticmethod
+    def of(box: OrientedBox) -> _Bounds:
+        """Bounds of the box's 8 corners."""
+        corners = box.corners()
+        return _Bounds(
+            corners[:, :2].min(axis=0),
+            corners[:, :2].max(axis=0),
+            float(corners[:, 2].min()),
+            float(corners[:, 2].max()),
+        )
+
+    def overlaps_xy(self, other: _Bounds) -> bool:
+        """Whether the two xy footprints overlap (touching counts)."""
+        return bool(np.all(self.lo_xy <= other.hi_xy) and np.all(other.lo_xy <= self.hi_xy))
+
+
 def xy_overlap(a: OrientedBox, b: OrientedBox) -> bool:
     """Whether the xy footprints (axis-aligned bounds of the corners) of two boxes overlap."""
-    ca, cb = a.corners()[:, :2], b.corners()[:, :2]
-    return bool(np.all(ca.min(axis=0) <= cb.max(axis=0)) and np.all(cb.min(axis=0) <= ca.max(axis=0)))
+    return _Bounds.of(a).overlaps_xy(_Bounds.of(b))
 
 
 def support_height(
     oid: int, boxes: Mapping[int, OrientedBox], labels: Mapping[int, str], params: SupportParams
 ) -> float | None:
     """Height of the surface object ``oid`` rests on, or None if none lies at or below it."""
+    return _support_height(oid, boxes, {i: _Bounds.of(b) for i, b in boxes.items()}, labels, params)
+
+
+def _support_height(
+    oid: int,
+    boxes: Mapping[int, OrientedBox],
+    bounds: Mapping[int, _Bounds],
+    labels: Mapping[int, str],
+    params: SupportParams,
+) -> float | None:
+    """:func:`support_height` with the corner bounds of every box computed once."""
     if params.table_z_m is None:
         return None
-    box = boxes[oid]
+    box, own = boxes[oid], bounds[oid]
     surfaces = [params.table_z_m]
     for other_id, other in boxes.items():
-        if other_id == oid or not xy_overlap(box, other):
+        if other_id == oid or not own.overlaps_xy(bounds[other_id]):
             continue
-        surfaces.append(other.max_z)
+        surfaces.append(bounds[other_id].max_z)
         fits = max(box.extent_m[:2]) <= min(other.extent_m[:2]) - params.container_wall_m
         if is_container_label(labels[other_id]) and fits:
-            surfaces.append(other.min_z)
-    below = [z for z in surfaces if z <= box.min_z + params.tolerance_m]
+            surfaces.append(bounds[other_id].min_z)
+    below = [z for z in surfaces if z <= own.min_z + params.tolerance_m]
     return max(below) if below else None
 
 
@@ -81,11 +116,11 @@ def complete_to_support(
 
     """
     out = {}
+    bounds = {oid: _Bounds.of(box) for oid, box in boxes.items()}
     for oid, box in boxes.items():
-        support = (
-            support_height(oid, boxes, labels, params) if abs(box.R_world_box[2, 2]) >= UPRIGHT_COS else None
-        )
-        gap = box.min_z - support if support is not None else 0.0
+        upright = abs(box.R_world_box[2, 2]) >= UPRIGHT_COS
+        support = _support_height(oid, boxes, bounds, labels, params) if upright else None
+        gap = bounds[oid].min_z - support if support is not None else 0.0
         if 0.0 < gap <= params.max_gap_m:
             center = box.center_world - np.array([0.0, 0.0, gap / 2.0])
             extent = box.extent_m + np.array([0.0, 0.0, gap])
