@@ -34,6 +34,14 @@ def box_grid_points(box: OrientedBox, cells: int = IOU_GRID_CELLS) -> NDArray[np
     return box.center_world + (_unit_grid(cells) * box.extent_m) @ box.R_world_box.T
 
 
+def _fraction_inside(box: OrientedBox, points: NDArray[np.float64]) -> float:
+    """Fraction of ``points`` (N >= 1, world frame) inside ``box`` (as :meth:`OrientedBox.contains`)."""
+    local = np.abs((points - box.center_world) @ box.R_world_box)
+    half = box.extent_m / 2.0
+    inside = (local[:, 0] <= half[0]) & (local[:, 1] <= half[1]) & (local[:, 2] <= half[2])
+    return np.count_nonzero(inside) / len(points)
+
+
 def separated(a: OrientedBox, b: OrientedBox) -> bool:
     """Whether a plane separates the two boxes (separating-axis test over the 15 candidate axes).
 
@@ -55,8 +63,8 @@ def intersection_volume_m3(a: OrientedBox, b: OrientedBox, cells: int = IOU_GRID
         np.linalg.norm(a.extent_m) + np.linalg.norm(b.extent_m)
     ) or separated(a, b):
         return 0.0
-    in_b = float(np.mean(b.contains(box_grid_points(a, cells)))) * a.volume_m3
-    in_a = float(np.mean(a.contains(box_grid_points(b, cells)))) * b.volume_m3
+    in_b = _fraction_inside(b, box_grid_points(a, cells)) * a.volume_m3
+    in_a = _fraction_inside(a, box_grid_points(b, cells)) * b.volume_m3
     return 0.5 * (in_a + in_b)
 
 
