@@ -30,6 +30,7 @@ from drivers.protocols import MotionError
 from visograsp_bt.core.transforms import Mat4, make_transform, rotation_angle_rad
 from visograsp_bt.core.types import GraspSet, OrientedBox, RGBDFrame, SceneObject
 from visograsp_bt.grasping.fusion import GraspBuffer
+from visograsp_bt.grasping.generator import GraspGenerator
 from visograsp_bt.planning.information_gain import (
     CandidateParams,
     GainParams,
@@ -95,33 +96,34 @@ class TargetFromPrivilegedBox(Leaf):
         return self.succeed("target box known")
 
 
-class KeepGraspsInBox(Leaf):
-    """Keep the frame's grasps whose contact lies in the target box (grown by ``margin_m``). SUCCESS.
+class GenerateGraspsInBox(Leaf):
+    """Run the grasp generator on the latest frame, keeping only grasps whose contact lies in the target
+    box (grown by the generator's ROI margin). SUCCESS.
 
-    Usage in YAML: ``- KeepGraspsInBox: {name: KeepTargetGrasps, outputs: {box_grasps: target_grasps}}``
+    The original ran VGN on the TSDF of the target's region and kept the grasps in the box; here the
+    frame's cloud is sampled only inside the box, so the generator's contact budget is spent on the
+    target rather than on the whole scene.
+    Usage in YAML: ``- GenerateGraspsInBox: {name: GenerateTargetGrasps}``
     """
 
     READS = {
-        "frame_grasps": Port(GraspSet, "this frame's grasps (world frame)"),
+        "frame": Port(RGBDFrame, "latest RGB-D frame"),
         "target_box": Port(tuple, "(lower, upper) axis-aligned box of the target (m)"),
     }
-    WRITES = {"box_grasps": Port(GraspSet, "the grasps whose contact lies in the target box")}
+    WRITES = {"frame_grasps": Port(GraspSet, "this frame's grasps on the target (world frame)")}
 
-    @dataclass(frozen=True)
-    class Params:
-        """Parameters of KeepGraspsInBox."""
-
-        margin_m: float = 0.01
-        """Growth of the box on every side, for contacts on its faces measured with depth noise (m)."""
+    def setup(self, **kwargs: Any) -> None:
+        """Receive the ``grasp_generator``."""
+        super().setup(**kwargs)
+        self.generator: GraspGenerator = self.require(kwargs, "grasp_generator")
 
     def update(self) -> Status:
-        """Filter."""
-        grasps: GraspSet = self.read("frame_grasps")
+        """Generate inside the box."""
         lower, upper = self.read("target_box")
-        m = self.params.margin_m
-        inside = np.all((grasps.contacts >= lower - m) & (grasps.contacts <= upper + m), axis=1)
-        self.write("box_grasps", grasps.take(inside))
-        return self.succeed("grasps on the target kept" if inside.any() else "no grasp on the target")
+        roi = OrientedBox(center_world=0.5 * (lower + upper), R_world_box=np.eye(3), extent_m=upper - lower)
+        grasps = self.generator.generate(self.read("frame"), roi=roi)
+        self.write("frame_grasps", grasps)
+        return self.succeed("grasps on the target generated" if len(grasps) else "no grasp on the target")
 
 
 class IntegrateTsdf(Leaf):
@@ -303,7 +305,8 @@ class MoveToViewPose(Leaf):
         angle_tolerance_deg: float = 5.0
         """... and this rotation (deg)."""
         stall_ticks: int = 10
-        """Ticks without ``stall_progress_m`` of progress after which the move gives up (reach limit)."""
+        """Ticks without ``stall_progress_m`` of progress toward the position after which the move gives
+        up (reach limit); once at the position, only the rotation continues."""
         stall_progress_m: float = 0.002
         """Progress expected within ``stall_ticks`` (m)."""
 
@@ -328,9 +331,11 @@ class MoveToViewPose(Leaf):
         if distance <= self.params.position_tolerance_m and angle_deg <= self.params.angle_tolerance_deg:
             arm.stop()
             return self.succeed("at the next-best view")
-        self._distances.append(distance)
+        if distance > self.params.position_tolerance_m:
+            self._distances.append(distance)
         window = self._distances[-self.params.stall_ticks - 1 :]
-        if len(window) > self.params.stall_ticks and window[0] - window[-1] < self.params.stall_progress_m:
+        stalled = len(window) > self.params.stall_ticks and window[0] - window[-1] < self.params.stall_progress_m
+        if stalled and distance > self.params.position_tolerance_m:
             arm.stop()
             return self.succeed("stalled short of the next-best view")
         step = min(distance, self.params.max_speed_mps * self.params.period_s)
@@ -414,7 +419,7 @@ class NbvSearchDone(Leaf):
 
 LEAVES: tuple[type[Leaf], ...] = (
     TargetFromPrivilegedBox,
-    KeepGraspsInBox,
+    GenerateGraspsInBox,
     IntegrateTsdf,
     SelectNextBestView,
     MoveToViewPose,

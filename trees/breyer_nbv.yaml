@@ -2,8 +2,8 @@
 # PRIVILEGED INPUT: like the paper's comparison (hand-annotated there), it is given the axis-aligned
 # boxes of the target and the objects near it; in simulation from the referee's ground truth
 # (service privileged_target_boxes, read only by TargetFromPrivilegedBox). No VLM, no detector.
-# Every tick: integrate the frame into a TSDF around the target box, generate grasps on the frame and
-# keep those touching the target box (no fusion across frames). A few times per second: information
+# Every tick: integrate the frame into a TSDF around the target box, generate grasps on the frame with
+# their contacts in the target box (no fusion across frames). A few times per second: information
 # gain of the reachable half-sphere views (two rings x eight azimuths) by ray casting into the target
 # box; move toward the best view. Stop when the best grasp is stable with high quality, the gain is
 # exhausted, or after max_views views; then grasp. Same grasp cycle as viso_grasp.yaml: after every
@@ -28,9 +28,8 @@ subtrees:
         - CaptureFrame: {name: Capture}
         - TargetFromPrivilegedBox: {name: PrivilegedTargetBox}
         - IntegrateTsdf: {name: IntegrateTsdf}
-        - GenerateGrasps: {name: GenerateGrasps}
-        - KeepGraspsInBox: {name: KeepTargetGrasps, outputs: {box_grasps: target_grasps}}
-        - FuseGrasps: {name: LatestGrasps, fuse: false, inputs: {frame_grasps: target_grasps}}
+        - GenerateGraspsInBox: {name: GenerateTargetGrasps}
+        - FuseGrasps: {name: LatestGrasps, fuse: false}
 
   StopOrMove:
     Selector:

@@ -1,0 +1,130 @@
+"""Breyer's baseline tree: the file loads; the target box, the grasps in it and the stop rule."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from behaviours.breyer import GenerateGraspsInBox, NbvSearchDone, TargetFromPrivilegedBox, axis_aligned
+from visograsp_bt.core.types import GraspSet, OrientedBox
+from visograsp_bt.executive.loader import load_tree
+
+TREE = Path(__file__).resolve().parents[1] / "trees" / "breyer_nbv.yaml"
+
+
+def test_tree_loads_with_the_run_keys() -> None:
+    tree = load_tree(TREE, provided_keys=("target_label", "view_center"))
+    types = set(tree.node_types.values())
+    assert {"IntegrateTsdf", "SelectNextBestView", "MoveToViewPose", "NbvSearchDone"} <= types
+    assert {"ExecuteGrasp", "SelectGrasp", "ReleaseObject", "TargetFromPrivilegedBox"} <= types
+    assert "UpdateObjectList" not in types  # no detector, no VLM: the target comes from its box
+    py_trees.blackboard.Blackboard.clear()
+
+
+def _writer(*keys: str) -> py_trees.blackboard.Client:
+    client = py_trees.blackboard.Client(name="test")
+    for key in keys:
+        client.register_key(key=key, access=py_trees.common.Access.WRITE)
+    return client
+
+
+def test_target_box_is_axis_aligned_and_becomes_the_only_object() -> None:
+    py_trees.blackboard.Blackboard.clear()
+    yaw = np.radians(45.0)
+    R = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+    box = OrientedBox(np.array([0.1, 0.0, 0.05]), R, np.array([0.1, 0.1, 0.1]))
+    leaf = TargetFromPrivilegedBox("TargetBox")
+    leaf.setup(privileged_target_boxes={"pringles can": box})
+    _writer("target_label").target_label = "pringles can"
+    leaf.tick_once()
+    assert leaf.status == Status.SUCCESS
+    lower, upper = leaf.bb.get("target_box")
+    assert np.allclose(upper - lower, [0.1 * np.sqrt(2.0), 0.1 * np.sqrt(2.0), 0.1])
+    assert np.allclose((lower, upper), axis_aligned(box))
+    objects = leaf.bb.get("objects")
+    assert len(objects) == 1 and leaf.bb.get("current_target_id") == objects[0].object_id
+    _writer("target_label").target_label = "red cup"
+    leaf.tick_once()
+    assert leaf.status == Status.FAILURE
+    py_trees.blackboard.Blackboard.clear()
+
+
+class _RoiGenerator:
+    """Records the region of interest it is asked for and returns one grasp at its centre."""
+
+    def __init__(self) -> None:
+        self.roi: OrientedBox | None = None
+
+    def generate(self, frame: object, *, roi: OrientedBox | None = None) -> GraspSet:
+        self.roi = roi
+        assert roi is not None
+        c = np.asarray(roi.center_world)[None, :]
+        return GraspSet(c, np.array([[1.0, 0.0, 0.0]]), np.ones(1), np.ones((1, 4)), np.full(1, 0.05), np.ones(1))
+
+
+def test_grasps_are_generated_inside_the_target_box_only() -> None:
+    py_trees.blackboard.Blackboard.clear()
+    generator = _RoiGenerator()
+    leaf = GenerateGraspsInBox("Generate")
+    leaf.setup(grasp_generator=generator)
+    writer = _writer("frame", "target_box")
+    writer.frame = object()
+    lower, upper = np.array([-0.04, -0.04, 0.0]), np.array([0.04, 0.06, 0.2])
+    writer.target_box = (lower, upper)
+    leaf.tick_once()
+    assert leaf.status == Status.SUCCESS
+    assert generator.roi is not None
+    assert np.allclose(generator.roi.corners().min(axis=0), lower)
+    assert np.allclose(generator.roi.corners().max(axis=0), upper)
+    assert len(leaf.bb.get("frame_grasps")) == 1
+    py_trees.blackboard.Blackboard.clear()
+
+
+class _Frame:
+    def __init__(self, seq: int) -> None:
+        self.seq = seq
+
+
+class _Best:
+    def __init__(self, center: np.ndarray, quality: float) -> None:
+        self.quality = quality
+        self.grasp = GraspSet(
+            center[None, :], np.array([[1.0, 0.0, 0.0]]), np.ones(1), np.ones((1, 4)), np.zeros(1), np.full(1, quality)
+        )
+
+
+class _Buffer:
+    def __init__(self) -> None:
+        self.best: _Best | None = None
+
+    def best_grasp(self, object_id: int | None = None) -> _Best | None:
+        return self.best
+
+
+def test_stop_rule_needs_a_stable_good_grasp_or_exhaustion() -> None:
+    py_trees.blackboard.Blackboard.clear()
+    buffer = _Buffer()
+    leaf = NbvSearchDone("Stop", NbvSearchDone.Params(stable_updates=3, min_quality=0.5, max_views=50))
+    leaf.setup(grasp_buffer=buffer)
+    writer = _writer("frame", "current_target_id", "tsdf", "tsdf_views", "ig_exhausted")
+    writer.current_target_id, writer.tsdf, writer.tsdf_views, writer.ig_exhausted = 0, object(), 1, False
+
+    def tick(seq: int, best: _Best | None) -> Status:
+        writer.frame, buffer.best = _Frame(seq), best
+        leaf.tick_once()
+        return leaf.status
+
+    good = _Best(np.zeros(3), 0.8)
+    assert [tick(i, good) for i in range(3)] == [Status.FAILURE, Status.FAILURE, Status.SUCCESS]
+    writer.tsdf = object()  # a fresh TSDF restarts the history
+    assert tick(3, good) == Status.FAILURE
+    assert [tick(s, b) for s, b in ((4, _Best(np.zeros(3), 0.3)), (5, good), (6, good))] == [Status.FAILURE] * 3
+    assert tick(7, _Best(np.array([0.1, 0.0, 0.0]), 0.9)) == Status.FAILURE  # moved: not stable
+    writer.ig_exhausted = True
+    assert tick(8, None) == Status.SUCCESS
+    writer.ig_exhausted, writer.tsdf_views = False, 50
+    assert tick(9, None) == Status.SUCCESS
+    py_trees.blackboard.Blackboard.clear()
