@@ -29,6 +29,7 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from visograsp_bt.core.transforms import Mat4
 from visograsp_bt.core.types import CameraIntrinsics, OrientedBox, backproject_pixels
+from visograsp_bt.perception.columns import column_max, column_min, rows_within
 
 BoxFit = Literal["pca", "upright"]
 
@@ -114,8 +115,8 @@ def voxel_keys(points: NDArray[np.float64], cell_m: float) -> NDArray[np.int64]:
     bounding grid), so sorting or hashing works on one int64 instead of rows of three.
     """
     cells = np.floor(points / cell_m).astype(np.int64)
-    cells -= cells.min(axis=0)
-    span = cells.max(axis=0) + 1
+    cells -= column_min(cells)
+    span = column_max(cells) + 1
     return (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
 
 
@@ -140,8 +141,8 @@ def _grid_components(points: NDArray[np.float64], radius_m: float) -> NDArray[np
     """
     cell = radius_m / (2.0 * np.sqrt(3.0)) * (1.0 - GRID_CELL_SHRINK)
     cells = np.floor(points / cell).astype(np.int64)
-    cells -= cells.min(axis=0)
-    dims = cells.max(axis=0) + 1
+    cells -= column_min(cells)
+    dims = column_max(cells) + 1
     if int(np.prod(dims)) > MAX_GRID_CELLS:
         return np.arange(len(points), dtype=np.int64)
     grid = np.zeros(tuple(dims), dtype=bool)
@@ -168,8 +169,8 @@ def euclidean_clusters(points: NDArray[np.float64], radius_m: float) -> NDArray[
     if n_parts == 1:
         return parts
     others = np.flatnonzero(parts != np.argmax(np.bincount(parts)))
-    lo, hi = points[others].min(axis=0) - radius_m, points[others].max(axis=0) + radius_m
-    reach = np.flatnonzero(np.all((points >= lo) & (points <= hi), axis=1))
+    lo, hi = column_min(points[others]) - radius_m, column_max(points[others]) + radius_m
+    reach = np.flatnonzero(rows_within(points, lo, hi))
     near = cKDTree(points[others]).sparse_distance_matrix(
         cKDTree(points[reach]), radius_m, output_type="ndarray"
     )
@@ -354,7 +355,7 @@ def fit_box(points: NDArray[np.float64], *, params: LiftingParams) -> OrientedBo
         lo = np.percentile(local, params.extent_percentile, axis=0)
         hi = np.percentile(local, 100.0 - params.extent_percentile, axis=0)
     else:
-        lo, hi = local.min(axis=0), local.max(axis=0)
+        lo, hi = column_min(local), column_max(local)
     center_local = 0.5 * (lo + hi)
     extent = np.maximum(hi - lo, params.min_extent_m)
     return OrientedBox(center_world=R @ center_local, R_world_box=R, extent_m=extent)

@@ -15,6 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from visograsp_bt.perception.columns import rows_within
+
 
 class NearPointIndex:
     """KD-tree and occupied voxels of one point set, for :meth:`near_fraction` queries."""
@@ -49,7 +51,7 @@ class NearPointIndex:
         """Fraction of ``new`` points (N, 3) within ``radius_m`` of an indexed point (0 if none or empty)."""
         if len(new) == 0 or self.tree.n == 0:
             return 0.0
-        candidates = new[np.all((new >= self._lo) & (new <= self._hi), axis=1)]
+        candidates = new[rows_within(new, self._lo, self._hi)]
         n_near = 0
         if self._use_voxels and len(candidates):
             keys = self._keys(candidates)
