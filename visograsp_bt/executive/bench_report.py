@@ -37,6 +37,8 @@ RANDOM_SUITES = ("random-pile", "random-packed")
 CUSTOM_SUITE = "custom"
 
 FIGURE_DPI = 110
+PLOT_TOP_PERCENT = 122.0
+"""Upper y limit of the percent charts: room for the legend above 100 %."""
 BAR_GROUP_WIDTH = 0.8
 """Share of a scene's slot the bars of all trees take."""
 
@@ -241,12 +243,16 @@ def plot_summary(tables: BenchTables, path: Path) -> None:
             ax.bar(xs, [value(c.ours) or 0.0 for c in cells], width, label=tree)
             paper = [(x, value(c.paper)) for x, c in zip(xs, cells, strict=True) if c.paper is not None]
             if paper:
-                ax.scatter([x for x, _ in paper], [v for _, v in paper], color="black", marker="_", s=120, zorder=3)
+                marker_label = "paper (real robot)" if i == 0 else None
+                ax.scatter([x for x, _ in paper], [v for _, v in paper], color="black", marker="_", s=120,
+                           zorder=3, label=marker_label)
         ax.set_ylabel(label)
-        ax.set_ylim(0, 105)
+        ax.set_ylim(0, PLOT_TOP_PERCENT)
+        ax.set_yticks(range(0, 101, 20))
         ax.set_xticks(range(len(scenes)), scenes, rotation=20, ha="right", fontsize=8)
         ax.grid(axis="y", alpha=0.3)
-    axes[0].legend(fontsize=8, ncols=max(1, len(trees)), loc="upper left")
+    if trees:
+        axes[0].legend(fontsize=8, ncols=len(trees) + 1, loc="upper left")
     axes[0].set_title("Table I in simulation (black: paper, real robot)")
     _table_two_panel(axes[2], tables.rows)
     fig.tight_layout()
