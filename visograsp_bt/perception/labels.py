@@ -14,6 +14,7 @@ the other words. :func:`label_similarity` scores two labels in [0, 1]:
 from __future__ import annotations
 
 import re
+from functools import lru_cache
 
 COLOR_WORDS: frozenset[str] = frozenset(
     {
@@ -63,6 +64,8 @@ SPECIFIC_CONFLICT_PENALTY = 0.3
 MISSING_SPECIFIC_PENALTY = 0.3
 WORD_OVERLAP_WEIGHT = 0.6
 GENERIC_COLOR_SCORE = 0.6
+SIMILARITY_CACHE_SIZE = 4096
+"""Label pairs whose similarity is memoised (AMOV3D compares the same few labels in every frame)."""
 STOP_WORDS: frozenset[str] = frozenset(
     {"a", "an", "the", "of", "object", "thing", "item", "small", "large", "big"}
 )
@@ -107,8 +110,9 @@ def _group(noun: str) -> int:
     return -1
 
 
+@lru_cache(maxsize=SIMILARITY_CACHE_SIZE)
 def label_similarity(a: str, b: str) -> float:
-    """Similarity of two labels in [0, 1] (rules in the module docstring)."""
+    """Similarity of two labels in [0, 1] (rules in the module docstring); memoised (pure)."""
     wa, wb = words(a), words(b)
     if not wa or not wb:
         return 0.0
@@ -133,6 +137,7 @@ def label_similarity(a: str, b: str) -> float:
     return WORD_OVERLAP_WEIGHT * len(sa & sb) / len(union) if union else 0.0
 
 
+@lru_cache(maxsize=SIMILARITY_CACHE_SIZE)
 def query_similarity(query: str, candidate: str) -> float:
     """How well ``candidate`` answers ``query`` (a target prompt or detector prompt), in [0, 1].
 
