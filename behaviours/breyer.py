@@ -98,7 +98,8 @@ class TargetFromPrivilegedBox(Leaf):
 
 class GenerateGraspsInBox(Leaf):
     """Run the grasp generator on the latest frame, keeping only grasps whose contact lies in the target
-    box (grown by the generator's ROI margin). SUCCESS.
+    box (grown by the generator's ROI margin) and whose other finger does too (grown by
+    ``far_margin_m``: a grasp closing on the target and a neighbour is not a grasp of the target). SUCCESS.
 
     The original ran VGN on the TSDF of the target's region and kept the grasps in the box; here the
     frame's cloud is sampled only inside the box, so the generator's contact budget is spent on the
@@ -112,6 +113,13 @@ class GenerateGraspsInBox(Leaf):
     }
     WRITES = {"frame_grasps": Port(GraspSet, "this frame's grasps on the target (world frame)")}
 
+    @dataclass(frozen=True)
+    class Params:
+        """Parameters of GenerateGraspsInBox."""
+
+        far_margin_m: float = 0.02
+        """Growth of the box for the second finger (its hidden side is inferred a little wide) (m)."""
+
     def setup(self, **kwargs: Any) -> None:
         """Receive the ``grasp_generator``."""
         super().setup(**kwargs)
@@ -122,6 +130,9 @@ class GenerateGraspsInBox(Leaf):
         lower, upper = self.read("target_box")
         roi = OrientedBox(center_world=0.5 * (lower + upper), R_world_box=np.eye(3), extent_m=upper - lower)
         grasps = self.generator.generate(self.read("frame"), roi=roi)
+        far = grasps.contacts + grasps.widths[:, None] * grasps.baseline_mu
+        m = self.params.far_margin_m
+        grasps = grasps.take(np.all((far >= lower - m) & (far <= upper + m), axis=1))
         self.write("frame_grasps", grasps)
         return self.succeed("grasps on the target generated" if len(grasps) else "no grasp on the target")
 
@@ -346,14 +357,14 @@ class MoveToViewPose(Leaf):
 
 
 class NbvSearchDone(Leaf):
-    """Breyer's stop rule: SUCCESS when the target's best grasp has been stable with high quality for
-    ``stable_updates`` updates, when the gain is exhausted, or after ``max_views`` views; else FAILURE
-    (NO_GRASP: keep looking).
+    """Breyer's stop rule: SUCCESS when the target's best grasp is stable with high quality, when the
+    gain is exhausted, or after ``max_views`` views; else FAILURE (NO_GRASP: keep looking).
 
-    Stable: over the last ``stable_updates`` new frames the target had a best grasp each time, every
-    quality above ``min_quality``, every grasp centre within ``stable_radius_m`` of the latest (the
-    original: the best grasp's voxel had a non-zero quality in each of the last T updates and a mean
-    above 0.9). The history restarts with every new TSDF.
+    Stable (original ``best_grasp_prediction_is_stable``: the quality at the best grasp's voxel was
+    non-zero in each of the last T updates, with a mean above 0.9): in each of the last
+    ``stable_updates`` new frames some grasp on the target lay within ``stable_radius_m`` of the
+    current best grasp's centre, and the mean of their best qualities exceeds ``min_quality``. The
+    history restarts with every new TSDF.
     Usage in YAML: ``- NbvSearchDone: {name: StopRule, max_views: 80}``
     """
 
@@ -370,11 +381,11 @@ class NbvSearchDone(Leaf):
         """Parameters of NbvSearchDone."""
 
         stable_updates: int = 10
-        """Updates the best grasp must stay (original T = 10)."""
+        """Updates the best grasp's location must have had grasps in (original T = 10)."""
         min_quality: float = 0.5
-        """Quality every one of them must exceed (our generator's q_max; the original used 0.9 of VGN)."""
+        """Their mean quality must exceed this (our generator's q_max; the original used 0.9 of VGN)."""
         stable_radius_m: float = 0.02
-        """Largest distance of their centres from the latest one (m)."""
+        """A grasp this close to the best grasp's centre counts for its location (m; original: one voxel)."""
         max_views: int = 80
         """Views after which the search stops (original ``max_views``)."""
 
@@ -382,11 +393,12 @@ class NbvSearchDone(Leaf):
         """Receive the ``grasp_buffer``."""
         super().setup(**kwargs)
         self.buffer: GraspBuffer = self.require(kwargs, "grasp_buffer")
-        self._history: list[NDArray[np.float64] | None] = []
+        self._history: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
         self._volume: object = None
         self._last_seq = -1
 
     def _record(self) -> None:
+        """Append the target's grasps (centres, qualities) of a new frame to the history."""
         frame: RGBDFrame = self.read("frame")
         volume = self.read("tsdf", None)
         if volume is not self._volume:
@@ -394,16 +406,21 @@ class NbvSearchDone(Leaf):
         if frame.seq == self._last_seq:
             return
         self._last_seq = frame.seq
-        best = self.buffer.best_grasp(self.read("current_target_id", None))
-        ok = best is not None and best.quality > self.params.min_quality
-        self._history = [*self._history, best.grasp.centers[0] if ok and best is not None else None]
-        self._history = self._history[-self.params.stable_updates :]
+        grasps = self.buffer.grasps().take(self.buffer.ranked_indices(self.read("current_target_id", None)))
+        self._history = [*self._history, (grasps.centers, grasps.quality)][-self.params.stable_updates :]
 
     def _stable(self) -> bool:
-        if len(self._history) < self.params.stable_updates or any(c is None for c in self._history):
+        best = self.buffer.best_grasp(self.read("current_target_id", None))
+        if best is None or len(self._history) < self.params.stable_updates:
             return False
-        centers = np.array(self._history)
-        return bool(np.all(np.linalg.norm(centers - centers[-1], axis=1) <= self.params.stable_radius_m))
+        center = best.grasp.centers[0]
+        qualities = []
+        for centers, quality in self._history:
+            near = np.linalg.norm(centers - center, axis=1) <= self.params.stable_radius_m
+            if not near.any():
+                return False
+            qualities.append(float(quality[near].max()))
+        return float(np.mean(qualities)) > self.params.min_quality
 
     def update(self) -> Status:
         """Check the rule."""

@@ -88,20 +88,33 @@ class _Frame:
         self.seq = seq
 
 
+def _grasps(centers: list[list[float]], quality: list[float]) -> GraspSet:
+    n = len(centers)
+    c = np.array(centers, dtype=float).reshape(n, 3)
+    return GraspSet(c, np.tile([1.0, 0.0, 0.0], (n, 1)), np.ones(n), np.ones((n, 4)), np.zeros(n), np.array(quality))
+
+
 class _Best:
-    def __init__(self, center: np.ndarray, quality: float) -> None:
-        self.quality = quality
-        self.grasp = GraspSet(
-            center[None, :], np.array([[1.0, 0.0, 0.0]]), np.ones(1), np.ones((1, 4)), np.zeros(1), np.full(1, quality)
-        )
+    def __init__(self, grasp: GraspSet) -> None:
+        self.grasp = grasp
+        self.quality = float(grasp.quality[0])
 
 
 class _Buffer:
+    """The part of GraspBuffer the stop rule uses, holding one frame's grasps of the target."""
+
     def __init__(self) -> None:
-        self.best: _Best | None = None
+        self.current = _grasps([], [])
+
+    def grasps(self) -> GraspSet:
+        return self.current
+
+    def ranked_indices(self, object_id: int | None = None) -> np.ndarray:
+        return np.argsort(-self.current.quality)
 
     def best_grasp(self, object_id: int | None = None) -> _Best | None:
-        return self.best
+        ranked = self.ranked_indices(object_id)
+        return None if len(ranked) == 0 else _Best(self.current.take(ranked[:1]))
 
 
 def test_stop_rule_needs_a_stable_good_grasp_or_exhaustion() -> None:
@@ -111,20 +124,26 @@ def test_stop_rule_needs_a_stable_good_grasp_or_exhaustion() -> None:
     leaf.setup(grasp_buffer=buffer)
     writer = _writer("frame", "current_target_id", "tsdf", "tsdf_views", "ig_exhausted")
     writer.current_target_id, writer.tsdf, writer.tsdf_views, writer.ig_exhausted = 0, object(), 1, False
+    seq = iter(range(100))
 
-    def tick(seq: int, best: _Best | None) -> Status:
-        writer.frame, buffer.best = _Frame(seq), best
+    def tick(grasps: GraspSet) -> Status:
+        writer.frame, buffer.current = _Frame(next(seq)), grasps
         leaf.tick_once()
         return leaf.status
 
-    good = _Best(np.zeros(3), 0.8)
-    assert [tick(i, good) for i in range(3)] == [Status.FAILURE, Status.FAILURE, Status.SUCCESS]
+    here, there = [0.0, 0.0, 0.0], [0.1, 0.0, 0.0]
+    good = _grasps([here, there], [0.8, 0.6])
+    assert [tick(good) for _ in range(3)] == [Status.FAILURE, Status.FAILURE, Status.SUCCESS]
+    # the best grasp moved 'there': it had grasps in all three updates (0.6, 0.6, 0.9): stable
+    assert tick(_grasps([there], [0.9])) == Status.SUCCESS
     writer.tsdf = object()  # a fresh TSDF restarts the history
-    assert tick(3, good) == Status.FAILURE
-    assert [tick(s, b) for s, b in ((4, _Best(np.zeros(3), 0.3)), (5, good), (6, good))] == [Status.FAILURE] * 3
-    assert tick(7, _Best(np.array([0.1, 0.0, 0.0]), 0.9)) == Status.FAILURE  # moved: not stable
+    assert tick(good) == Status.FAILURE
+    assert tick(_grasps([here], [0.1])) == Status.FAILURE
+    assert tick(_grasps([here], [0.1])) == Status.FAILURE  # mean quality (0.8, 0.1, 0.1) too low
+    assert tick(_grasps([there], [0.9])) == Status.FAILURE  # no grasp 'there' in the two updates before
+    assert tick(_grasps([], [])) == Status.FAILURE  # no grasp at all
     writer.ig_exhausted = True
-    assert tick(8, None) == Status.SUCCESS
+    assert tick(_grasps([], [])) == Status.SUCCESS
     writer.ig_exhausted, writer.tsdf_views = False, 50
-    assert tick(9, None) == Status.SUCCESS
+    assert tick(_grasps([], [])) == Status.SUCCESS
     py_trees.blackboard.Blackboard.clear()
