@@ -304,7 +304,7 @@ def _maybe_on_hull(xy: NDArray[np.float64]) -> NDArray[np.bool_]:
     convex polygon inside the hull (Akl-Toussaint); a point inside it by more than ``HULL_INSIDE_MARGIN_M``
     (against rounding) is no hull vertex, so qhull only needs the rest.
     """
-    x, y = xy[:, 0], xy[:, 1]
+    x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
     s, d = x + y, y - x
     order = [x.argmax(), s.argmax(), y.argmax(), d.argmax(), x.argmin(), s.argmin(), y.argmin(), d.argmin()]
     extremes = np.array(order)
@@ -314,7 +314,7 @@ def _maybe_on_hull(xy: NDArray[np.float64]) -> NDArray[np.bool_]:
     corners = xy[distinct]
     inside = np.ones(len(xy), dtype=bool)
     for (cx, cy), (ex, ey) in zip(corners, np.roll(corners, -1, axis=0) - corners, strict=True):
-        inside &= ex * (y - cy) - ey * (x - cx) > HULL_INSIDE_MARGIN_M * np.hypot(ex, ey)
+        inside &= ex * y - ey * x > ex * cy - ey * cx + HULL_INSIDE_MARGIN_M * np.hypot(ex, ey)
     return ~inside
 
 
