@@ -10,15 +10,14 @@ import pytest
 from visograsp_bt.cli import main
 from visograsp_bt.cli.bench_cmd import expand_scenes
 from visograsp_bt.errors import UserInputError
-from visograsp_bt.executive.bench import (
+from visograsp_bt.executive.bench import expand_jobs, run_bench
+from visograsp_bt.executive.bench_folder import (
     BENCH_FILE,
     TRIALS_FILE,
     BenchSettings,
-    expand_jobs,
     load_bench_file,
     prepare_folder,
     read_trials,
-    run_bench,
     scene_key,
     trial_seed,
 )
@@ -48,7 +47,18 @@ def test_tiny_bench_runs_resumes_and_refuses_other_settings(
     tiny_tree: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "bench"
-    argv = ["--trees", str(tiny_tree), "--scenes", SCENE, "--trials", "2", "--workers", "1", "--max-sim-time", "1"]
+    argv = [
+        "--trees",
+        str(tiny_tree),
+        "--scenes",
+        SCENE,
+        "--trials",
+        "2",
+        "--workers",
+        "1",
+        "--max-sim-time",
+        "1",
+    ]
     assert bench(*argv, "--out", str(out)) == 0
     printed = capsys.readouterr().out
     assert printed.splitlines()[0].startswith("| Scenes | Tree | AFSR (%)")
@@ -79,6 +89,9 @@ def test_tiny_bench_runs_resumes_and_refuses_other_settings(
     assert "cannot resume with different settings" in err and "trials: 2 != 3" in err
     assert bench(*argv, "--out", str(out)) == 2
     assert "already holds a bench" in capsys.readouterr().err
+    tiny_tree.write_text(TINY_TREE.replace("RUNNING, RUNNING", "RUNNING"), encoding="utf-8")
+    assert bench("--resume", str(out)) == 2
+    assert f"tree file(s) edited since the bench started: {tiny_tree}" in capsys.readouterr().err
 
 
 def test_a_failing_trial_is_recorded_and_the_bench_goes_on(tiny_tree: Path, tmp_path: Path) -> None:
@@ -98,8 +111,12 @@ def test_a_failing_trial_is_recorded_and_the_bench_goes_on(tiny_tree: Path, tmp_
 def test_jobs_seeds_and_names(tiny_tree: Path, tmp_path: Path) -> None:
     settings = BenchSettings(trees=(str(tiny_tree),), scenes=(SCENE, "random-pile:4"), trials=3, seed=2)
     jobs = expand_jobs(settings, TrialOptions(), tmp_path)
-    assert [j.key for j in jobs[:4]] == [("tiny", SCENE, 0), ("tiny", SCENE, 1), ("tiny", SCENE, 2),
-                                         ("tiny", "random-pile-4", 0)]
+    assert [j.key for j in jobs[:4]] == [
+        ("tiny", SCENE, 0),
+        ("tiny", SCENE, 1),
+        ("tiny", SCENE, 2),
+        ("tiny", "random-pile-4", 0),
+    ]
     assert [j.options.seed for j in jobs[:3]] == [2000, 2001, 2002] == [trial_seed(2, k) for k in range(3)]
     assert jobs[3].out_dir == tmp_path / "runs" / "tiny" / "random-pile-4" / "trial-0"
     assert scene_key("/a/b/my_scene.yaml") == "my_scene"
@@ -113,7 +130,10 @@ def test_scene_sets_expand() -> None:
     paper = expand_scenes("paper", seed=0, random_count=8)
     assert len(paper) == 8 and paper[0] == "paper-1-red-cup" and paper[-1] == "paper-8-ball-in-cup"
     assert expand_scenes("random-pile,paper-3-pringles", seed=5, random_count=2) == (
-        "random-pile:5", "random-pile:6", "paper-3-pringles")
+        "random-pile:5",
+        "random-pile:6",
+        "paper-3-pringles",
+    )
     with pytest.raises(UserInputError, match="unknown scene"):
         expand_scenes("paper-9-nothing", seed=0, random_count=1)
 
@@ -128,11 +148,19 @@ def test_read_trials_tolerates_a_cut_last_line_only(tmp_path: Path) -> None:
 
 
 def result_line(tree: str, scene: str, trial: int, success: bool, attempts: int, successes: int) -> str:
-    return json.dumps({
-        "scene": scene, "tree": f"{tree}.yaml", "seed": trial, "target": "x", "final_success": success,
-        "grasp_attempts": attempts, "grasp_successes": successes, "end_reason": "root succeeded",
-        "job": {"tree": tree, "scene": scene, "trial": trial},
-    })
+    return json.dumps(
+        {
+            "scene": scene,
+            "tree": f"{tree}.yaml",
+            "seed": trial,
+            "target": "x",
+            "final_success": success,
+            "grasp_attempts": attempts,
+            "grasp_successes": successes,
+            "end_reason": "root succeeded",
+            "job": {"tree": tree, "scene": scene, "trial": trial},
+        }
+    )
 
 
 def test_report_tables_beside_the_paper(tmp_path: Path) -> None:

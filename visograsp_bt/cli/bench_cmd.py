@@ -22,7 +22,8 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from visograsp_bt import REPO_ROOT
 from visograsp_bt.cli.run_cmd import LOGS_DIR, add_trial_arguments, trial_options
 from visograsp_bt.errors import UserInputError
-from visograsp_bt.executive.bench import BenchOutcome, BenchSettings, Job, load_settings, run_bench
+from visograsp_bt.executive.bench import BenchOutcome, Job, run_bench
+from visograsp_bt.executive.bench_folder import BenchSettings, load_settings, tree_digests
 from visograsp_bt.executive.bench_report import TABLE_FILE, table_two_markdown, write_report
 from visograsp_bt.executive.loader import load_tree
 from visograsp_bt.executive.paper_figures import PAPER_METHOD_TREES
@@ -32,6 +33,7 @@ from visograsp_bt.scenes.resolve import resolve_scene
 from visograsp_bt.scenes.schema import bundled_scene_names
 
 TREES_DIR = REPO_ROOT / "trees"
+DEFAULT_TREE_STEMS = ",".join(PAPER_METHOD_TREES.values())
 DEFAULT_SCENES = "paper"
 DEFAULT_SEED = 0
 DEFAULT_RANDOM_COUNT = 8
@@ -39,24 +41,52 @@ DEFAULT_RANDOM_COUNT = 8
 PAPER_SCENES_WORD = "paper"
 EXIT_INTERRUPTED = 130
 
-SETTING_ARGS = ("trees", "scenes", "trials", "seed", "random_count", "overrides", "perception",
-                "grasp_checkpoint", "depth_noise", "max_sim_time", "record")
+SETTING_ARGS = (
+    "trees",
+    "scenes",
+    "trials",
+    "seed",
+    "random_count",
+    "overrides",
+    "perception",
+    "grasp_checkpoint",
+    "depth_noise",
+    "max_sim_time",
+    "record",
+)
 """Options that define the bench: None when not given, so a resume can tell what was asked for."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add ``bench``."""
-    parser = subparsers.add_parser("bench", help="the paper's Tables I and II in simulation, for any trees and scenes")
-    parser.add_argument("--trees", metavar="FILE,...",
-                        help="tree files (default: those of trees/{%s}.yaml that exist)" % ",".join(PAPER_METHOD_TREES.values()))
-    parser.add_argument("--scenes", metavar="SET,...",
-                        help="paper (the 8 paper scenes), random-pile, random-packed (--random-count generated "
-                             "scenes each), a bundled name, random-pile:SEED[:N], or a scene file (default: paper)")
-    parser.add_argument("--trials", type=int, help=f"trials per scene and tree (default: {BenchSettings.trials})")
-    parser.add_argument("--seed", type=int, help=f"bench seed (default: {DEFAULT_SEED}); trial k uses seed*1000+k")
-    parser.add_argument("--random-count", type=int,
-                        help=f"scenes per random set, seeds SEED..SEED+COUNT-1 (default: {DEFAULT_RANDOM_COUNT})")
-    parser.add_argument("--workers", type=int, default=1, help="trials run in parallel processes (default: 1)")
+    parser = subparsers.add_parser(
+        "bench", help="the paper's Tables I and II in simulation, for any trees and scenes"
+    )
+    parser.add_argument(
+        "--trees",
+        metavar="FILE,...",
+        help=f"tree files (default: those of trees/{{{DEFAULT_TREE_STEMS}}}.yaml that exist)",
+    )
+    parser.add_argument(
+        "--scenes",
+        metavar="SET,...",
+        help="paper (the 8 paper scenes), random-pile, random-packed (--random-count generated "
+        "scenes each), a bundled name, random-pile:SEED[:N], or a scene file (default: paper)",
+    )
+    parser.add_argument(
+        "--trials", type=int, help=f"trials per scene and tree (default: {BenchSettings.trials})"
+    )
+    parser.add_argument(
+        "--seed", type=int, help=f"bench seed (default: {DEFAULT_SEED}); trial k uses seed*1000+k"
+    )
+    parser.add_argument(
+        "--random-count",
+        type=int,
+        help=f"scenes per random set, seeds SEED..SEED+COUNT-1 (default: {DEFAULT_RANDOM_COUNT})",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=1, help="trials run in parallel processes (default: 1)"
+    )
     parser.add_argument("--out", type=Path, help="bench folder (default: logs/bench-<timestamp>)")
     parser.add_argument("--resume", type=Path, metavar="DIR", help="continue the bench in DIR")
     parser.add_argument("--record", action="store_true", default=None, help="write each trial's run.mcap")
@@ -75,7 +105,7 @@ def _tree_files(text: str) -> tuple[str, ...]:
 
 
 def default_trees() -> tuple[str, ...]:
-    """The paper's strategies that are shipped: trees/{viso_grasp,no_fusion,init_view,top_down,breyer_nbv}.yaml."""
+    """The shipped trees of the paper's methods (trees/viso_grasp.yaml, no_fusion, init_view, ...)."""
     found = [TREES_DIR / f"{stem}.yaml" for stem in PAPER_METHOD_TREES.values()]
     return tuple(str(p) for p in found if p.is_file())
 
@@ -85,6 +115,7 @@ def expand_scenes(text: str, *, seed: int, random_count: int) -> tuple[str, ...]
 
     Raises:
         UserInputError: an unknown name, a bad scene file or a bad random-scene name.
+
     """
     if random_count < 1:
         raise UserInputError(f"--random-count must be at least 1, got {random_count}")
@@ -119,14 +150,20 @@ def bench_settings(args: argparse.Namespace, stored: BenchSettings | None) -> Be
         fields["scenes"] = expand_scenes(given.get("scenes", DEFAULT_SCENES), seed=seed, random_count=count)
     elif "random_count" in given:
         raise UserInputError("--random-count on a resume needs --scenes as well")
-    simple = {"trials": "trials", "grasp_checkpoint": "grasp_checkpoint", "depth_noise": "depth_noise",
-              "max_sim_time": "max_sim_time_s", "record": "record"}
+    simple = {
+        "trials": "trials",
+        "grasp_checkpoint": "grasp_checkpoint",
+        "depth_noise": "depth_noise",
+        "max_sim_time": "max_sim_time_s",
+        "record": "record",
+    }
     fields |= {field: given[arg] for arg, field in simple.items() if arg in given}
     if "overrides" in given:
         fields["overrides"] = tuple(given["overrides"])
     if "perception" in given:
         fields["perception"] = str(Path(given["perception"]).resolve())
-    return BenchSettings(**fields) if stored is None else dataclasses.replace(stored, **fields)
+    settings = BenchSettings(**fields) if stored is None else dataclasses.replace(stored, **fields)
+    return dataclasses.replace(settings, tree_sha256=tree_digests(settings.trees))
 
 
 def base_options(settings: BenchSettings) -> TrialOptions:
@@ -138,7 +175,9 @@ def base_options(settings: BenchSettings) -> TrialOptions:
         depth_noise=settings.depth_noise,
         max_sim_time=settings.max_sim_time_s,
     )
-    options = trial_options(args, tree=Path(settings.trees[0]), seed=0, progress=False, record=settings.record)
+    options = trial_options(
+        args, tree=Path(settings.trees[0]), seed=0, progress=False, record=settings.record
+    )
     for tree in settings.trees:
         load_tree(Path(tree), overrides=options.overrides, provided_keys=PROVIDED_KEYS)
     return options
@@ -149,8 +188,12 @@ class _ProgressView:
 
     def __init__(self, console: Console) -> None:
         self.progress = Progress(
-            TextColumn("bench"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-            TextColumn("left {task.fields[eta]}"), console=console,
+            TextColumn("bench"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TextColumn("left {task.fields[eta]}"),
+            console=console,
         )
         self.task = self.progress.add_task("bench", total=None, eta="?")
         self.t0 = time.perf_counter()
@@ -195,16 +238,24 @@ def bench_command(args: argparse.Namespace) -> int:
         view = _ProgressView(console)
         with view.progress:
             outcome: BenchOutcome = run_bench(
-                directory, settings, options, workers=args.workers, resume=args.resume is not None,
-                on_start=view.start, on_trial=view.trial, on_poll=view.poll,
+                directory,
+                settings,
+                options,
+                workers=args.workers,
+                resume=args.resume is not None,
+                on_start=view.start,
+                on_trial=view.trial,
+                on_poll=view.poll,
             )
         tables = write_report(directory)
     except UserInputError as exc:
         print(f"visograsp: {exc}", file=sys.stderr)
         return 2
     print(table_two_markdown(tables))
-    console.print(f"bench folder: {directory} ({TABLE_FILE}, summary.png, trials.jsonl); "
-                  f"{outcome.finished}/{outcome.total} trials, this session {outcome.wall_time_s:.0f} s")
+    console.print(
+        f"bench folder: {directory} ({TABLE_FILE}, summary.png, trials.jsonl); "
+        f"{outcome.finished}/{outcome.total} trials, this session {outcome.wall_time_s:.0f} s"
+    )
     if outcome.interrupted:
         console.print(f"interrupted: continue with  visograsp bench --resume {directory}")
         return EXIT_INTERRUPTED

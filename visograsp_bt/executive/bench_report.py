@@ -1,5 +1,6 @@
-"""A bench folder's report: ``table.md`` (the paper's Tables I and II, ours beside the paper's) and
-``summary.png`` (bar charts per scene and tree, and a Table II panel).
+"""A bench folder's report: ``table.md`` (Tables I and II, ours beside the paper's) and ``summary.png``.
+
+``summary.png`` has bar charts of FS/N and GSR per scene and tree and a Table II panel.
 
 Reads ``bench.json`` and ``trials.jsonl`` (:mod:`visograsp_bt.executive.bench`); the metrics are
 :mod:`visograsp_bt.executive.metrics`, the paper's figures :mod:`visograsp_bt.executive.paper_figures`.
@@ -16,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from visograsp_bt import REPO_ROOT
-from visograsp_bt.executive.bench import (
+from visograsp_bt.executive.bench_folder import (
     load_settings,
     read_trials,
     row_key,
@@ -77,7 +78,7 @@ class BenchTables:
 
 
 def suite_of(scene: str) -> str:
-    """The scene suite a bench scene belongs to: ``paper``, ``random-pile``, ``random-packed`` or ``custom``."""
+    """The suite of a bench scene: ``paper``, ``random-pile``, ``random-packed`` or ``custom``."""
     if paper_scene_index(scene) is not None:
         return PAPER_SUITE
     return next((s for s in RANDOM_SUITES if scene.startswith(s + "-")), CUSTOM_SUITE)
@@ -169,7 +170,8 @@ def table_two_markdown(tables: BenchTables) -> str:
         p = r.paper
         lines.append(
             f"| {r.suite} ({r.ours.scenes}) | {r.tree} | {_fmt(r.ours.afsr, 2)} | {_fmt(r.ours.aga, 2)} "
-            f"| {_fmt(r.ours.agsr, 2)} | {_fmt(p and p.afsr, 2)} | {_fmt(p and p.aga, 2)} | {_fmt(p and p.agsr, 2)} |"
+            f"| {_fmt(r.ours.agsr, 2)} | {_fmt(p and p.afsr, 2)} | {_fmt(p and p.aga, 2)} "
+            f"| {_fmt(p and p.agsr, 2)} |"
         )
     return "\n".join(lines)
 
@@ -205,7 +207,8 @@ def report_markdown(tables: BenchTables) -> str:
             f"- total wall time: {tables.wall_time_s:.0f} s",
             "",
             "FS: trials whose target was finally grasped; #GA: mean grasp attempts of the successful trials "
-            f"({DASH} when none); GSR: successful grasps of any object / all grasp attempts. AFSR, #AGA, AGSR: "
+            f"({DASH} when none); GSR: successful grasps of any object / all grasp attempts. "
+            "AFSR, #AGA, AGSR: "
             "means over the scenes (#AGA and AGSR over the scenes where #GA and GSR are defined). "
             "Paper: real robot, Table I and II of §V (its #GA counts every attempt of the five trials).",
             "",
@@ -244,8 +247,15 @@ def plot_summary(tables: BenchTables, path: Path) -> None:
             paper = [(x, value(c.paper)) for x, c in zip(xs, cells, strict=True) if c.paper is not None]
             if paper:
                 marker_label = "paper (real robot)" if i == 0 else None
-                ax.scatter([x for x, _ in paper], [v for _, v in paper], color="black", marker="_", s=120,
-                           zorder=3, label=marker_label)
+                ax.scatter(
+                    [x for x, _ in paper],
+                    [v for _, v in paper],
+                    color="black",
+                    marker="_",
+                    s=120,
+                    zorder=3,
+                    label=marker_label,
+                )
         ax.set_ylabel(label)
         ax.set_ylim(0, PLOT_TOP_PERCENT)
         ax.set_yticks(range(0, 101, 20))
@@ -271,11 +281,18 @@ def _table_two_panel(ax: Any, rows: Sequence[Row]) -> None:
         return text if paper is None else f"{text} ({paper:.{digits}f})"
 
     body = [
-        [f"{r.suite} ({r.ours.scenes})", r.tree, both(r.ours.afsr, r.paper and r.paper.afsr, 1),
-         both(r.ours.aga, r.paper and r.paper.aga, 2), both(r.ours.agsr, r.paper and r.paper.agsr, 1)]
+        [
+            f"{r.suite} ({r.ours.scenes})",
+            r.tree,
+            both(r.ours.afsr, r.paper and r.paper.afsr, 1),
+            both(r.ours.aga, r.paper and r.paper.aga, 2),
+            both(r.ours.agsr, r.paper and r.paper.agsr, 1),
+        ]
         for r in rows
     ]
-    table = ax.table(cellText=body, colLabels=["Scenes", "Tree", "AFSR (%)", "#AGA", "AGSR (%)"], loc="center")
+    table = ax.table(
+        cellText=body, colLabels=["Scenes", "Tree", "AFSR (%)", "#AGA", "AGSR (%)"], loc="center"
+    )
     table.scale(1.0, 1.4)
 
 

@@ -46,6 +46,7 @@ class SceneMetrics:
         final_success: FS, trials in which the target was finally grasped.
         grasp_attempts: #GA, mean grasp attempts over the successful trials (None when FS = 0).
         grasp_success_rate: GSR in percent (None when no grasp was attempted).
+
     """
 
     trials: int
@@ -68,6 +69,7 @@ class TreeMetrics:
         afsr: AFSR, mean over scenes of FS / N, in percent (None without scenes).
         aga: #AGA, mean of #GA over the scenes where it is defined (None when it is nowhere).
         agsr: AGSR, mean of GSR over the scenes where it is defined, in percent (None when nowhere).
+
     """
 
     scenes: int
@@ -82,11 +84,14 @@ def final_success(results: Iterable[Result]) -> int:
 
 
 def mean_grasp_attempts(results: Iterable[Result]) -> float | None:
-    """#GA: "the average number of grasp attempts required for each scene until the final target object is
+    """#GA: mean grasp attempts of the trials whose target was grasped.
+
+    §V: "the average number of grasp attempts required for each scene until the final target object is
     successfully grasped. If the target is not grasped by the end of the trial, this value is not recorded."
 
     Returns:
         The mean of ``grasp_attempts`` over the successful trials; None when no trial succeeded.
+
     """
     attempts = [r["grasp_attempts"] for r in results if r["final_success"]]
     return sum(attempts) / len(attempts) if attempts else None
@@ -99,6 +104,7 @@ def grasp_success_rate(results: Iterable[Result]) -> float | None:
 
     Returns:
         The rate in percent; None when no grasp was attempted.
+
     """
     rows = list(results)
     attempts = sum(r["grasp_attempts"] for r in rows)
