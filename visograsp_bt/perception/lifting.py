@@ -124,7 +124,16 @@ def voxel_downsample(points: NDArray[np.float64], voxel_size_m: float) -> NDArra
     """One point per occupied voxel: the centroid of the points inside it (order: by voxel key)."""
     if len(points) == 0 or voxel_size_m <= 0.0:
         return points
-    _, inverse, counts = np.unique(voxel_keys(points, voxel_size_m), return_inverse=True, return_counts=True)
+    keys = voxel_keys(points, voxel_size_m)
+    order = np.argsort(keys, kind="stable")
+    sorted_keys = keys[order]
+    first = np.empty(len(keys), dtype=bool)
+    first[0] = True
+    np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=first[1:])
+    voxel_of_sorted = np.cumsum(first) - 1
+    inverse = np.empty(len(keys), dtype=np.int64)
+    inverse[order] = voxel_of_sorted
+    counts = np.bincount(voxel_of_sorted)
     sums = np.column_stack(
         [np.bincount(inverse, weights=points[:, k], minlength=len(counts)) for k in range(3)]
     )
