@@ -95,11 +95,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 
 def _tree_files(text: str) -> tuple[str, ...]:
+    """Tree files of a ``--trees`` value (paths, or names of files in ``trees/``), absolute."""
     paths = []
     for item in (t.strip() for t in text.split(",") if t.strip()):
         path = Path(item)
         if not path.is_file():
-            raise UserInputError(f"--trees: no tree file '{item}'")
+            path = TREES_DIR / f"{item}.yaml"
+        if not path.is_file():
+            raise UserInputError(f"--trees: no tree file '{item}' (nor {path})")
         paths.append(str(path.resolve()))
     return tuple(paths)
 
