@@ -15,6 +15,7 @@ from visograsp_bt.executive.bench_folder import (
     BENCH_FILE,
     TRIALS_FILE,
     BenchSettings,
+    drop_cut_line,
     load_bench_file,
     prepare_folder,
     read_trials,
@@ -142,6 +143,8 @@ def test_read_trials_tolerates_a_cut_last_line_only(tmp_path: Path) -> None:
     line = json.dumps({"job": {"tree": "t", "scene": "s", "trial": 0}})
     (tmp_path / TRIALS_FILE).write_text(line + "\n" + line[:10], encoding="utf-8")
     assert len(read_trials(tmp_path)) == 1
+    drop_cut_line(tmp_path)
+    assert (tmp_path / TRIALS_FILE).read_text(encoding="utf-8") == line + "\n"
     (tmp_path / TRIALS_FILE).write_text(line[:10] + "\n" + line + "\n", encoding="utf-8")
     with pytest.raises(UserInputError, match=":1: not valid JSON"):
         read_trials(tmp_path)

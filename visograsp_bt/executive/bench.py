@@ -29,6 +29,7 @@ from visograsp_bt.executive.bench_folder import (
     WORKER_LOG,
     BenchSettings,
     JobKey,
+    drop_cut_line,
     prepare_folder,
     read_trials,
     record_session,
@@ -172,6 +173,7 @@ def run_bench(
         raise UserInputError(f"bench: --workers must be at least 1, got {workers}")
     prepare_folder(directory, settings, resume=resume)
     jobs = expand_jobs(settings, base, directory)
+    drop_cut_line(directory)
     done = {row_key(row) for row in read_trials(directory)}
     pending = [job for job in jobs if job.key not in done]
     if on_start is not None:

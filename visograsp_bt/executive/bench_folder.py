@@ -191,6 +191,16 @@ def read_trials(directory: Path) -> list[dict[str, Any]]:
     return rows
 
 
+def drop_cut_line(directory: Path) -> None:
+    """Remove a last line of ``DIR/trials.jsonl`` cut short (no newline), so appending stays line-aligned."""
+    path = directory / TRIALS_FILE
+    if not path.is_file():
+        return
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        path.write_bytes(data[: data.rfind(b"\n") + 1])
+
+
 def row_key(row: dict[str, Any]) -> JobKey:
     """(tree, scene, trial) of a ``trials.jsonl`` line."""
     job = row[JOB_KEY]
