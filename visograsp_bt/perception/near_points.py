@@ -17,6 +17,9 @@ from scipy.spatial import cKDTree
 
 from visograsp_bt.perception.columns import rows_within
 
+KD_LEAF_SIZE = 32
+"""Points per KD-tree leaf; with the sliding-midpoint split it builds and queries fastest here."""
+
 
 class NearPointIndex:
     """KD-tree and occupied voxels of one point set, for :meth:`near_fraction` queries."""
@@ -33,7 +36,7 @@ class NearPointIndex:
         """
         self.radius_m = radius_m
         self.voxel_m = voxel_m
-        self.tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
+        self.tree = cKDTree(points, leafsize=KD_LEAF_SIZE, balanced_tree=False, compact_nodes=False)
         self._lo = self.tree.mins - radius_m
         self._hi = self.tree.maxes + radius_m
         self._use_voxels = len(points) > 0 and voxel_m > 0.0 and voxel_m * np.sqrt(3.0) < radius_m
