@@ -107,8 +107,8 @@ class SimCamera:
             depth_m = apply_depth_noise(depth_m, self._rng, params=self._config.noise)
         self._seq += 1
         known = np.isin(body_ids, np.fromiter(self._metadata, dtype=np.int32, count=len(self._metadata)))
-        ids = np.where(known, body_ids, NO_INSTANCE).astype(np.int32)
-        present = {int(i) for i in np.unique(ids) if i != NO_INSTANCE}
+        ids = np.where(known, body_ids, NO_INSTANCE).astype(np.int32, copy=False)
+        present = {int(i) for i in np.flatnonzero(np.bincount(body_ids[known]))}
         self._segmentation = InstanceSegmentation(
             ids, {i: dict(self._metadata[i]) for i in present}, seq=self._seq
         )
