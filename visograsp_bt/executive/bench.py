@@ -40,6 +40,7 @@ from visograsp_bt.executive.bench_folder import (
 )
 from visograsp_bt.executive.bench_worker import job_process_main
 from visograsp_bt.executive.result import RESULT_FILE, RunResult
+from visograsp_bt.executive.runner import EndReason
 from visograsp_bt.executive.sim_trial_run import TrialOptions, run_trial
 from visograsp_bt.scenes.resolve import resolve_scene
 
@@ -120,7 +121,7 @@ def failed_result(job: Job, reason: str, detail: str = "") -> RunResult:
         aborted=True,
         abort_reason=reason,
         events=events,
-        end_reason="exception",
+        end_reason=EndReason.EXCEPTION.value,
     )
 
 

@@ -27,6 +27,7 @@ from visograsp_bt.executive.bench_folder import (
 )
 from visograsp_bt.executive.metrics import SceneMetrics, TreeMetrics, scene_metrics, tree_metrics
 from visograsp_bt.executive.paper_figures import PAPER_TRIALS, paper_method_for_tree, paper_scene_index
+from visograsp_bt.executive.runner import EndReason
 
 TABLE_FILE = "table.md"
 SUMMARY_FILE = "summary.png"
@@ -130,7 +131,7 @@ def bench_tables(directory: Path) -> BenchTables:
         rows=table_two,
         finished=len(rows),
         total=len(trees) * len(scenes) * settings.trials,
-        failed=sum(1 for r in rows if r.get("end_reason") == "exception"),
+        failed=sum(1 for r in rows if r.get("end_reason") == EndReason.EXCEPTION.value),
         wall_time_s=total_wall_time_s(directory),
         settings=settings.to_dict(),
     )
