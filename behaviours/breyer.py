@@ -324,6 +324,7 @@ class MoveToViewPose(Leaf):
     def initialise(self) -> None:
         """Start with fresh progress bookkeeping."""
         self._distances: list[float] = []
+        self._target: Mat4 | None = None
 
     def update(self) -> Status:
         """One velocity step toward the view."""
@@ -335,6 +336,8 @@ class MoveToViewPose(Leaf):
             return self.succeed("no view to move to")
         if arm.motion_state().error is MotionError.COLLISION:
             return self.fail(ErrorCode.MOTION_FAILED, f"protective stop: {arm.motion_state().message}")
+        if self._target is None or not np.array_equal(target, self._target):
+            self._target, self._distances = target, []  # a re-plan: progress counts toward the new view
         T_now = _camera_pose_now(self.world)
         offset = target[:3, 3] - T_now[:3, 3]
         distance = float(np.linalg.norm(offset))

@@ -80,7 +80,8 @@ def test_integration_marks_front_behind_and_unobserved() -> None:
     T_world_camera = look_at([0.0, 0.0, 0.5], [0.0, 0.0, 0.0])  # straight down onto the plane z = 0
     depth = np.full((K.height, K.width), 0.5, dtype=np.float32)
     frame = RGBDFrame(np.zeros((K.height, K.width, 3), np.uint8), depth, K, T_world_camera, 0.0)
-    assert tsdf.integrate(frame) > 0
+    tsdf.integrate(frame)
+    assert tsdf.frames_integrated == 1
     column = (tsdf.shape[0] // 2, tsdf.shape[1] // 2)
     z = tsdf.voxel_centers(np.array([[*column, k] for k in range(tsdf.shape[2])]))[:, 2]
     t, w = tsdf.tsdf[column], tsdf.weight[column]

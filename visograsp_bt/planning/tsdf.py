@@ -1,27 +1,43 @@
-"""A truncated signed distance field (TSDF) of the workspace around a target, in plain numpy.
+"""A truncated signed distance field (TSDF) of the workspace around a target (open3d integration).
 
 Breyer et al.'s closed-loop next-best-view baseline integrates every wrist frame into a TSDF (their
 code: open3d's ``UniformTSDFVolume`` wrapped by vgn, a 0.3 m cube of 40^3 voxels, truncation 4
-voxels). This module does the same projective integration in numpy: every voxel centre is projected
-into the depth image and its signed distance along the optical axis, ``sdf = D(u, v) - z``, is
-truncated to ``[-1, 1] * sdf_trunc`` and averaged over frames (Curless & Levoy). Voxels behind a
-surface by more than the truncation are not updated, so they stay *unobserved* (weight 0), which the
-information gain needs. Measured (``benchmarks/breyer_ig.py``): the numpy integration of a 320x240
-frame into 50^3 voxels takes a few milliseconds, which is why open3d is not used here.
+voxels). This module does the same and keeps a dense numpy copy of the grid (normalised signed
+distance and weight) for the vectorised ray casting of :mod:`visograsp_bt.planning.information_gain`.
+Voxels more than the truncation behind every observed surface are never updated, so they stay
+*unobserved* (weight 0), which the information gain needs.
+
+Measured with ``benchmarks/breyer_ig.py`` (paper-3-pringles, 320x240 frame, 50x71x28 voxels, on the
+shared 2-core machine under load): open3d integration plus grid extraction 40 ms per frame, a numpy
+projective integration of the same frame 183 ms; hence open3d.
 
 Frames: the grid is axis-aligned in the world frame; voxel ``(i, j, k)`` has its centre at
-``origin_world + (i + 0.5, j + 0.5, k + 0.5) * voxel_size_m``.
+``origin_world + (i + 0.5, j + 0.5, k + 0.5) * voxel_size_m`` (open3d's convention, row-major with
+x slowest). open3d's ``extrinsic`` is ``T_camera_world``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
 from visograsp_bt.core.transforms import invert
 from visograsp_bt.core.types import RGBDFrame
+
+MAX_DEPTH_M = 3.0
+"""Depth beyond this is ignored by the integration (m; far beyond the workspace)."""
+
+
+def _open3d() -> Any:
+    """open3d, imported on first use: loading a tree (the leaf registry) must not need its native
+    libraries (libusb-1.0), only running this baseline does."""
+    import open3d
+
+    return open3d
 
 
 @dataclass(frozen=True)
@@ -31,12 +47,10 @@ class TsdfParams:
     Attributes:
         voxel_size_m: edge of one voxel (m; Breyer: 0.3 m / 40 = 0.0075 m).
         trunc_voxels: truncation distance in voxels (Breyer/vgn: 4).
-        max_weight: cap of the per-voxel weight, so old observations fade after a scene change.
     """
 
     voxel_size_m: float = 0.0075
     trunc_voxels: float = 4.0
-    max_weight: float = 50.0
 
     @property
     def sdf_trunc_m(self) -> float:
@@ -48,7 +62,8 @@ class TsdfVolume:
     """A dense, axis-aligned TSDF over a box of the world.
 
     ``tsdf`` holds the normalised signed distance in ``[-1, 1]`` (positive in front of a surface, as
-    seen from the cameras); ``weight`` is 0 where no frame has observed the voxel.
+    seen from the cameras); ``weight`` is 0 where no frame has observed the voxel. Both are numpy
+    copies of the open3d volume (a cube covering the box), refreshed by :meth:`integrate`.
 
     Args:
         lower_world: (3,) lower corner of the grid (m).
@@ -72,8 +87,15 @@ class TsdfVolume:
         self.tsdf = np.ones(self.shape, dtype=np.float32)
         self.weight = np.zeros(self.shape, dtype=np.float32)
         self.frames_integrated = 0
-        ii, jj, kk = np.meshgrid(*(np.arange(n) for n in self.shape), indexing="ij")
-        self._centers_world = self.voxel_centers(np.stack([ii, jj, kk], axis=-1).reshape(-1, 3))
+        self._cube = max(self.shape)
+        self._o3d = _open3d()
+        self._volume = self._o3d.pipelines.integration.UniformTSDFVolume(
+            length=self._cube * params.voxel_size_m,
+            resolution=self._cube,
+            sdf_trunc=params.sdf_trunc_m,
+            color_type=self._o3d.pipelines.integration.TSDFVolumeColorType.NoColor,
+            origin=self.origin_world.reshape(3, 1),
+        )
 
     @property
     def voxel_size_m(self) -> float:
@@ -105,37 +127,29 @@ class TsdfVolume:
         """Voxels some frame has observed (weight > 0)."""
         return self.weight > 0.0
 
-    def integrate(self, frame: RGBDFrame) -> int:
-        """Fuse one depth image (running weighted average of the truncated signed distance).
+    def integrate(self, frame: RGBDFrame) -> None:
+        """Fuse one depth image (running average of the truncated signed distance, open3d).
 
         Args:
             frame: depth (m, invalid = 0 or NaN), intrinsics and ``T_world_camera``.
-
-        Returns:
-            The number of voxels updated.
         """
         K = frame.intrinsics
-        T_camera_world = invert(frame.T_world_camera)
-        p_cam = self._centers_world @ T_camera_world[:3, :3].T + T_camera_world[:3, 3]
-        z = p_cam[:, 2]
-        in_front = z > 1e-6
-        z_safe = np.where(in_front, z, 1.0)
-        u = np.floor(K.fx * p_cam[:, 0] / z_safe + K.cx).astype(np.int64)
-        v = np.floor(K.fy * p_cam[:, 1] / z_safe + K.cy).astype(np.int64)
-        ok = in_front & (u >= 0) & (u < K.width) & (v >= 0) & (v < K.height)
-        idx = np.flatnonzero(ok)
-        depth = np.asarray(frame.depth_m, dtype=np.float64)[v[idx], u[idx]]
-        sdf = depth - z[idx]
-        trunc = self.params.sdf_trunc_m
-        good = np.isfinite(depth) & (depth > 0.0) & (sdf >= -trunc)
-        idx, sdf = idx[good], sdf[good]
-        tsdf_new = np.minimum(1.0, sdf / trunc).astype(np.float32)
-        flat_t, flat_w = self.tsdf.reshape(-1), self.weight.reshape(-1)
-        w_old = flat_w[idx]
-        flat_t[idx] = (flat_t[idx] * w_old + tsdf_new) / (w_old + 1.0)
-        flat_w[idx] = np.minimum(w_old + 1.0, self.params.max_weight)
+        depth = np.nan_to_num(np.asarray(frame.depth_m, dtype=np.float32), nan=0.0)
+        o3d = self._o3d
+        rgbd = o3d.geometry.RGBDImage.create_from_color_and_depth(
+            o3d.geometry.Image(np.ascontiguousarray(frame.color)),
+            o3d.geometry.Image(np.ascontiguousarray(depth)),
+            depth_scale=1.0,
+            depth_trunc=MAX_DEPTH_M,
+            convert_rgb_to_intensity=False,
+        )
+        intrinsic = o3d.camera.PinholeCameraIntrinsic(K.width, K.height, K.fx, K.fy, K.cx, K.cy)
+        self._volume.integrate(rgbd, intrinsic, invert(frame.T_world_camera))
+        grid = np.asarray(self._volume.extract_volume_tsdf(), dtype=np.float32).reshape((self._cube,) * 3 + (2,))
+        nx, ny, nz = self.shape
+        self.tsdf = np.ascontiguousarray(grid[:nx, :ny, :nz, 0])
+        self.weight = np.ascontiguousarray(grid[:nx, :ny, :nz, 1])
         self.frames_integrated += 1
-        return int(idx.size)
 
 
 def volume_around_box(
