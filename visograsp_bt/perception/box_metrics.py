@@ -8,6 +8,7 @@ below about 0.01 IoU for boxes of comparable size (tested against analytic axis-
 
 from __future__ import annotations
 
+import math
 from functools import cache
 
 import numpy as np
@@ -17,6 +18,11 @@ from visograsp_bt.core.types import OrientedBox
 
 IOU_GRID_CELLS = 16
 """Grid cells per box axis for the sampled intersection volume (16^3 = 4096 samples per box)."""
+
+
+def vector_norm(v: NDArray[np.float64]) -> float:
+    """Euclidean norm of a 1-D vector: ``np.linalg.norm``'s value without its per-call overhead."""
+    return math.sqrt(float(v.dot(v)))
 
 
 @cache
@@ -59,8 +65,8 @@ def separated(a: OrientedBox, b: OrientedBox) -> bool:
 
 def intersection_volume_m3(a: OrientedBox, b: OrientedBox, cells: int = IOU_GRID_CELLS) -> float:
     """Estimated volume of ``a ∩ b`` (m^3): the mean of the two one-sided grid estimates."""
-    if np.linalg.norm(a.center_world - b.center_world) > 0.5 * (
-        np.linalg.norm(a.extent_m) + np.linalg.norm(b.extent_m)
+    if vector_norm(a.center_world - b.center_world) > 0.5 * (
+        vector_norm(a.extent_m) + vector_norm(b.extent_m)
     ) or separated(a, b):
         return 0.0
     in_b = _fraction_inside(b, box_grid_points(a, cells)) * a.volume_m3

@@ -316,13 +316,13 @@ def _maybe_on_hull(xy: NDArray[np.float64]) -> NDArray[np.bool_]:
     x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
     s, d = x + y, y - x
     order = [x.argmax(), s.argmax(), y.argmax(), d.argmax(), x.argmin(), s.argmin(), y.argmin(), d.argmin()]
-    extremes = np.array(order)
-    distinct = extremes[extremes != np.roll(extremes, 1)]
+    distinct = [int(e) for k, e in enumerate(order) if e != order[k - 1]]
     if len(distinct) < 3:
         return np.ones(len(xy), dtype=bool)
     corners = xy[distinct]
+    edges = xy[distinct[1:] + distinct[:1]] - corners
     inside = np.ones(len(xy), dtype=bool)
-    for (cx, cy), (ex, ey) in zip(corners, np.roll(corners, -1, axis=0) - corners, strict=True):
+    for (cx, cy), (ex, ey) in zip(corners, edges, strict=True):
         inside &= ex * y - ey * x > ex * cy - ey * cx + HULL_INSIDE_MARGIN_M * np.hypot(ex, ey)
     return ~inside
 

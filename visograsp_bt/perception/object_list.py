@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from visograsp_bt.core.types import OrientedBox, SceneObject
-from visograsp_bt.perception.box_metrics import intersection_volume_m3, overlap_of_smaller
+from visograsp_bt.perception.box_metrics import intersection_volume_m3, overlap_of_smaller, vector_norm
 from visograsp_bt.perception.interfaces import KnownObject, ObjectDescription
 from visograsp_bt.perception.labels import is_container_label, label_similarity, query_similarity
 from visograsp_bt.perception.lifting import LiftingParams, fit_box, voxel_downsample
@@ -323,8 +323,8 @@ class ObjectList:
 
     def _may_touch(self, a: OrientedBox, b: OrientedBox) -> bool:
         """Cheap pre-test: the bounding spheres (grown by the near distance) intersect."""
-        reach = 0.5 * float(np.linalg.norm(a.extent_m) + np.linalg.norm(b.extent_m))
-        return float(np.linalg.norm(a.center_world - b.center_world)) <= reach + self.params.point_near_m
+        reach = 0.5 * (vector_norm(a.extent_m) + vector_norm(b.extent_m))
+        return vector_norm(a.center_world - b.center_world) <= reach + self.params.point_near_m
 
     def _association_score(self, obs: Observation, box: OrientedBox, track: _Track) -> float | None:
         p = self.params
@@ -344,7 +344,7 @@ class ObjectList:
             return None
         near = track.near_index(p).near_fraction(obs.points_world) if overlap < 1.0 else 0.0
         geometry = max(overlap, near)
-        close = float(np.linalg.norm(box.center_world - old.center_world)) <= p.merge_center_distance_m
+        close = vector_norm(box.center_world - old.center_world) <= p.merge_center_distance_m
         if geometry < p.merge_min_overlap and not close:
             return None
         return geometry + semantic
