@@ -43,7 +43,7 @@ class NearPointIndex:
         if self._use_voxels:
             self._origin = np.floor(self._lo / voxel_m).astype(np.int64)
             self._dims = np.floor(self._hi / voxel_m).astype(np.int64) - self._origin + 1
-            self._occupied = np.unique(self._keys(points))
+            self._occupied = np.sort(self._keys(points))
 
     def _keys(self, points: NDArray[np.float64]) -> NDArray[np.int64]:
         """Voxel key of points inside the grown bounding box (row-major over the box's voxel grid)."""
