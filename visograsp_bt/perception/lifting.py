@@ -164,8 +164,9 @@ def euclidean_clusters(points: NDArray[np.float64], radius_m: float) -> NDArray[
     """Euclidean clustering: connected components of the graph linking points closer than ``radius_m``.
 
     Exact, but cheaper than testing every pair: :func:`_grid_components` groups points that are surely
-    linked; then only the points outside the largest group look for neighbours (within ``radius_m``, among
-    the points in reach of their bounding box) in other groups, and linked groups are joined.
+    linked; then only the points outside the largest group are tested: each against its nearest point
+    of the largest group (within reach of their bounding box), and against each other; groups with a
+    pair closer than ``radius_m`` are joined.
 
     Returns:
         (N,) cluster label per point, 0 .. n_clusters - 1.
@@ -177,14 +178,23 @@ def euclidean_clusters(points: NDArray[np.float64], radius_m: float) -> NDArray[
     n_parts = int(parts.max()) + 1
     if n_parts == 1:
         return parts
-    others = np.flatnonzero(parts != np.argmax(np.bincount(parts)))
+    largest = int(np.argmax(np.bincount(parts)))
+    others = np.flatnonzero(parts != largest)
     lo, hi = column_min(points[others]) - radius_m, column_max(points[others]) + radius_m
-    reach = np.flatnonzero(rows_within(points, lo, hi))
-    near = cKDTree(points[others]).sparse_distance_matrix(
-        cKDTree(points[reach]), radius_m, output_type="ndarray"
-    )
-    a, b = parts[others[near["i"]]], parts[reach[near["j"]]]
-    links = np.unique(np.minimum(a, b) * n_parts + np.maximum(a, b))
+    big = np.flatnonzero((parts == largest) & rows_within(points, lo, hi))
+    a, b = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    if len(big):
+        dist, _ = cKDTree(points[big]).query(points[others], k=1, distance_upper_bound=radius_m)
+        a = parts[others[np.isfinite(dist)]]
+        b = np.full(len(a), largest)
+    if n_parts > 2:
+        pairs = cKDTree(points[others]).query_pairs(radius_m, output_type="ndarray")
+        a, b = (
+            np.concatenate([a, parts[others[pairs[:, 0]]]]),
+            np.concatenate([b, parts[others[pairs[:, 1]]]]),
+        )
+    cross = a != b
+    links = np.unique(np.minimum(a[cross], b[cross]) * n_parts + np.maximum(a[cross], b[cross]))
     root = _union(n_parts, zip((links // n_parts).tolist(), (links % n_parts).tolist(), strict=True))
     return np.unique(root, return_inverse=True)[1].astype(np.int64)[parts]
 
