@@ -23,8 +23,11 @@ class GraspPhase(enum.Enum):
     """Where a grasp execution stands."""
 
     IDLE = "idle"
+    HOVER = "hover"
+    """Opening the gripper and moving (joint space) to the hover pose straight above the pre-grasp."""
     PRE_GRASP = "pre-grasp"
-    """Opening the gripper and moving to the pre-grasp pose (both at once)."""
+    """Descending straight from the hover pose to the pre-grasp pose (joint space and opening the
+    gripper at once when no hover pose is used)."""
     APPROACH = "approach"
     """Straight-line motion along the approach axis to the grasp pose."""
     CLOSING = "closing"
@@ -42,6 +45,10 @@ class GraspExecutionParams:
     Attributes:
         open_margin_m: the gripper opens this much wider than the grasp width (m).
         pregrasp_backoff_m: the pre-grasp pose lies this far back along the approach axis (m).
+        hover_z_m: world height of the hover pose straight above the pre-grasp: the joint-space move
+            ends there, above the clutter, and a straight descent reaches the pre-grasp, so the joint
+            path does not sweep the gripper through neighbouring objects (m). Pre-grasps at least this
+            high, or hover poses without an IK solution, are reached directly.
         lift_height_m: height of the final lift, straight up in the world (m).
         grip_force_n: force limit of the close (N).
         allow_flip: the jaws are symmetric, so the grasp may also be executed rotated by 180 deg about
@@ -51,6 +58,7 @@ class GraspExecutionParams:
 
     open_margin_m: float = 0.02
     pregrasp_backoff_m: float = 0.10
+    hover_z_m: float = 0.30
     lift_height_m: float = 0.15
     grip_force_n: float = 60.0
     allow_flip: bool = True
@@ -82,6 +90,7 @@ class GraspExecution:
         self._phase = GraspPhase.IDLE
         self._outcome: GraspOutcome | None = None
         self._T_world_grasp = np.eye(4)
+        self._T_world_pregrasp = np.eye(4)
 
     @property
     def phase(self) -> GraspPhase:
@@ -108,21 +117,29 @@ class GraspExecution:
         T_grasp = np.asarray(T_world_grasp, dtype=float)
         variants = (T_grasp, T_grasp @ T_FLIP) if self._params.allow_flip else (T_grasp,)
         q_now = self._arm.joint_state().positions
-        best: tuple[float, Mat4, Mat4] | None = None
+        best: tuple[float, Mat4, Mat4, Mat4 | None] | None = None
         for T in variants:
             T_pre = T @ make_transform(t=[0.0, 0.0, -self._params.pregrasp_backoff_m])
             q_pre = self._arm.solve_ik(T_pre)
             if q_pre is None or self._arm.solve_ik(T) is None:
                 continue
+            T_hover: Mat4 | None = None
+            if T_pre[2, 3] < self._params.hover_z_m:
+                T_hover = T_pre.copy()
+                T_hover[2, 3] = self._params.hover_z_m
+                q_hover = self._arm.solve_ik(T_hover)
+                T_hover, q_pre = (None, q_pre) if q_hover is None else (T_hover, q_hover)
             cost = float(np.max(np.abs(q_pre - q_now)))
             if best is None or cost < best[0]:
-                best = (cost, T, T_pre)
+                best = (cost, T, T_pre, T_hover)
         if best is None:
             p = np.round(T_grasp[:3, 3], 3).tolist()
             return self._finish(MotionError.UNREACHABLE, f"grasp or pre-grasp pose at {p} is unreachable")
-        _, self._T_world_grasp, T_world_pregrasp = best
+        _, self._T_world_grasp, self._T_world_pregrasp, T_world_hover = best
         self._gripper.open(min(width_m + self._params.open_margin_m, self._gripper.max_width_m))
-        return self._begin(GraspPhase.PRE_GRASP, self._arm.move_to_pose(T_world_pregrasp))
+        if T_world_hover is not None:
+            return self._begin(GraspPhase.HOVER, self._arm.move_to_pose(T_world_hover))
+        return self._begin(GraspPhase.PRE_GRASP, self._arm.move_to_pose(self._T_world_pregrasp))
 
     def update(self) -> GraspPhase:
         """Advance the state machine by one tick (non-blocking) and return the phase."""
@@ -137,8 +154,13 @@ class GraspExecution:
         state = self._arm.motion_state()
         if state.error is not MotionError.NONE:
             return self._finish(state.error, f"{self._phase.value}: {state.message}")
-        if state.active or (self._phase is GraspPhase.PRE_GRASP and self._gripper.is_moving()):
+        opening = self._phase in (GraspPhase.HOVER, GraspPhase.PRE_GRASP) and self._gripper.is_moving()
+        if state.active or opening:
             return self._phase
+        if self._phase is GraspPhase.HOVER:
+            return self._begin(
+                GraspPhase.PRE_GRASP, self._arm.move_to_pose(self._T_world_pregrasp, linear=True)
+            )
         if self._phase is GraspPhase.PRE_GRASP:
             return self._begin(GraspPhase.APPROACH, self._arm.move_to_pose(self._T_world_grasp, linear=True))
         if self._phase is GraspPhase.APPROACH:

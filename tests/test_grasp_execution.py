@@ -108,3 +108,19 @@ def test_fingers_hitting_an_object_stop_the_approach(world: SimWorld) -> None:
         world, _top_down([0.05, 0.05, 0.025]), 0.01, params=GraspExecutionParams(open_margin_m=0.0)
     )
     assert outcome.error is MotionError.COLLISION and "approach" in outcome.message and not outcome.held
+
+
+def test_a_low_pregrasp_is_reached_from_a_hover_pose_above_it(world: SimWorld) -> None:
+    params = GraspExecutionParams()
+    execution = GraspExecution(world.arm, world.gripper, params)
+    assert execution.start(_top_down([0.0, 0.1, 0.03]), 0.05) is GraspPhase.HOVER
+    phases, hover_z = [], []
+    while execution.update() not in (GraspPhase.DONE, GraspPhase.FAILED):
+        phases.append(execution.phase)
+        if execution.phase is GraspPhase.HOVER:
+            hover_z.append(world.arm.tcp_pose()[2, 3])
+        world.step(0.1)
+    # Expect: hover (joint move up to hover_z_m), straight descent to the pre-grasp, then the approach
+    seen = list(dict.fromkeys(phases))
+    assert seen[:3] == [GraspPhase.HOVER, GraspPhase.PRE_GRASP, GraspPhase.APPROACH]
+    assert max(hover_z) == pytest.approx(params.hover_z_m, abs=0.01)
