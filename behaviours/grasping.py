@@ -207,7 +207,7 @@ class SelectGrasp(Leaf):
 
 
 class ExecuteGrasp(Leaf):
-    """Execute ``grasp_pose``: pre-grasp, approach, close, lift (non-blocking, one phase step per tick).
+    """Execute ``grasp_pose``: hover, pre-grasp, approach, close, lift (non-blocking, one phase per tick).
 
     RUNNING while executing; SUCCESS when the gripper reports an object after the lift; FAILURE
     (GRASP_FAILED: nothing held; NO_IK: pre-grasp unreachable; MOTION_FAILED: protective stop).
@@ -280,8 +280,9 @@ class ExecuteGrasp(Leaf):
 class ReleaseObject(Leaf):
     """After an attempt: open the gripper and update what the robot believes. RUNNING while opening,
     then SUCCESS. A held object counts as removed: it leaves O' and the grasp buffer, and if it was
-    the prompted target ``target_held`` becomes true. After a failed attempt the object's fused grasps
-    are dropped (they were wrong) so the next cycle re-observes it.
+    the prompted target ``target_held`` becomes true. After a failed attempt the executed grasp is
+    forbidden in the buffer (:meth:`GraspBuffer.forbid`): grasps like it are dropped and stay out when
+    the same view is fused again, while the object's other grasps stay candidates.
 
     Usage in YAML: ``- ReleaseObject: {name: Release}``
     """
@@ -308,9 +309,12 @@ class ReleaseObject(Leaf):
         outcome: GraspOutcome | None = self.read("grasp_outcome", None)
         pose: GraspPose | None = self.read("grasp_pose", None)
         object_id = -1 if pose is None else pose.object_id
-        self.buffer.remove_object(object_id)
         self._held = bool(outcome is not None and outcome.held)
+        if pose is not None and not self._held:
+            # The TCP lies at the grasp centre (up to the gripper model's tcp_depth_m, a few mm at most).
+            self.buffer.forbid(pose.T_world_grasp[:3, 3], pose.T_world_grasp[:3, 0])
         if self._held:
+            self.buffer.remove_object(object_id)
             self.amov3d.remove(object_id)
             self.write("objects", self.amov3d.objects.objects())
             if object_id == self.read("target_id", None):

@@ -13,6 +13,7 @@ from py_trees.common import Status
 
 from behaviours.base import ErrorCode, Leaf
 from behaviours.grasping import ExecuteGrasp, FuseGrasps, GraspCriteriaMet, ReleaseObject
+from drivers.grasp_execution import GraspOutcome
 from behaviours.perception import CaptureFrame, FindOccluder
 from behaviours.planning import DecideGraspOrder, MoveAlongField, MoveToView
 from drivers.fake import FakeWorld
@@ -248,3 +249,22 @@ def test_leaves_register_their_types() -> None:
 
     names = set(default_registry().names())
     assert {"CaptureFrame", "UpdateObjectList", "DecideGraspOrder", "MoveAlongField", "ExecuteGrasp"} <= names
+
+
+def test_release_after_a_failed_attempt_forbids_only_the_executed_grasp() -> None:
+    world = FakeWorld()
+    target = _obj(1, "red cup", (0.025, 0.025, 0.0), (0.08, 0.08, 0.10))
+    stub = StubAmov3D({"red cup": target})
+    buffer = GraspBuffer(4)
+    buffer.update(_grasps(3), 0.0)  # centres (0.025, 0 / 0.025 / 0.05, 0), baselines along x
+    buffer.attribute([target])
+    # The grasp centred at (0.025, 0, 0) was executed (baseline x, approach down) and failed.
+    executed = make_transform(np.diag([1.0, -1.0, -1.0]), [0.025, 0.0, 0.0])
+    _bb(grasp_pose=GraspPose(executed, 0.05, 0.8, 10.0, object_id=1), target_id=1)
+    _bb(grasp_outcome=GraspOutcome(held=False, width_m=0.0))
+    release = ReleaseObject("Release")
+    release.setup(world=world, grasp_buffer=buffer, amov3d=stub)
+    assert _tick(release) == [Status.SUCCESS]
+    # Expect: the executed grasp is gone, the object's other two stay, the object stays in O'
+    assert len(buffer) == 2 and np.all(buffer.grasps().contacts[:, 1] > 0.01)
+    assert stub.removed == [] and "/target_held" not in Blackboard.storage

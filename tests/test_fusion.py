@@ -220,3 +220,20 @@ def test_execution_criteria(q: float, kappa: float, stagnation: bool, expected: 
         should_execute(q, kappa, stagnation, criteria=ExecutionCriteria(q_max=0.5, kappa_max=50.0))
         is expected
     )
+
+
+def test_a_forbidden_grasp_is_removed_and_kept_out_while_other_grasps_stay() -> None:
+    buf = GraspBuffer(K)
+    # Two grasps on one object: baselines along x and along y, both centred at (0.025, 0, 0.05).
+    both = grasps([[0.0, 0.0, 0.05], [0.025, -0.025, 0.05]], [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    buf.update(both, 0.0)
+    assert len(buf) == 2
+    # The x grasp failed; it is given by its centre and its baseline of the other sign.
+    assert buf.forbid(np.array([0.025, 0.0, 0.05]), np.array([-1.0, 0.0, 0.0])) == 1
+    np.testing.assert_allclose(buf.grasps().baseline_mu[0], [0.0, 1.0, 0.0])
+    # Re-observing the same view brings the y grasp's evidence back, not the failed grasp.
+    stats = buf.update(both, 0.1)
+    assert len(buf) == 1 and stats.proximal == 1
+    # A grasp elsewhere with the failed baseline is still welcome.
+    buf.update(grasps([0.1, 0.0, 0.05], [1.0, 0.0, 0.0]), 0.2)
+    assert len(buf) == 2

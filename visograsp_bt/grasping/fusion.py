@@ -21,7 +21,9 @@ Deliberate differences from the public code, each covered by ``tests/test_fusion
 
 Ageing: a buffered grasp is removed when a frame sees through its contact (observed free space, the
 object moved or was taken away), when its object is removed explicitly (:meth:`remove_object`) or when
-it was not re-observed for ``max_age_s`` (:meth:`prune`). Out of view, grasps persist: the camera moves
+it was not re-observed for ``max_age_s`` (:meth:`prune`). A grasp that failed when executed is
+forbidden (:meth:`forbid`): grasps like it are removed and kept out of later updates, the object's
+other grasps stay. Out of view, grasps persist: the camera moves
 around the target and the early views stay valuable.
 """
 
@@ -67,6 +69,8 @@ class FusionParams:
         max_age_s: grasps not re-observed for this long are dropped by :meth:`GraspBuffer.prune` (s).
         attribution_radius_m: a grasp belongs to the object whose points lie within this distance of
             either contact (m); objects without points use their box grown by this margin.
+        failed_radius_m: a grasp is like a failed one when its centre lies this close to the failed
+            grasp's centre and its baseline is aligned with it (``min_cos``, either sign) (m).
         initial_capacity: preallocated rows of the buffer (it doubles when full).
 
     """
@@ -78,6 +82,7 @@ class FusionParams:
     free_space_margin_m: float = 0.02
     max_age_s: float = 60.0
     attribution_radius_m: float = 0.015
+    failed_radius_m: float = 0.02
     initial_capacity: int = 1024
 
 
@@ -149,6 +154,8 @@ class GraspBuffer:
         self.num_bins = num_bins
         self._n = 0
         self._alloc(params.initial_capacity)
+        self._failed_centers = np.zeros((0, 3))
+        self._failed_baselines = np.zeros((0, 3))
 
     def _alloc(self, capacity: int) -> None:
         old = {k: getattr(self, k) for k in self._fields()} if hasattr(self, "_c") else None
@@ -238,6 +245,10 @@ class GraspBuffer:
             new.widths,
             np.clip(new.quality, 0.0, 1.0),
         )
+        centers = new.contacts + 0.5 * new.widths[:, None] * new.baseline_mu
+        new = new.take(~self._like_failed(centers, new.baseline_mu))
+        if len(new) == 0:
+            return FusionStats(0, 0, self._n)
         match = np.full(len(new), -1, dtype=np.int64)
         if self._n > 0:
             match, flipped = self._categorize(new)
@@ -373,6 +384,33 @@ class GraspBuffer:
     def prune(self, now_s: float) -> int:
         """Remove grasps not re-observed for ``max_age_s``; returns how many were removed."""
         return self._keep(now_s - self._last_s[: self._n] <= self.params.max_age_s)
+
+    def _like_failed(self, centers: NDArray[np.float64], baselines: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """(N,) whether each grasp (centre, unit baseline) is like a forbidden one."""
+        if len(self._failed_centers) == 0 or len(centers) == 0:
+            return np.zeros(len(centers), dtype=bool)
+        gap = np.linalg.norm(centers[:, None, :] - self._failed_centers[None], axis=2)
+        near = gap <= self.params.failed_radius_m
+        aligned = np.abs(baselines @ self._failed_baselines.T) > self.params.min_cos
+        return np.any(near & aligned, axis=1)
+
+    def forbid(self, center_m: NDArray[np.float64], baseline: NDArray[np.float64]) -> int:
+        """Forbid a grasp that failed when executed: remove the grasps like it, keep them out from now on.
+
+        Args:
+            center_m: the failed grasp's centre c + (w/2) mu (world, m).
+            baseline: its closing direction (either sign).
+
+        Returns:
+            How many buffered grasps were removed.
+
+        """
+        b = np.asarray(baseline, dtype=np.float64)
+        self._failed_centers = np.vstack([self._failed_centers, np.asarray(center_m, dtype=np.float64)])
+        self._failed_baselines = np.vstack([self._failed_baselines, b / np.linalg.norm(b)])
+        n = self._n
+        centers = self._c[:n] + 0.5 * self._w[:n, None] * self._mu[:n]
+        return self._keep(~self._like_failed(centers, self._mu[:n]))
 
     def remove_object(self, object_id: int) -> int:
         """Remove every grasp attributed to an object (e.g. after it was grasped away)."""
