@@ -67,6 +67,9 @@ class GeometricParams:
         support_half_points: band points at which the support factor of kappa reaches 1/2.
         min_free_bins: collision-free approach bins needed for full clearance quality.
         table_clearance_m: fingers and palm must stay this high above the table (m).
+        collision_margin_m: the gripper boxes are grown by this on their outer sides for the cloud check:
+            the collision cloud keeps one point per ``collision_cell_m`` voxel, which may lie up to half
+            a cell inside the obstacle's surface (m).
         roi_margin_m: growth of a region of interest (m).
         seed: seed of the contact sampling.
         cloud: depth-image to cloud settings.
@@ -98,6 +101,7 @@ class GeometricParams:
     support_half_points: float = 10.0
     min_free_bins: int = 3
     table_clearance_m: float = 0.003
+    collision_margin_m: float = 0.005
     roi_margin_m: float = 0.02
     seed: int = 0
     cloud: CloudParams = field(default_factory=CloudParams)
@@ -296,9 +300,14 @@ class GeometricGraspGenerator:
         points: NDArray[np.float64],
         tree: cKDTree,
     ) -> NDArray[np.float64]:
-        """(N, K) 1 for approach bins where the gripper boxes touch neither cloud nor table, else 0."""
+        """(N, K) 1 for approach bins where the gripper boxes touch neither cloud nor table, else 0.
+
+        The boxes are grown by ``collision_margin_m`` (not on the fingers' inner faces); the camera is
+        checked on both sides of the palm (see :class:`GripperModel`).
+        """
         p = self.params
         g = p.gripper
+        e = p.collision_margin_m
         K = p.num_bins
         half_open = 0.5 * np.minimum(g.stroke_m, width + g.width_margin_m)
         center = c + 0.5 * width[:, None] * mu
@@ -306,7 +315,7 @@ class GeometricGraspGenerator:
         s = np.cross(mu, r)
         theta = 2.0 * np.pi * np.arange(K) / K
         cos_t, sin_t = np.cos(theta).astype(np.float32), np.sin(theta).astype(np.float32)
-        qi, pj = _pairs(tree, center, g.reach_m() + abs(g.tcp_depth_m))
+        qi, pj = _pairs(tree, center, g.reach_m() + abs(g.tcp_depth_m) + e)
         rel = points[pj] - center[qi]
         x = np.abs(np.einsum("ij,ij->i", rel, mu[qi]))
         ru = np.einsum("ij,ij->i", rel, r[qi])
@@ -316,24 +325,24 @@ class GeometricGraspGenerator:
         # Between the fingers only the palm and the camera, which lie behind the palm face, can be hit.
         behind_face = np.hypot(ru, rs) >= -(g.palm_face_m + g.tcp_depth_m)
         near = (
-            x <= np.maximum(ho + g.finger_thickness_m, max(g.palm_half_x_m, abs(cam_c[0]) + cam_h[0]))
+            x <= np.maximum(ho + g.finger_thickness_m, max(g.palm_half_x_m, abs(cam_c[0]) + cam_h[0])) + e
         ) & ((x >= ho) | behind_face)
         qi, x, ho = qi[near], x[near, None], ho[near, None]
         ru, rs = ru[near, None].astype(np.float32), rs[near, None].astype(np.float32)
         z = ru * cos_t + rs * sin_t - np.float32(g.tcp_depth_m)
         y = ru * sin_t - rs * cos_t
-        slab = (x >= ho) & (x <= ho + g.finger_thickness_m)
-        finger = slab & (np.abs(y) <= 0.5 * g.finger_width_m) & (z <= g.tip_m) & (z >= g.palm_face_m)
+        slab = (x >= ho) & (x <= ho + g.finger_thickness_m + e)
+        finger = slab & (np.abs(y) <= 0.5 * g.finger_width_m + e) & (z <= g.tip_m + e) & (z >= g.palm_face_m)
         palm = (
-            (x <= g.palm_half_x_m)
-            & (np.abs(y) <= g.palm_half_y_m)
+            (x <= g.palm_half_x_m + e)
+            & (np.abs(y) <= g.palm_half_y_m + e)
             & (z < g.palm_face_m)
-            & (z >= g.palm_face_m - g.palm_checked_depth_m)
+            & (z >= g.palm_face_m - g.palm_checked_depth_m - e)
         )
         camera = (
-            (np.abs(x - cam_c[0]) <= cam_h[0])
-            & (np.abs(y - cam_c[1]) <= cam_h[1])
-            & (np.abs(z - cam_c[2]) <= cam_h[2])
+            (np.abs(x - cam_c[0]) <= cam_h[0] + e)
+            & (np.abs(np.abs(y) - abs(cam_c[1])) <= cam_h[1] + e)
+            & (np.abs(z - cam_c[2]) <= cam_h[2] + e)
         )
         hit_q, hit_k = np.nonzero(finger | palm | camera)
         hits = np.bincount(qi[hit_q] * K + hit_k, minlength=len(c) * K).reshape(len(c), K)

@@ -22,6 +22,8 @@ class GripperModel:
     The TCP lies between the fingers in the middle of the finger pads. Each finger is a box outside
     the pre-shape opening, from its tip back to the palm face; the palm and the wrist camera are boxes
     behind the fingers. Only the first ``palm_checked_depth_m`` of the palm is checked for collisions.
+    The jaws are symmetric, so a grasp may be executed rotated by 180 deg about the approach (and fused
+    grasps mix both forms): the camera is taken to sit on either side of the palm (at +-y).
 
     Attributes:
         stroke_m: largest opening (m).
@@ -34,8 +36,10 @@ class GripperModel:
         pad_depth_m: depth of the pads back from the tip; the TCP lies at their middle (m).
         palm_half_x_m: palm half extent along the closing direction (m).
         palm_half_y_m: palm half extent along y (m).
-        palm_checked_depth_m: depth of the palm behind its face that is collision-checked (m).
-        camera_center_m: centre of the wrist camera housing in the TCP frame (m).
+        palm_checked_depth_m: depth of the palm behind its face that is collision-checked (m); the
+            whole gripper body (coupling included, flange to palm face).
+        camera_center_m: centre of the wrist camera housing in the TCP frame (m): the housing lies
+            behind the optical centre at (0, 0.075, -0.08), see ``ur10e_2f85.CAMERA_OFFSET_IN_TCP_M``.
         camera_half_extents_m: half extents of the housing along the TCP axes (m).
         tcp_depth_m: the TCP sits this far beyond the grasp centre along the approach (m); 0 puts the
             contacts in the middle of the pads.
@@ -55,8 +59,8 @@ class GripperModel:
     pad_depth_m: float = 0.04
     palm_half_x_m: float = 0.06
     palm_half_y_m: float = 0.035
-    palm_checked_depth_m: float = 0.05
-    camera_center_m: tuple[float, float, float] = (0.0, 0.075, -0.08)
+    palm_checked_depth_m: float = 0.10
+    camera_center_m: tuple[float, float, float] = (0.0, 0.075, -0.1125)
     camera_half_extents_m: tuple[float, float, float] = (0.0575, 0.02, 0.0325)
     tcp_depth_m: float = 0.0
     max_tcp_rise_m: float = 0.0
@@ -83,7 +87,7 @@ class GripperModel:
         y_z: NDArray[np.float64],
         approach_z: NDArray[np.float64],
     ) -> NDArray[np.float64]:
-        """Lowest world z of fingers, palm and camera, from the grasp centre and the frame axes' z parts.
+        """Lowest world z of fingers, palm and camera (on either side), from the grasp centre and axes' z.
 
         Args:
             center_z: grasp centre height (m).
@@ -103,7 +107,7 @@ class GripperModel:
             x0: NDArray[np.float64] | float, y0: float, z0: float, h: tuple[float, float, float]
         ) -> NDArray[np.float64]:
             spread = h[0] * bz + h[1] * np.abs(y_z) + h[2] * np.abs(approach_z)
-            return tcp_z - np.abs(x0) * bz + y0 * y_z + z0 * approach_z - spread
+            return tcp_z - np.abs(x0) * bz - abs(y0) * np.abs(y_z) + z0 * approach_z - spread
 
         finger_x = half_open + 0.5 * self.finger_thickness_m
         finger_h = (0.5 * self.finger_thickness_m, 0.5 * self.finger_width_m, 0.5 * self.finger_length_m)
