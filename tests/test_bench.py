@@ -184,7 +184,20 @@ def test_report_tables_beside_the_paper(tmp_path: Path) -> None:
     assert "| paper-3-pringles | viso_grasp | 1/2 | 2.0 | 50.0 | 5/5 | 1.6 | 87.5 |" in table
     assert "| paper-3-pringles | mine | 0/2 | – | – | – | – | – |" not in table
     assert "| paper-3-pringles | mine | 0/1 | – | – | – | – | – |" in table
-    assert "| paper (1) | viso_grasp | 50.00 | 2.00 | 50.00 | 87.50 | 3.10 | 83.86 |" in table
+    # one paper scene: the paper's figures beside it are its Table I row for that scene
+    assert "| paper (1) | viso_grasp | 50.00 | 2.00 | 50.00 | 100.00 | 1.60 | 87.50 |" in table
     assert "| random-pile (1) | viso_grasp | 100.00 | 1.00 | 100.00 | – | – | – |" in table
     assert (tmp_path / SUMMARY_FILE).stat().st_size > 0
     assert (tmp_path / BENCH_FILE).is_file()
+
+
+def test_report_all_paper_scenes_show_the_paper_table_two(tmp_path: Path) -> None:
+    scenes = expand_scenes("paper", seed=0, random_count=1)
+    prepare_folder(
+        tmp_path, BenchSettings(trees=("/t/no_fusion.yaml",), scenes=scenes, trials=1), resume=False
+    )
+    lines = [result_line("no_fusion", s, 0, True, 1, 1) for s in scenes]
+    (tmp_path / TRIALS_FILE).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    (row,) = bench_tables(tmp_path).rows
+    assert (row.suite, row.ours.scenes, row.ours.afsr) == ("paper", 8, 100.0)
+    assert row.paper is not None and (row.paper.afsr, row.paper.aga, row.paper.agsr) == (70.0, 3.43, 73.19)

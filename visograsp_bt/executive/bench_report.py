@@ -94,11 +94,18 @@ def paper_cell(scene: str, tree: str) -> SceneMetrics | None:
     return SceneMetrics(PAPER_TRIALS, c.final_success, c.grasp_attempts, c.grasp_success_rate)
 
 
-def paper_row(tree: str) -> TreeMetrics | None:
-    """The paper's Table II row for a tree reproducing one of its methods."""
+def paper_row(tree: str, cells: Sequence[Cell]) -> TreeMetrics | None:
+    """The paper's figures to set beside a tree's Table II row over the paper scenes ``cells``.
+
+    Table II itself when the cells cover all of the paper's scenes; otherwise the means of the paper's
+    Table I over the same scenes (:func:`tree_metrics`), so that a partial bench compares like with like.
+    """
     method = paper_method_for_tree(tree)
     if method is None:
         return None
+    papers = [c.paper for c in cells if c.paper is not None]
+    if len(papers) < len(method[1].scenes):
+        return tree_metrics(papers) if papers else None
     avg = method[1].average
     return TreeMetrics(len(method[1].scenes), avg.afsr, avg.aga, avg.agsr)
 
@@ -122,10 +129,10 @@ def bench_tables(directory: Path) -> BenchTables:
     table_two = []
     for suite in suites:
         for tree in trees:
-            mine = [c.ours for c in cells if c.tree == tree and suite_of(c.scene) == suite]
+            mine = [c for c in cells if c.tree == tree and suite_of(c.scene) == suite]
             if mine:
-                paper = paper_row(tree) if suite == PAPER_SUITE else None
-                table_two.append(Row(suite, tree, tree_metrics(mine), paper))
+                paper = paper_row(tree, mine) if suite == PAPER_SUITE else None
+                table_two.append(Row(suite, tree, tree_metrics([c.ours for c in mine]), paper))
     return BenchTables(
         cells=cells,
         rows=table_two,
@@ -211,7 +218,9 @@ def report_markdown(tables: BenchTables) -> str:
             f"({DASH} when none); GSR: successful grasps of any object / all grasp attempts. "
             "AFSR, #AGA, AGSR: "
             "means over the scenes (#AGA and AGSR over the scenes where #GA and GSR are defined). "
-            "Paper: real robot, Table I and II of §V (its #GA counts every attempt of the five trials).",
+            "Paper: real robot, Table I and II of §V (its #GA counts every attempt of the five trials); "
+            "on a bench of fewer than its 8 scenes, the paper's Table II figures are the means of its "
+            "Table I over the same scenes.",
             "",
             "## Table I: per scene and tree",
             "",
