@@ -113,11 +113,11 @@ def _instance_geometry(seg: InstanceSegmentation, min_visible_px: int) -> tuple[
     """Instances with at least ``min_visible_px`` pixels, largest first (ties: lower id); memoised."""
     if _last_geometry and _last_geometry[0][0] is seg and _last_geometry[0][1] == min_visible_px:
         return _last_geometry[0][2]
-    ids, counts = np.unique(seg.instance_ids[seg.instance_ids >= 0], return_counts=True)
+    counts = np.bincount(seg.instance_ids[seg.instance_ids >= 0])
     kept = [
-        (int(i), int(c))
-        for i, c in zip(ids, counts, strict=True)
-        if c >= min_visible_px and int(i) in seg.metadata
+        (int(i), int(counts[i]))
+        for i in np.flatnonzero(counts)
+        if counts[i] >= min_visible_px and int(i) in seg.metadata
     ]
     kept.sort(key=lambda ic: (-ic[1], ic[0]))
     out = []
