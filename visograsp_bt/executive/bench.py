@@ -19,7 +19,7 @@ import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.bench_folder import (
@@ -46,9 +46,6 @@ from visograsp_bt.scenes.resolve import resolve_scene
 
 POLL_S = 1.0
 """How often the parent refreshes the progress bar while trials run (s)."""
-
-SPAWN = "spawn"
-"""Process start method: a fresh interpreter per trial."""
 
 
 @dataclass(frozen=True)
@@ -180,7 +177,7 @@ def run_bench(
     if on_start is not None:
         on_start(len(jobs), len(jobs) - len(pending))
     started_at, t0 = time.strftime("%Y-%m-%dT%H:%M:%S%z"), time.perf_counter()
-    context = multiprocessing.get_context(SPAWN)
+    context = multiprocessing.get_context("spawn")  # a fresh interpreter per trial
     running: dict[int, tuple[Job, multiprocessing.process.BaseProcess]] = {}
     ran, interrupted = 0, False
     with open(directory / TRIALS_FILE, "a", encoding="utf-8") as trials_file:
@@ -189,15 +186,15 @@ def run_bench(
                 while pending and len(running) < workers:
                     job = pending.pop(0)
                     shutil.rmtree(job.out_dir, ignore_errors=True)
-                    process = context.Process(
+                    child = context.Process(
                         target=job_process_main,
                         args=(str(job.out_dir / WORKER_LOG), pickle.dumps(job)),
                         name=f"bench-{job.tree}-{job.scene}-{job.trial}",
                     )
-                    process.start()
-                    running[process.sentinel] = (job, process)
+                    child.start()
+                    running[child.sentinel] = (job, child)
                 for sentinel in multiprocessing.connection.wait(list(running), timeout=POLL_S):
-                    job, process = running.pop(sentinel)  # type: ignore[call-overload]
+                    job, process = running.pop(cast(int, sentinel))
                     process.join()
                     row = _collect(job, process.exitcode)
                     trials_file.write(json.dumps(row, default=str) + "\n")

@@ -101,7 +101,8 @@ class BenchSettings:
         if unknown:
             raise UserInputError(f"{where}: unknown setting(s) {unknown}")
         try:
-            return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+            values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+            return cls(**values)
         except TypeError as exc:
             raise UserInputError(f"{where}: bad settings ({exc})") from exc
 

@@ -152,6 +152,10 @@ def _fs(m: SceneMetrics | None) -> str:
     return DASH if m is None else f"{m.final_success}/{m.trials}"
 
 
+def _tree_values(m: TreeMetrics | None) -> tuple[float | None, float | None, float | None]:
+    return (None, None, None) if m is None else (m.afsr, m.aga, m.agsr)
+
+
 def table_one_markdown(tables: BenchTables) -> str:
     """Table I: per scene and tree, FS/N, #GA and GSR, with the paper's real-robot figures."""
     lines = [
@@ -159,12 +163,12 @@ def table_one_markdown(tables: BenchTables) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     for c in tables.cells:
-        p = c.paper
-        lines.append(
-            f"| {c.scene} | {c.tree} | {_fs(c.ours)} | {_fmt(c.ours.grasp_attempts, 1)} "
-            f"| {_fmt(c.ours.grasp_success_rate, 1)} | {_fs(p)} | {_fmt(p and p.grasp_attempts, 1)} "
-            f"| {_fmt(p and p.grasp_success_rate, 1)} |"
-        )
+        cols = [_fs(c.ours), _fmt(c.ours.grasp_attempts, 1), _fmt(c.ours.grasp_success_rate, 1), _fs(c.paper)]
+        if c.paper is None:
+            cols += [DASH, DASH]
+        else:
+            cols += [_fmt(c.paper.grasp_attempts, 1), _fmt(c.paper.grasp_success_rate, 1)]
+        lines.append(f"| {c.scene} | {c.tree} | " + " | ".join(cols) + " |")
     return "\n".join(lines)
 
 
@@ -175,12 +179,8 @@ def table_two_markdown(tables: BenchTables) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in tables.rows:
-        p = r.paper
-        lines.append(
-            f"| {r.suite} ({r.ours.scenes}) | {r.tree} | {_fmt(r.ours.afsr, 2)} | {_fmt(r.ours.aga, 2)} "
-            f"| {_fmt(r.ours.agsr, 2)} | {_fmt(p and p.afsr, 2)} | {_fmt(p and p.aga, 2)} "
-            f"| {_fmt(p and p.agsr, 2)} |"
-        )
+        cols = [_fmt(v, 2) for v in (*_tree_values(r.ours), *_tree_values(r.paper))]
+        lines.append(f"| {r.suite} ({r.ours.scenes}) | {r.tree} | " + " | ".join(cols) + " |")
     return "\n".join(lines)
 
 
@@ -290,14 +290,10 @@ def _table_two_panel(ax: Any, rows: Sequence[Row]) -> None:
         text = _fmt(mine, digits)
         return text if paper is None else f"{text} ({paper:.{digits}f})"
 
+    digits = (1, 2, 1)
     body = [
-        [
-            f"{r.suite} ({r.ours.scenes})",
-            r.tree,
-            both(r.ours.afsr, r.paper and r.paper.afsr, 1),
-            both(r.ours.aga, r.paper and r.paper.aga, 2),
-            both(r.ours.agsr, r.paper and r.paper.agsr, 1),
-        ]
+        [f"{r.suite} ({r.ours.scenes})", r.tree]
+        + [both(m, p, d) for m, p, d in zip(_tree_values(r.ours), _tree_values(r.paper), digits, strict=True)]
         for r in rows
     ]
     table = ax.table(
