@@ -20,6 +20,7 @@ from visograsp_bt.executive.bench_folder import (
     prepare_folder,
     read_trials,
     scene_key,
+    tree_digests,
     trial_seed,
 )
 from visograsp_bt.executive.bench_report import SUMMARY_FILE, TABLE_FILE, bench_tables, write_report
@@ -201,3 +202,16 @@ def test_report_all_paper_scenes_show_the_paper_table_two(tmp_path: Path) -> Non
     (row,) = bench_tables(tmp_path).rows
     assert (row.suite, row.ours.scenes, row.ours.afsr) == ("paper", 8, 100.0)
     assert row.paper is not None and (row.paper.afsr, row.paper.aga, row.paper.agsr) == (70.0, 3.43, 73.19)
+
+
+def test_tree_digest_covers_included_files(tmp_path: Path) -> None:
+    common = tmp_path / "common.yaml"
+    common.write_text(
+        "subtrees:\n  Idle:\n    StatusQueue: {name: Idle, eventually: SUCCESS}\n", encoding="utf-8"
+    )
+    tree = tmp_path / "t.yaml"
+    tree.write_text("root:\n  include: {file: common.yaml, subtree: Idle}\n", encoding="utf-8")
+    before = tree_digests([str(tree)])
+    assert tree_digests([str(tree)]) == before
+    common.write_text(common.read_text(encoding="utf-8").replace("SUCCESS", "FAILURE"), encoding="utf-8")
+    assert tree_digests([str(tree)]) != before

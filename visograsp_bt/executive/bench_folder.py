@@ -24,6 +24,7 @@ from typing import Any
 
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.sim_trial_run import TrialOptions
+from visograsp_bt.executive.tree_file import parse_tree_file
 from visograsp_bt.scenes.random_scenes import RANDOM_SCENE_KINDS
 from visograsp_bt.scenes.schema import bundled_scene_names
 
@@ -56,8 +57,8 @@ class BenchSettings:
         depth_noise: simulated depth-sensor noise on.
         max_sim_time_s: sim-time budget per trial (s).
         record: write each trial's ``run.mcap``.
-        tree_sha256: SHA-256 of each tree file's bytes (files it includes are not covered), so that a
-            resume notices an edited tree; empty when not computed.
+        tree_sha256: SHA-256 of each expanded tree (:func:`tree_digests`: the file and those it includes),
+            so that a resume notices an edited tree; empty when not computed.
 
     """
 
@@ -124,19 +125,13 @@ class BenchSettings:
 
 
 def tree_digests(trees: Sequence[str]) -> tuple[str, ...]:
-    """SHA-256 (hex) of each tree file's bytes.
+    """SHA-256 (hex) of each tree as parsed, with its included files expanded (and their line numbers).
 
     Raises:
-        UserInputError: a tree file cannot be read.
+        TreeFileError: a tree file that does not parse.
 
     """
-    digests = []
-    for tree in trees:
-        try:
-            digests.append(hashlib.sha256(Path(tree).read_bytes()).hexdigest())
-        except OSError as exc:
-            raise UserInputError(f"{tree}: cannot read tree file ({exc.strerror})") from exc
-    return tuple(digests)
+    return tuple(hashlib.sha256(repr(parse_tree_file(tree)).encode()).hexdigest() for tree in trees)
 
 
 def tree_names(trees: Sequence[str]) -> list[str]:
