@@ -63,7 +63,8 @@ class TargetFromPrivilegedBox(Leaf):
     the only known object. SUCCESS; FAILURE (TARGET_NOT_FOUND) when no box has the target's label.
 
     Writes ``target_box`` (axis-aligned, as the original used), a one-object list ``objects`` (for the
-    attribution of grasps) and ``target_id`` = ``current_target_id`` = that object's id.
+    attribution of grasps) and ``target_id`` = ``current_target_id`` = that object's id. The boxes of
+    the neighbours are part of the input but unused: the TSDF itself holds what occludes the target.
     Usage in YAML: ``- TargetFromPrivilegedBox: {name: TargetBox}``
     """
 
@@ -263,7 +264,10 @@ class SelectNextBestView(Leaf):
                 num_azimuths=self.params.num_azimuths,
                 standoff_m=self.params.standoff_m,
             )
-            self._candidates = (key, candidate_views(lower, upper, is_reachable=self._reachable, params=params))
+            self._candidates = (
+                key,
+                candidate_views(lower, upper, is_reachable=self._reachable, params=params),
+            )
         return self._candidates[1]
 
     def update(self) -> Status:
@@ -283,7 +287,7 @@ class SelectNextBestView(Leaf):
         gain = 0 if best is None else int(gains[best])
         late = int(self.read("tsdf_views", 0)) >= self.params.min_views
         exhausted = best is None or (gain < self.params.min_gain and late)
-        self.write("nbv_pose", None if exhausted else views[best])
+        self.write("nbv_pose", None if exhausted or best is None else views[best])
         self.write("nbv_gain", gain)
         self.write("ig_exhausted", exhausted)
         if not views:
@@ -348,13 +352,17 @@ class MoveToViewPose(Leaf):
         if distance > self.params.position_tolerance_m:
             self._distances.append(distance)
         window = self._distances[-self.params.stall_ticks - 1 :]
-        stalled = len(window) > self.params.stall_ticks and window[0] - window[-1] < self.params.stall_progress_m
+        stalled = (
+            len(window) > self.params.stall_ticks and window[0] - window[-1] < self.params.stall_progress_m
+        )
         if stalled and distance > self.params.position_tolerance_m:
             arm.stop()
             return self.succeed("stalled short of the next-best view")
         step = min(distance, self.params.max_speed_mps * self.params.period_s)
         p_next = T_now[:3, 3] + (offset / distance * step if distance > 0.0 else 0.0)
-        v, w = tcp_twist(T_now, make_transform(target[:3, :3], p_next), arm.T_tcp_camera, self.params.period_s)
+        v, w = tcp_twist(
+            T_now, make_transform(target[:3, :3], p_next), arm.T_tcp_camera, self.params.period_s
+        )
         arm.command_velocity(v, w)
         return self.running("moving to the next-best view")
 

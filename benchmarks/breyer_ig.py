@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from behaviours.breyer import axis_aligned
+from behaviours.breyer import IntegrateTsdf, axis_aligned
 from drivers.pybullet.trial import SimTrial
 from visograsp_bt.executive.sim_trial_run import privileged_target_boxes
 from visograsp_bt.planning.information_gain import GainParams, box_rays, candidate_views, information_gain
@@ -25,8 +25,8 @@ from visograsp_bt.planning.tsdf import volume_around_box
 from visograsp_bt.planning.view_motion import camera_to_tcp, ik_reachability
 from visograsp_bt.scenes.resolve import resolve_scene
 
-MARGINS_M = {"margin_xy_m": 0.15, "margin_below_m": 0.03, "margin_above_m": 0.10}
-"""The volume's margins around the target box (IntegrateTsdf's defaults)."""
+DEFAULTS = IntegrateTsdf.Params()
+"""The volume's margins around the target box: the leaf's defaults."""
 
 
 def _median_ms(fn: Callable[[], object], repeats: int) -> float:
@@ -54,7 +54,13 @@ def main() -> None:
         views = candidate_views(lower, upper, is_reachable=reach)
         reach_ms = (time.perf_counter() - t0) * 1e3
         frame = camera.capture()
-        volume = volume_around_box(lower, upper, **MARGINS_M)
+        volume = volume_around_box(
+            lower,
+            upper,
+            margin_xy_m=DEFAULTS.margin_xy_m,
+            margin_below_m=DEFAULTS.margin_below_m,
+            margin_above_m=DEFAULTS.margin_above_m,
+        )
         result: dict[str, Any] = {
             "scene": args.scene,
             "repeats": args.repeats,

@@ -62,7 +62,9 @@ class _RoiGenerator:
         self.roi = roi
         assert roi is not None
         c = np.asarray(roi.center_world)[None, :]
-        return GraspSet(c, np.array([[1.0, 0.0, 0.0]]), np.ones(1), np.ones((1, 4)), np.full(1, 0.05), np.ones(1))
+        return GraspSet(
+            c, np.array([[1.0, 0.0, 0.0]]), np.ones(1), np.ones((1, 4)), np.full(1, 0.05), np.ones(1)
+        )
 
 
 def test_grasps_are_generated_inside_the_target_box_only() -> None:
@@ -91,7 +93,9 @@ class _Frame:
 def _grasps(centers: list[list[float]], quality: list[float]) -> GraspSet:
     n = len(centers)
     c = np.array(centers, dtype=float).reshape(n, 3)
-    return GraspSet(c, np.tile([1.0, 0.0, 0.0], (n, 1)), np.ones(n), np.ones((n, 4)), np.zeros(n), np.array(quality))
+    return GraspSet(
+        c, np.tile([1.0, 0.0, 0.0], (n, 1)), np.ones(n), np.ones((n, 4)), np.zeros(n), np.array(quality)
+    )
 
 
 class _Best:

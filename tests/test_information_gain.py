@@ -23,7 +23,8 @@ INTRINSICS = CameraIntrinsics.femto_mega(320, 240)
 
 def _half_observed_volume(surface_x_m: float = -0.04) -> TsdfVolume:
     """A volume seen only from -x: a wall at ``surface_x_m`` (observed in front and within the
-    truncation behind it), everything farther behind never observed."""
+    truncation behind it), everything farther behind never observed.
+    """
     tsdf = TsdfVolume(np.array([-0.2, -0.2, -0.03]), np.array([0.2, 0.2, 0.3]))
     index = np.stack(np.meshgrid(*(np.arange(n) for n in tsdf.shape), indexing="ij"), axis=-1)
     x = tsdf.voxel_centers(index.reshape(-1, 3))[:, 0].reshape(tsdf.shape)

@@ -44,6 +44,7 @@ class CandidateParams:
         polar_angles_deg: angles from world up of the view rings (deg; original 15 and 30).
         num_azimuths: views per ring, evenly spaced about world z (original 8).
         standoff_m: radius of the half sphere = half the box height + this (m; original 0.3).
+
     """
 
     polar_angles_deg: tuple[float, ...] = (15.0, 30.0)
@@ -61,6 +62,7 @@ class GainParams:
         step_voxels: distance between samples along a ray, in voxels (the original used sqrt(3),
             which can step over a voxel; 0.5 does not).
         view_cost: the constant cost c of moving to any view (original ``cost_fn``: 1).
+
     """
 
     downsample: int = 10
@@ -85,6 +87,7 @@ def candidate_views(
 
     Returns:
         The kept ``T_world_camera`` poses (optical frame, image up = world up), ring by ring.
+
     """
     lower, upper = np.asarray(box_lower_world, dtype=float), np.asarray(box_upper_world, dtype=float)
     center = 0.5 * (lower + upper)
@@ -92,7 +95,9 @@ def candidate_views(
     views = []
     azimuths = 2.0 * np.pi * np.arange(params.num_azimuths) / params.num_azimuths
     for polar, azimuth in itertools.product(np.radians(params.polar_angles_deg), azimuths):
-        direction = np.array([np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth), np.cos(polar)])
+        direction = np.array(
+            [np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth), np.cos(polar)]
+        )
         T_world_camera = look_at(center + radius * direction, center)
         if is_reachable is None or is_reachable(T_world_camera):
             views.append(T_world_camera)
@@ -100,7 +105,10 @@ def candidate_views(
 
 
 def _slab(
-    origin: NDArray[np.float64], direction: NDArray[np.float64], lower: NDArray[np.float64], upper: NDArray[np.float64]
+    origin: NDArray[np.float64],
+    direction: NDArray[np.float64],
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Entry and exit distances (R,) of rays (R, 3) through an axis-aligned box (entry > exit: a miss)."""
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -125,6 +133,7 @@ def box_rays(
 
     Returns:
         ``(origins (R, 3), unit directions (R, 3), view index (R,))``, all in the world frame.
+
     """
     K = intrinsics.scaled(max(1, intrinsics.width // downsample), max(1, intrinsics.height // downsample))
     lower, upper = np.asarray(box_lower_world, dtype=float), np.asarray(box_upper_world, dtype=float)
@@ -166,6 +175,7 @@ def reached_voxels(
 
     Returns:
         ``(ray index, flat voxel index)`` of every reached in-grid sample (repeats possible).
+
     """
     if len(origins) == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
@@ -207,6 +217,7 @@ def information_gain(
 
     Returns:
         (V,) voxel counts.
+
     """
     lower, upper = np.asarray(box_lower_world, dtype=float), np.asarray(box_upper_world, dtype=float)
     origins, directions, view_ids = box_rays(views, intrinsics, lower, upper, downsample=params.downsample)
@@ -232,7 +243,8 @@ def information_gain(
 
 def best_view(gains: NDArray[np.int64], *, view_cost: float = GainParams.view_cost) -> int | None:
     """Index of the view of maximal utility ``g_i / sum(g) - c / sum(c)`` (constant cost c), or None
-    when there is no view or no gain at all."""
+    when there is no view or no gain at all.
+    """
     g = np.asarray(gains, dtype=float)
     if g.size == 0 or g.sum() <= 0.0:
         return None

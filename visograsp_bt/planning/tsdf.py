@@ -7,9 +7,9 @@ distance and weight) for the vectorised ray casting of :mod:`visograsp_bt.planni
 Voxels more than the truncation behind every observed surface are never updated, so they stay
 *unobserved* (weight 0), which the information gain needs.
 
-Measured with ``benchmarks/breyer_ig.py`` (paper-3-pringles, 320x240 frame, 50x71x28 voxels, on the
-shared 2-core machine under load): open3d integration plus grid extraction 40 ms per frame, a numpy
-projective integration of the same frame 183 ms; hence open3d.
+Measured with ``benchmarks/breyer_ig.py`` (paper-3-pringles, 320x240 frame, 50x71x28 voxels, shared
+2-core machine): open3d integration plus the grid copy 7 ms per frame at load 4.4; at load 7.7 it took
+40 ms where a numpy projective integration of the same frame took 183 ms; hence open3d.
 
 Frames: the grid is axis-aligned in the world frame; voxel ``(i, j, k)`` has its centre at
 ``origin_world + (i + 0.5, j + 0.5, k + 0.5) * voxel_size_m`` (open3d's convention, row-major with
@@ -19,7 +19,6 @@ x slowest). open3d's ``extrinsic`` is ``T_camera_world``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-
 from typing import Any
 
 import numpy as np
@@ -34,7 +33,8 @@ MAX_DEPTH_M = 3.0
 
 def _open3d() -> Any:
     """open3d, imported on first use: loading a tree (the leaf registry) must not need its native
-    libraries (libusb-1.0), only running this baseline does."""
+    libraries (libusb-1.0), only running this baseline does.
+    """
     import open3d
 
     return open3d
@@ -47,6 +47,7 @@ class TsdfParams:
     Attributes:
         voxel_size_m: edge of one voxel (m; Breyer: 0.3 m / 40 = 0.0075 m).
         trunc_voxels: truncation distance in voxels (Breyer/vgn: 4).
+
     """
 
     voxel_size_m: float = 0.0075
@@ -69,6 +70,7 @@ class TsdfVolume:
         lower_world: (3,) lower corner of the grid (m).
         upper_world: (3,) upper corner of the grid (m); rounded up to whole voxels.
         params: voxel size, truncation and weight cap.
+
     """
 
     def __init__(
@@ -132,6 +134,7 @@ class TsdfVolume:
 
         Args:
             frame: depth (m, invalid = 0 or NaN), intrinsics and ``T_world_camera``.
+
         """
         K = frame.intrinsics
         depth = np.nan_to_num(np.asarray(frame.depth_m, dtype=np.float32), nan=0.0)
@@ -145,7 +148,9 @@ class TsdfVolume:
         )
         intrinsic = o3d.camera.PinholeCameraIntrinsic(K.width, K.height, K.fx, K.fy, K.cx, K.cy)
         self._volume.integrate(rgbd, intrinsic, invert(frame.T_world_camera))
-        grid = np.asarray(self._volume.extract_volume_tsdf(), dtype=np.float32).reshape((self._cube,) * 3 + (2,))
+        grid = np.asarray(self._volume.extract_volume_tsdf(), dtype=np.float32).reshape(
+            (self._cube,) * 3 + (2,)
+        )
         nx, ny, nz = self.shape
         self.tsdf = np.ascontiguousarray(grid[:nx, :ny, :nz, 0])
         self.weight = np.ascontiguousarray(grid[:nx, :ny, :nz, 1])
