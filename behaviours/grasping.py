@@ -26,27 +26,76 @@ from visograsp_bt.perception.amov3d import Amov3D
 
 MAX_RANKED_GRASPS = 20
 """Fused grasps of the current target tried, best first, before SelectGrasp gives up (IK, bins)."""
+NEW_VIEW_M = 0.01
+"""A frame is a new view when the camera moved this far since the last one used (m)..."""
+NEW_VIEW_DEG = 3.0
+"""... or turned this much (deg)."""
+
+
+class _ViewGate:
+    """Tells new views from repeats: a frame from (almost) the camera pose of the last accepted one, with
+    no grasp attempt since (an attempt may change the scene), repeats that observation."""
+
+    def __init__(self, new_view_m: float, new_view_deg: float) -> None:
+        self.new_view_m, self.new_view_deg = new_view_m, new_view_deg
+        self._last: tuple[Mat4, int] | None = None
+
+    def accept(self, frame: RGBDFrame, attempt: int) -> bool:
+        """True (and remembered) for a new view, False for a repeat of the last accepted one."""
+        if self._last is not None:
+            T_last, attempt_last = self._last
+            moved = np.linalg.norm(frame.T_world_camera[:3, 3] - T_last[:3, 3]) > self.new_view_m
+            turned = np.degrees(rotation_angle_rad(T_last[:3, :3], frame.T_world_camera[:3, :3]))
+            if not moved and turned <= self.new_view_deg and attempt == attempt_last:
+                return False
+        self._last = (frame.T_world_camera, attempt)
+        return True
+
+
+def _attempt_number(leaf: Leaf) -> int:
+    return int((leaf.read("grasp_attempt", None) or {}).get("number", 0))
 
 
 class GenerateGrasps(Leaf):
     """Run the grasp generator on the latest frame (contact grasps with baseline vMF, §IV-D). SUCCESS.
 
+    A frame from the same view as the last generated one (see FuseGrasps) keeps that frame's grasps:
+    the generator would only repeat them, and it is the costliest part of a tick at a standing camera.
     Usage in YAML: ``- GenerateGrasps: {name: Generate}``
     """
 
-    READS = {"frame": Port(RGBDFrame, "latest RGB-D frame")}
+    READS = {
+        "frame": Port(RGBDFrame, "latest RGB-D frame"),
+        "grasp_attempt": Port(dict, "the latest grasp attempt (a new one makes the same view new)"),
+    }
     WRITES = {"frame_grasps": Port(GraspSet, "this frame's grasps (world frame)")}
+
+    @dataclass(frozen=True)
+    class Params:
+        """Parameters of GenerateGrasps."""
+
+        new_view_m: float = NEW_VIEW_M
+        """A frame is a new view when the camera moved this far since the last generated frame (m)..."""
+        new_view_deg: float = NEW_VIEW_DEG
+        """... or turned this much (deg)."""
 
     def setup(self, **kwargs: Any) -> None:
         """Receive the ``grasp_generator``."""
         super().setup(**kwargs)
         self.generator: GraspGenerator = self.require(kwargs, "grasp_generator")
+        self._gate = _ViewGate(self.params.new_view_m, self.params.new_view_deg)
+        self._grasps: GraspSet | None = None
 
     def update(self) -> Status:
-        """Generate."""
-        grasps = self.generator.generate(self.read("frame"))
-        self.write("frame_grasps", grasps)
-        return self.succeed("grasps generated" if len(grasps) else "no grasp in this frame")
+        """Generate on new views."""
+        frame: RGBDFrame = self.read("frame")
+        new_view = self._gate.accept(frame, _attempt_number(self))
+        if not new_view and self._grasps is not None:
+            self.write("frame_grasps", self._grasps)
+            return self.succeed("same view: grasps kept")
+        self._grasps = self.generator.generate(frame)
+        self.write("frame_grasps", self._grasps)
+        return self.succeed("grasps generated" if len(self._grasps) else "no grasp in this frame")
 
 
 class FuseGrasps(Leaf):
@@ -77,27 +126,16 @@ class FuseGrasps(Leaf):
 
         fuse: bool = True
         """Fuse across frames (RT-UMGF); false keeps only the latest frame's grasps."""
-        new_view_m: float = 0.01
+        new_view_m: float = NEW_VIEW_M
         """A frame is a new view when the camera moved this far since the last fused frame (m)..."""
-        new_view_deg: float = 3.0
+        new_view_deg: float = NEW_VIEW_DEG
         """... or turned this much (deg)."""
 
     def setup(self, **kwargs: Any) -> None:
         """Receive the ``grasp_buffer``."""
         super().setup(**kwargs)
         self.buffer: GraspBuffer = self.require(kwargs, "grasp_buffer")
-        self._last_view: tuple[Mat4, int] | None = None
-
-    def _new_view(self, frame: RGBDFrame) -> bool:
-        attempt = int((self.read("grasp_attempt", None) or {}).get("number", 0))
-        if self._last_view is not None:
-            T_last, attempt_last = self._last_view
-            moved = np.linalg.norm(frame.T_world_camera[:3, 3] - T_last[:3, 3]) > self.params.new_view_m
-            turned = np.degrees(rotation_angle_rad(T_last[:3, :3], frame.T_world_camera[:3, :3]))
-            if not moved and turned <= self.params.new_view_deg and attempt == attempt_last:
-                return False
-        self._last_view = (frame.T_world_camera, attempt)
-        return True
+        self._gate = _ViewGate(self.params.new_view_m, self.params.new_view_deg)
 
     def update(self) -> Status:
         """Fuse (new views only), carve, attribute, rank."""
@@ -107,7 +145,7 @@ class FuseGrasps(Leaf):
             self.buffer.prune(float("inf"))
             stats = self.buffer.update(self.read("frame_grasps"), frame.stamp_s)
             message = f"latest frame only: {stats.size} grasps"
-        elif self._new_view(frame):
+        elif self._gate.accept(frame, _attempt_number(self)):
             self.buffer.carve_free_space(frame)
             stats = self.buffer.update(self.read("frame_grasps"), frame.stamp_s)
             message = f"fused a new view: {stats.size} grasps"

@@ -12,7 +12,7 @@ from py_trees.blackboard import Blackboard
 from py_trees.common import Status
 
 from behaviours.base import ErrorCode, Leaf
-from behaviours.grasping import ExecuteGrasp, FuseGrasps, GraspCriteriaMet, ReleaseObject
+from behaviours.grasping import ExecuteGrasp, FuseGrasps, GenerateGrasps, GraspCriteriaMet, ReleaseObject
 from drivers.grasp_execution import GraspOutcome
 from behaviours.perception import CaptureFrame, FindOccluder
 from behaviours.planning import DecideGraspOrder, MoveAlongField, MoveToView
@@ -268,3 +268,26 @@ def test_release_after_a_failed_attempt_forbids_only_the_executed_grasp() -> Non
     # Expect: the executed grasp is gone, the object's other two stay, the object stays in O'
     assert len(buffer) == 2 and np.all(buffer.grasps().contacts[:, 1] > 0.01)
     assert stub.removed == [] and "/target_held" not in Blackboard.storage
+
+
+def test_generate_grasps_runs_the_generator_on_new_views_only() -> None:
+    world = FakeWorld()
+    calls: list[float] = []
+
+    class CountingGenerator:
+        num_bins = 4
+
+        def generate(self, frame: RGBDFrame, *, roi: OrientedBox | None = None) -> GraspSet:
+            calls.append(frame.stamp_s)
+            return _grasps(2)
+
+    leaf = GenerateGrasps("Generate")
+    leaf.setup(world=world, grasp_generator=CountingGenerator())
+    frame = world.camera.capture()
+    _bb(frame=frame, grasp_attempt={"number": 0})
+    _tick(leaf)
+    _tick(leaf)  # same camera pose, no attempt since: the last grasps are kept
+    assert len(calls) == 1 and len(_get("frame_grasps")) == 2
+    _bb(grasp_attempt={"number": 1})  # an attempt may have changed the scene
+    _tick(leaf)
+    assert len(calls) == 2
