@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from visograsp_bt.cli import main
-from visograsp_bt.cli.bench_cmd import expand_scenes
+from visograsp_bt.cli.bench_cmd import TREES_DIR, expand_scenes, tree_files
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.bench import expand_jobs, run_bench
 from visograsp_bt.executive.bench_folder import (
@@ -138,6 +138,15 @@ def test_scene_sets_expand() -> None:
     )
     with pytest.raises(UserInputError, match="unknown scene"):
         expand_scenes("paper-9-nothing", seed=0, random_count=1)
+
+
+def test_trees_by_path_or_name(tiny_tree: Path) -> None:
+    assert tree_files(f"{tiny_tree},viso_grasp") == (
+        str(tiny_tree.resolve()),
+        str(TREES_DIR / "viso_grasp.yaml"),
+    )
+    with pytest.raises(UserInputError, match="no tree file 'nope'"):
+        tree_files("nope")
 
 
 def test_read_trials_tolerates_a_cut_last_line_only(tmp_path: Path) -> None:

@@ -94,7 +94,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     parser.set_defaults(func=bench_command, overrides=None, depth_noise=None, max_sim_time=None)
 
 
-def _tree_files(text: str) -> tuple[str, ...]:
+def tree_files(text: str) -> tuple[str, ...]:
     """Tree files of a ``--trees`` value (paths, or names of files in ``trees/``), absolute."""
     paths = []
     for item in (t.strip() for t in text.split(",") if t.strip()):
@@ -145,7 +145,7 @@ def bench_settings(args: argparse.Namespace, stored: BenchSettings | None) -> Be
     seed = given.get("seed", stored.seed if stored else DEFAULT_SEED)
     fields: dict[str, Any] = {"seed": seed}
     if "trees" in given or stored is None:
-        fields["trees"] = _tree_files(given["trees"]) if "trees" in given else default_trees()
+        fields["trees"] = tree_files(given["trees"]) if "trees" in given else default_trees()
         if not fields["trees"]:
             raise UserInputError(f"no tree files found in {TREES_DIR}; name them with --trees")
     if "scenes" in given or stored is None:
