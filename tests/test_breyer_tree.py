@@ -1,4 +1,4 @@
-"""Breyer's baseline tree: the file loads; the target box, the grasps in it and the stop rule."""
+"""Breyer's baseline tree: the file loads; target box, grasps in it, stop rule; a short sim trial."""
 
 from __future__ import annotations
 
@@ -9,8 +9,11 @@ import py_trees
 from py_trees.common import Status
 
 from behaviours.breyer import GenerateGraspsInBox, NbvSearchDone, TargetFromPrivilegedBox, axis_aligned
+from drivers.pybullet.trial import SimTrial
 from visograsp_bt.core.types import GraspSet, OrientedBox
 from visograsp_bt.executive.loader import load_tree
+from visograsp_bt.executive.sim_trial_run import TrialOptions, privileged_target_boxes, run_trial
+from visograsp_bt.scenes.schema import load_scene
 
 TREE = Path(__file__).resolve().parents[1] / "trees" / "breyer_nbv.yaml"
 
@@ -151,3 +154,31 @@ def test_stop_rule_needs_a_stable_good_grasp_or_exhaustion() -> None:
     writer.ig_exhausted, writer.tsdf_views = False, 50
     assert tick(_grasps([], [])) == Status.SUCCESS
     py_trees.blackboard.Blackboard.clear()
+
+
+SANITY_SCENE = """\
+# A standing can with a box beside it and a far ball: the Breyer baseline's sanity scene.
+name: breyer-sanity
+description: red can next to a box
+target: red can
+objects:
+  - {label: red can, shape: cylinder, size: [0.066, 0.066, 0.122], color: red, position: [0.05, 0.0, 0.062], mass: 0.35}
+  - {label: white box, shape: box, size: [0.06, 0.14, 0.08], color: white, position: [-0.06, 0.0, 0.041], mass: 0.1}
+  - {label: orange, shape: sphere, size: [0.07, 0.07, 0.07], color: darkorange, position: [0.05, 0.3, 0.036], mass: 0.14}
+"""
+
+
+def test_tree_grasps_a_free_target_in_simulation(tmp_path: Path) -> None:
+    scene_file = tmp_path / "breyer-sanity.yaml"
+    scene_file.write_text(SANITY_SCENE)
+    scene = load_scene(scene_file)
+    trial = SimTrial.create(scene, seed=0)
+    try:
+        boxes = privileged_target_boxes(trial)
+    finally:
+        trial.world.close()
+    assert set(boxes) == {"red can", "white box"}  # the orange lies more than 0.15 m from the can
+    options = TrialOptions(tree=TREE, max_sim_time_s=20.0, progress=False, record=False)
+    result = run_trial(scene, options, None)
+    assert result.final_success and result.grasp_attempts == 1
+    assert result.vlm_calls == 0
