@@ -3,7 +3,9 @@
 # choose the focus, grasp when the criteria hold or else move along V-NBV, switch target at
 # stagnation), grasp, repeat until the target is held. Observe: one perception + grasp-fusion update per tick. ChooseFocus: the grasp-order rules on the
 # target, or on the occluder the VLM names while the target is unknown. SwitchTargetAtStagnation:
-# ask the VLM for the removal order when the view is final and no grasp is good enough.
+# ask the VLM for the removal order when the view is final and no grasp is good enough; if the new
+# target has no grasp meeting the criteria within switch_wait_s, look from the fallback view (top-down)
+# and wait there for the rest of the seek budget.
 # GraspAndRelease: execute the selected grasp, then release and update beliefs either way.
 tree: common
 
@@ -16,6 +18,8 @@ parameters:
   view_planning: true     # High occluders trigger V-NBV (false: the start view is final)
   radius_m: 0.30          # V-NBV hemisphere radius R_s around the focus (public code: 0.3 m)
   cycles: 12              # failed cycles (no grasp found in budget) tolerated before giving up
+  switch_wait_s: 3.0      # after a target switch at stagnation: time for its grasps at this view...
+  fallback_view: top_down # ... before looking from this view (initial or top_down)
 
 subtrees:
   FetchTarget:
@@ -91,6 +95,8 @@ subtrees:
       memory: true
       children:
         - AskRemovalOrder: {name: AskRemovalOrder}
+        - WaitSimTime: {name: GraspNewTargetHere, duration_s: "${switch_wait_s}"}
+        - MoveToView: {name: LookFromFallbackView, view: "${fallback_view}"}
         - WaitSimTime: {name: GraspNewTargetWhenReady, duration_s: .inf}   # until the seek budget ends
 
   GraspAndRelease:

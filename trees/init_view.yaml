@@ -5,6 +5,7 @@ tree: init_view
 
 parameters:
   view_planning: false
+  fallback_view: initial  # the 45 deg view stays the only view
 
 root:
   include: {file: common.yaml, subtree: FetchTarget}

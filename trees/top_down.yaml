@@ -5,6 +5,7 @@ tree: top_down
 parameters:
   view_planning: false
   start_view: top_down
+  fallback_view: top_down # the top view stays the only view
 
 root:
   include: {file: common.yaml, subtree: FetchTarget}

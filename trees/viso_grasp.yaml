@@ -2,8 +2,9 @@
 # if the target is not found, the VLM names the object that most likely hides it and that becomes the
 # focus; a focus Below something -> grasp that first; High occluders -> follow the V-NBV field until
 # the execution criteria hold (q* > q_max and kappa* > kappa_max) or it stagnates; at stagnation
-# without q* > q_max, ask the VLM for the removal order and grasp that object. After every grasp,
-# return to the initial 45 deg view and re-plan; stop when the target is held.
+# without q* > q_max, ask the VLM for the removal order and grasp that object (looking at it from the
+# top-down fallback view when it has no good grasp from there). After every grasp, return to the
+# initial 45 deg view and re-plan; stop when the target is held.
 # The cycle itself lives in common.yaml (FetchTarget); the ablations change only its parameters.
 tree: viso_grasp
 
