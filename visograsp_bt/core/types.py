@@ -258,7 +258,8 @@ class GraspPose:
     Attributes:
         T_world_grasp: grasp frame (x = closing direction/baseline, z = approach, origin between the
             fingertips at the grasp centre).
-        width_m: opening width to close from (m).
+        width_m: estimated object width between the contacts (m); the grasp primitive opens wider
+            by its own margin before closing.
         quality: q of the fused grasp.
         kappa: vMF precision of the fused baseline.
         object_id: id in O' of the object the grasp belongs to, or -1 when unattributed.
