@@ -19,7 +19,7 @@ from rich.table import Table
 
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.scenes.resolve import resolve_scene
-from visograsp_bt.scenes.schema import Scene, bundled_scene_names, load_scene
+from visograsp_bt.scenes.schema import bundled_scene_names, load_scene
 
 SHOW_WIDTH_PX = 640
 SHOW_HEIGHT_PX = 480

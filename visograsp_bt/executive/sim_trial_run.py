@@ -40,9 +40,6 @@ DEFAULT_TREE = REPO_ROOT / "trees" / "viso_grasp.yaml"
 PROVIDED_KEYS = ("target_label", "view_center")
 """Blackboard keys the trial writes before the first tick."""
 
-PROGRESS_KEYS = ("current_target_label", "grasp_attempt_number")
-"""Keys the terminal progress line shows (written by :class:`_RunStats`)."""
-
 VIEW_CHANGE_M = 0.02
 """A frame counts as a new view when the camera moved this far since the last counted view (m)."""
 
