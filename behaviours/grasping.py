@@ -318,7 +318,10 @@ class ExecuteGrasp(Leaf):
 class ReleaseObject(Leaf):
     """After an attempt: open the gripper and update what the robot believes. RUNNING while opening,
     then SUCCESS. A held object counts as removed: it leaves O' and the grasp buffer, and if it was
-    the prompted target ``target_held`` becomes true. After a failed attempt the executed grasp is
+    the prompted target ``target_held`` becomes true — unless the gripper closed at a width that does
+    not fit the grasped object's estimated width (something else came up, e.g. a neighbour): then the
+    robot does not believe it holds that object, keeps it in O' and forbids the grasp. After a failed
+    attempt the executed grasp is
     forbidden in the buffer (:meth:`GraspBuffer.forbid`): grasps like it are dropped and stay out when
     the same view is fused again, while the object's other grasps stay candidates.
 
@@ -335,6 +338,14 @@ class ReleaseObject(Leaf):
         "objects": Port(list, "the object list O' after removing a grasped object"),
     }
 
+    @dataclass(frozen=True)
+    class Params:
+        """Parameters of ReleaseObject."""
+
+        width_tolerance_m: float = 0.025
+        """Largest difference between the closed width and the grasp's estimated object width for the
+        held object to count as the grasped one (m)."""
+
     def setup(self, **kwargs: Any) -> None:
         """Receive ``grasp_buffer`` and ``amov3d``."""
         super().setup(**kwargs)
@@ -348,6 +359,14 @@ class ReleaseObject(Leaf):
         pose: GraspPose | None = self.read("grasp_pose", None)
         object_id = -1 if pose is None else pose.object_id
         self._held = bool(outcome is not None and outcome.held)
+        self._mismatch = bool(
+            self._held
+            and outcome is not None
+            and pose is not None
+            and abs(outcome.width_m - pose.width_m) > self.params.width_tolerance_m
+        )
+        if self._mismatch:
+            self._held = False
         if pose is not None and not self._held:
             # The TCP lies at the grasp centre (up to the gripper model's tcp_depth_m, a few mm at most).
             self.buffer.forbid(pose.T_world_grasp[:3, 3], pose.T_world_grasp[:3, 0])
@@ -364,6 +383,8 @@ class ReleaseObject(Leaf):
         assert self.world is not None
         if self.world.gripper.is_moving():
             return self.running("opening the gripper")
+        if self._mismatch:
+            return self.succeed("held width does not fit the grasped object: not counted")
         return self.succeed("object removed" if self._held else "failed attempt cleared")
 
 

@@ -220,7 +220,7 @@ def test_execute_grasp_then_release_marks_target_held() -> None:
     target = _obj(1, "red cup", (0.0, 0.0, 0.05), (0.08, 0.08, 0.10))
     stub = StubAmov3D({"red cup": target})
     buffer = GraspBuffer(4)
-    _bb(grasp_pose=GraspPose(make_transform(t=[0.0, 0.0, 0.1]), 0.05, 0.8, 50.0, object_id=1), target_id=1)
+    _bb(grasp_pose=GraspPose(make_transform(t=[0.0, 0.0, 0.1]), 0.04, 0.8, 50.0, object_id=1), target_id=1)
     execute = ExecuteGrasp("Execute")
     execute.setup(world=world)
     statuses = _tick(execute, 20)
@@ -231,6 +231,22 @@ def test_execute_grasp_then_release_marks_target_held() -> None:
     release.setup(world=world, grasp_buffer=buffer, amov3d=stub)
     assert _tick(release) == [Status.SUCCESS]
     assert _get("target_held") is True and stub.removed == [1]
+
+
+def test_release_does_not_believe_a_held_object_of_the_wrong_width() -> None:
+    world = FakeWorld()
+    world.gripper.holds = True  # the fake gripper closes at 0.03 m on whatever it holds
+    target = _obj(1, "red cup", (0.0, 0.0, 0.05), (0.08, 0.08, 0.10))
+    stub = StubAmov3D({"red cup": target})
+    _bb(grasp_pose=GraspPose(make_transform(t=[0.0, 0.0, 0.1]), 0.08, 0.8, 50.0, object_id=1), target_id=1)
+    execute = ExecuteGrasp("Execute")
+    execute.setup(world=world)
+    assert _tick(execute, 20)[-1] == Status.SUCCESS
+    release = ReleaseObject("Release")
+    release.setup(world=world, grasp_buffer=GraspBuffer(4), amov3d=stub)
+    # Expect: SUCCESS, but 3 cm closed on an 8 cm estimate is not the target: not held, still in O'
+    assert _tick(release) == [Status.SUCCESS]
+    assert not Blackboard.exists("/target_held") and stub.removed == []
 
 
 def test_execute_grasp_reports_nothing_held() -> None:
