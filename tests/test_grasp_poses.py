@@ -69,8 +69,9 @@ def test_select_pose_skips_unreachable_approaches() -> None:
     assert select_pose(g, 0, reachable=lambda T: False) is None
 
 
-def test_low_grasps_back_off_to_clear_the_table() -> None:
-    g = GraspSet(
+def _low_grasp() -> GraspSet:
+    """One horizontal 4 cm grasp whose centre lies 12 mm above the table."""
+    return GraspSet(
         np.array([[0.0, 0.0, 0.012]]),
         np.array([[1.0, 0.0, 0.0]]),
         np.array([5.0]),
@@ -78,6 +79,10 @@ def test_low_grasps_back_off_to_clear_the_table() -> None:
         np.array([0.04]),
         np.array([0.8]),
     )
+
+
+def test_low_grasps_back_off_to_clear_the_table() -> None:
+    g = _low_grasp()
     gripper = GripperModel(max_tcp_rise_m=0.015)
     params = PoseParams()
     pose = grasp_pose(g, 0, 0, params=params, gripper=gripper)
@@ -88,13 +93,6 @@ def test_low_grasps_back_off_to_clear_the_table() -> None:
 
 
 def test_without_allowed_back_off_a_low_grasp_keeps_its_centre() -> None:
-    g = GraspSet(
-        np.array([[0.0, 0.0, 0.012]]),
-        np.array([[1.0, 0.0, 0.0]]),
-        np.array([5.0]),
-        np.ones((1, K)),
-        np.array([0.04]),
-        np.array([0.8]),
-    )
+    g = _low_grasp()
     pose = grasp_pose(g, 0, 0, gripper=GripperModel(max_tcp_rise_m=0.0))
     np.testing.assert_allclose(pose.T_world_grasp[:3, 3], [0.02, 0.0, 0.012])
