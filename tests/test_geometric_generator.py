@@ -65,6 +65,34 @@ def test_top_down_approach_is_free_for_a_box_but_bottom_approaches_are_not(box_g
     assert box_grasps.approach_scores[:, K // 2].max() == 0.0  # from below: through the table
 
 
+def test_a_view_from_straight_above_grasps_under_the_rims() -> None:
+    # Straight down no side is seen: contacts come from the rims of the top, on the sides below them.
+    above = view_on_sphere([0.0, 0.0, 0.03], 0.4, 89.9, 180.0)
+    g = GeometricGraspGenerator().generate(render_depth([BOX], INTR, above))
+    good = g.quality > 0.5
+    assert good.sum() >= 10
+    along = np.abs(g.baseline_mu[good] @ box_axes(BOX).T)
+    expected = np.array(BOX.size_m[:2]) + GeometricParams().inferred_width_extra_m
+    for axis in (0, 1):
+        on = along[:, axis] > 0.95
+        assert on.sum() >= 3
+        np.testing.assert_allclose(np.median(g.widths[good][on]), expected[axis], atol=0.005)
+    # The contacts sit below the rim, within the box's height, and a vertical approach is free.
+    assert np.all(g.contacts[good, 2] < BOX.size_m[2] - 0.005) and np.all(g.contacts[good, 2] > 0.01)
+    assert g.approach_scores[good, 0].mean() > 0.9
+
+
+def test_a_face_cut_off_by_the_image_border_gives_no_width() -> None:
+    # A long bar seen from close above: its ends lie outside the image, so its length is unknown and
+    # no grasp may close along it (the visible part would pass for a graspable width).
+    bar = Box((0.0, 0.0), (0.05, 0.40, 0.06))
+    close = view_on_sphere([0.0, 0.0, 0.06], 0.12, 89.9, 180.0)
+    frame = render_depth([bar], INTR, close)
+    g = GeometricGraspGenerator().generate(frame)
+    assert len(g) > 0
+    assert np.all(np.abs(g.baseline_mu[:, 1]) < 0.5)  # across the bar only
+
+
 def test_cylinder_widths_match_its_diameter() -> None:
     cyl = Cylinder((0.02, -0.03), 0.03, 0.1)
     g = GeometricGraspGenerator().generate(render_depth([cyl], INTR, VIEW))

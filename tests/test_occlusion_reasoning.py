@@ -88,3 +88,18 @@ def test_heuristic_reasoner_cannot_describe_but_answers() -> None:
     assert r.describe(None, "baseball") == []  # type: ignore[arg-type]
     assert r.find_occluder(None, "baseball", [BOWL]).occluder_label == "bowl"  # type: ignore[arg-type]
     assert r.removal_order(None, "baseball", [BOWL]).labels == ("bowl",)  # type: ignore[arg-type]
+
+
+def test_removal_order_frees_the_narrow_side_of_a_hemmed_in_target() -> None:
+    # A pear lying along y: the fingers close along x, so the lemon beside its narrow side must go,
+    # although the apple at its end is as near.
+    pear = obj("green pear", (0.06, 0.0, 0.033), (0.065, 0.10, 0.065))
+    lemon = obj("yellow lemon", (0.13, 0.0, 0.026), (0.07, 0.05, 0.05))
+    apple = obj("red apple", (0.06, 0.09, 0.038), (0.075, 0.075, 0.075))
+    far = obj("white bowl", (-0.04, 0.25, 0.03), (0.15, 0.15, 0.06), container=True)
+    assert removal_order("green pear", [pear, apple, lemon, far]).labels == ("yellow lemon",)
+    # Nothing within the crowding gap: the occluder rule answers.
+    roomy = obj("yellow lemon", (0.20, 0.0, 0.026), (0.07, 0.05, 0.05))
+    assert removal_order("green pear", [pear, roomy, far]).labels == (
+        find_occluder("green pear", [pear, roomy, far]).occluder_label,
+    )

@@ -7,7 +7,11 @@ tilted beyond the friction cone from horizontal gets zero antipodality):
 * *observed* opposite: a cloud point within ``ray_radius_m`` of the ray whose normal points along d
   (inside the friction cone) — both contacts were seen;
 * *inferred* opposite: otherwise the object's extent along d is read from the points in a band above
-  the ray (top faces seen from above, the 2.5-D assumption of tabletop objects), up to the first gap.
+  the ray (top faces seen from above, the 2.5-D assumption of tabletop objects), up to the first gap,
+  provided the frame saw past that far edge (not an image border or an occluder).
+
+Contacts come from sides seen in the frame and, for views from above where the sides are not seen,
+from under the rims of flat tops (the side is taken to drop vertically below a rim).
 
 The width w is what the fingers must clear: the measured extent, plus ``inferred_width_extra_m`` when
 the far side was only inferred (the grasp centre c + w/2 mu then sits a little deeper on the hidden side).
@@ -32,6 +36,10 @@ from visograsp_bt.grasping.pointcloud import CloudParams, SurfaceCloud, in_roi, 
 
 WORLD_UP = np.array([0.0, 0.0, 1.0])
 
+STRAIGHT_RIM_OFFSET = 4.0 / (3.0 * np.pi)
+"""Distance of a half disc's centroid from its straight edge, in units of the disc's radius (0.42); a
+quarter disc's (a right-angled corner) lies at 0.60."""
+
 
 @dataclass(frozen=True)
 class GeometricParams:
@@ -52,6 +60,21 @@ class GeometricParams:
         band_height_m: height of that band above the ray (m).
         band_bin_m: resolution of the extent along the ray (m).
         band_gap_bins: that many empty bins end the object along the ray.
+        max_rim_contacts: rim contacts (under the rims of tops seen from above) sampled per frame.
+        rim_radius_m: neighbourhood radius that tells a rim point of a top face from an inner one (m).
+        rim_level_m: neighbours within this height of a top point belong to its face (m).
+        rim_offset_tolerance: a top point is on a straight rim when its face neighbours' centroid lies
+            within this fraction of ``rim_radius_m`` of a half disc's (:data:`STRAIGHT_RIM_OFFSET`):
+            inner points lie nearer, corners (whose outward direction is ambiguous) farther.
+        rim_min_drop_m: the surface beyond a rim must lie at least this much lower (m).
+        rim_free_margin_m: tolerance of the free-space test beyond a rim (m).
+        rim_grasp_depth_m: a rim contact sits this far below the rim (m).
+        rim_min_depth_m: rim contacts that cannot sit at least this far below the rim are dropped (m).
+        rim_kappa_factor: the view cosine credited to a rim contact, as a fraction of its top point's
+            (the side is not seen; its direction comes from the rim's shape), scaling its kappa.
+        edge_probe_m: an inferred far edge is confirmed at this distance beyond its last point (m).
+        occlusion_margin_m: a surface seen this much nearer than the probe beyond an edge hides it (m);
+            large enough that a curved object's own horizon, just in front of the probe, does not.
         inferred_width_extra_m: added to an inferred width: a curved object's hidden far side extends
             beyond the part a view from above shows (m).
         curved_extension: an inferred width grows by this fraction times the mean tilt (n . d) of the
@@ -90,6 +113,17 @@ class GeometricParams:
     band_height_m: float = 0.08
     band_bin_m: float = 0.005
     band_gap_bins: int = 2
+    max_rim_contacts: int = 80
+    rim_radius_m: float = 0.012
+    rim_level_m: float = 0.005
+    rim_offset_tolerance: float = 0.12
+    rim_min_drop_m: float = 0.015
+    rim_free_margin_m: float = 0.003
+    rim_grasp_depth_m: float = 0.02
+    rim_min_depth_m: float = 0.008
+    rim_kappa_factor: float = 0.5
+    edge_probe_m: float = 0.008
+    occlusion_margin_m: float = 0.025
     inferred_width_extra_m: float = 0.01
     curved_extension: float = 0.24
     curved_edge_min_tilt: float = 0.3
@@ -117,6 +151,30 @@ def vmf_kappa_from_resultant(rbar: NDArray[np.float64], cap: float) -> NDArray[n
 def _cone_score(cos_angle: NDArray[np.float64], cos_cone: float) -> NDArray[np.float64]:
     """1 for a normal along the baseline, falling linearly to 0 at the friction cone's edge."""
     return np.clip((cos_angle - cos_cone) / (1.0 - cos_cone), 0.0, 1.0)
+
+
+def observed_along_rays(
+    frame: RGBDFrame, points_world: NDArray[np.float64]
+) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
+    """Where the frame looked for each world point: (in view with valid depth, the point's depth, the
+    depth observed on its pixel); depths along the optical axis (m)."""
+    k = frame.intrinsics
+    T_camera_world = np.linalg.inv(frame.T_world_camera)
+    p_cam = points_world @ T_camera_world[:3, :3].T + T_camera_world[:3, 3]
+    z = p_cam[:, 2]
+    zs = np.where(z > 1e-6, z, 1.0)
+    u = np.floor(k.fx * p_cam[:, 0] / zs + k.cx).astype(np.int64)
+    v = np.floor(k.fy * p_cam[:, 1] / zs + k.cy).astype(np.int64)
+    inside = (z > 1e-6) & (u >= 0) & (u < k.width) & (v >= 0) & (v < k.height)
+    depth = np.nan_to_num(frame.depth_m[np.clip(v, 0, k.height - 1), np.clip(u, 0, k.width - 1)], nan=0.0)
+    return inside & (depth > 0.0), z, depth.astype(np.float64)
+
+
+def seen_through(frame: RGBDFrame, points_world: NDArray[np.float64], margin_m: float) -> NDArray[np.bool_]:
+    """(N,) whether the frame saw each point as free or as surface: in view, and no surface nearer than
+    the point by more than ``margin_m`` on its pixel's ray."""
+    valid, z, depth = observed_along_rays(frame, points_world)
+    return valid & (depth >= z - margin_m)
 
 
 def _group_sum(index: NDArray[np.int64], values: NDArray[np.float64], size: int) -> NDArray[np.float64]:
@@ -148,19 +206,24 @@ class GeometricGraspGenerator:
 
     def generate(self, frame: RGBDFrame, *, roi: OrientedBox | None = None) -> GraspSet:
         """Grasps on the frame's surface cloud (see the ``GraspGenerator`` protocol)."""
-        return self.generate_from_cloud(surface_cloud(frame, params=self.params.cloud), roi=roi)
-
-    def generate_from_cloud(self, cloud: SurfaceCloud, *, roi: OrientedBox | None = None) -> GraspSet:
-        """Grasps on a surface cloud (world frame), see :meth:`generate`."""
         p = self.params
+        cloud = surface_cloud(frame, params=p.cloud)
         if len(cloud) == 0:
             return GraspSet.empty(p.num_bins)
         search = cloud.take(voxel_subsample(cloud.points, p.search_cell_m))
         contacts = self._sample_contacts(cloud, roi)
+        rims = self._rim_contacts(cloud, search, frame, roi)
+        contacts = SurfaceCloud(
+            np.vstack([contacts.points, rims.points]),
+            np.vstack([contacts.normals, rims.normals]),
+            np.concatenate([contacts.consistency, rims.consistency]),
+            np.concatenate([contacts.view_cos, rims.view_cos]),
+            contacts.camera_world,
+        )
         if len(contacts) == 0:
             return GraspSet.empty(p.num_bins)
         tree = cKDTree(search.points)
-        c, mu, width, nominal_width, antipodal, kappa = self._opposites(contacts, search, tree)
+        c, mu, width, nominal_width, antipodal, kappa = self._opposites(contacts, search, tree, frame)
         if len(c) == 0:
             return GraspSet.empty(p.num_bins)
         obstacles = search.points[voxel_subsample(search.points, p.collision_cell_m)]
@@ -188,10 +251,87 @@ class GeometricGraspGenerator:
             idx = rng.choice(idx, size=p.max_contacts, replace=False)
         return cand.take(idx)
 
+    def _rim_contacts(
+        self, cloud: SurfaceCloud, search: SurfaceCloud, frame: RGBDFrame, roi: OrientedBox | None
+    ) -> SurfaceCloud:
+        """Contacts under the rims of flat tops seen from above, where the side itself is not seen.
+
+        A top-face point is on a straight rim when its neighbours within ``rim_radius_m`` (at its
+        height) fill a half disc: the outward direction is from their centroid to the point. Rims are
+        found on the search cloud and their direction is refined on the full cloud. The rim is a real
+        drop when the frame sees free space ``edge_probe_m`` beyond it and ``rim_min_drop_m`` lower
+        (image borders and occluders say nothing). The contact is placed on the unseen vertical side
+        (the 2.5-D assumption of tabletop objects) ``rim_grasp_depth_m`` below the rim, raised so the
+        fingertips of a vertical approach clear the surface seen beyond, and dropped when that leaves
+        less than ``rim_min_depth_m``. Its normal is the outward direction.
+        """
+        p = self.params
+        g = p.gripper
+
+        def tops_of(c: SurfaceCloud) -> SurfaceCloud:
+            up = (
+                (c.normals[:, 2] > p.max_contact_normal_z)
+                & (c.consistency > p.min_consistency)
+                & (c.points[:, 2] > p.cloud.table_z_m + p.rim_min_depth_m)
+            )
+            return c.take(np.flatnonzero(up))
+
+        tops = tops_of(search)
+        empty = tops.take(np.zeros(0, dtype=np.int64))
+        if len(tops) < 3:
+            return empty
+        out, straight = self._rim_offsets(tops.points, tops.points)
+        idx = np.flatnonzero(straight & in_roi(tops.points, roi, p.roi_margin_m))
+        if len(idx) == 0:
+            return empty
+        idx = idx[voxel_subsample(tops.points[idx], p.contact_cell_m)]
+        rng = np.random.default_rng(p.seed + 1)
+        if len(idx) > p.max_rim_contacts:
+            idx = rng.choice(idx, size=p.max_rim_contacts, replace=False)
+        rims = tops.take(idx)
+        out, straight = self._rim_offsets(tops_of(cloud).points, rims.points)
+        outward = out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-12)
+        beyond = rims.points + p.edge_probe_m * outward
+        drop = seen_through(frame, beyond - np.array([0.0, 0.0, p.rim_min_drop_m]), p.rim_free_margin_m)
+        # The surface seen beyond the rim: the fingertips of a vertical approach must stay above it.
+        valid, _, depth = observed_along_rays(frame, beyond)
+        ray = beyond - frame.T_world_camera[:3, 3]
+        ray_z = ray @ frame.T_world_camera[:3, 2]
+        floor_z = np.where(valid, frame.T_world_camera[2, 3] + ray[:, 2] * depth / np.maximum(ray_z, 1e-9), np.inf)
+        floor_z = np.maximum(floor_z, p.cloud.table_z_m)
+        rim_z = rims.points[:, 2]
+        low = floor_z + g.tip_m + p.table_clearance_m + p.collision_margin_m
+        z = np.maximum(rim_z - p.rim_grasp_depth_m, low)
+        ok = straight & drop & (z <= rim_z - p.rim_min_depth_m)
+        points = np.column_stack([rims.points[:, :2], z])
+        view_cos = p.rim_kappa_factor * rims.view_cos[ok]
+        return SurfaceCloud(points[ok], outward[ok], rims.consistency[ok], view_cos, rims.camera_world)
+
+    def _rim_offsets(
+        self, face_points: NDArray[np.float64], queries: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Horizontal offsets of each query from the centroid of its face neighbours, and whether they
+        fill a half disc (see :data:`STRAIGHT_RIM_OFFSET`)."""
+        p = self.params
+        qi, pj = _pairs(cKDTree(face_points), queries, p.rim_radius_m)
+        level = np.abs(face_points[pj, 2] - queries[qi, 2]) < p.rim_level_m
+        qi, pj = qi[level], pj[level]
+        count = np.bincount(qi, minlength=len(queries)).astype(np.float64)
+        centroid = _group_sum(qi, face_points[pj], len(queries)) / np.maximum(count, 1.0)[:, None]
+        out = (queries - centroid) * np.array([1.0, 1.0, 0.0])
+        off = np.linalg.norm(out, axis=1) / p.rim_radius_m
+        return out, (np.abs(off - STRAIGHT_RIM_OFFSET) < p.rim_offset_tolerance) & (count >= 3)
+
     def _opposites(
-        self, contacts: SurfaceCloud, search: SurfaceCloud, tree: cKDTree
+        self, contacts: SurfaceCloud, search: SurfaceCloud, tree: cKDTree, frame: RGBDFrame
     ) -> tuple[NDArray[np.float64], ...]:
-        """Contacts, baselines, widths (with and without the safety extra), antipodality x depth, kappa."""
+        """Contacts, baselines, widths (with and without the safety extra), antipodality x depth, kappa.
+
+        An inferred far edge counts only where the frame saw past it: the point just beyond the edge, at
+        the edge's height, lies inside the image and nothing nearer than it (by more than
+        ``occlusion_margin_m``) hides it. An edge where the image ends or an occluder begins says
+        nothing about the object's extent.
+        """
         p = self.params
         g = p.gripper
         cos_cone = 1.0 / np.sqrt(1.0 + p.friction_coefficient**2)
@@ -257,10 +397,14 @@ class GeometricGraspGenerator:
         turn = np.bincount(qi[edge], weights=np.clip(n_dot_d[edge], 0.0, 1.0), minlength=m) / np.maximum(
             n_edge, 1
         )
+        edge_top = np.full(m, -np.inf)
+        np.maximum.at(edge_top, qi[edge], vert[edge])
+        beyond = contacts.points + (t_inf + p.edge_probe_m)[:, None] * d + np.maximum(edge_top, 0.0)[:, None] * up
+        seen_past_edge = seen_through(frame, beyond, p.occlusion_margin_m)
         # The true edge lies on average half a sampling cell beyond the last point.
         t_inf *= 1.0 + p.curved_extension * turn
         t_inf += 0.5 * p.search_cell_m + p.inferred_width_extra_m
-        inferable = gap.any(axis=1) & (t_inf > g.min_width_m) & (t_inf < g.stroke_m)
+        inferable = gap.any(axis=1) & seen_past_edge & (t_inf > g.min_width_m) & (t_inf < g.stroke_m)
         keep = observed | inferable
         n_far = np.where(observed[:, None], search.normals[np.maximum(first, 0)], 0.0)
         mu = np.where(observed[:, None], d + n_far, d)

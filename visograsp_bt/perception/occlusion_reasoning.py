@@ -18,8 +18,11 @@ Aggregation: most votes wins; ties go to the larger summed expert confidence, th
 alphabetical order (deterministic). The target's size comes from its box if it was seen, else from
 :data:`TYPICAL_SIZE_M` by head noun, else :data:`DEFAULT_TARGET_SIZE_M`.
 
-Removal order: objects resting on the presumed occluder (xy footprints overlap and their bottom is above
-its top minus ``stack_tolerance_m``) from the top-most down, then the occluder itself.
+Removal order: when the target is known, what stands on or over it (top-most first); else, when it is
+known but hemmed in, the neighbour that leaves the fingers least room across the target's narrow side
+(see :func:`crowding_neighbour`); else the objects resting on the presumed occluder (xy footprints
+overlap and their bottom is above its top minus ``stack_tolerance_m``) from the top-most down, then the
+occluder itself.
 """
 
 from __future__ import annotations
@@ -72,6 +75,7 @@ class ReasoningParams:
         stack_tolerance_m: vertical tolerance for "rests on" in the removal order (m).
         opening_fraction: a container holds the target if its smaller opening side >= this x target size.
         cover_height_fraction: an object covers the target if its height >= this x target size.
+        crowding_gap_m: a neighbour nearer than this to the target's box leaves no room for a finger (m).
 
     """
 
@@ -80,6 +84,7 @@ class ReasoningParams:
     stack_tolerance_m: float = 0.02
     opening_fraction: float = 1.0
     cover_height_fraction: float = 0.6
+    crowding_gap_m: float = 0.03
 
 
 @dataclass(frozen=True)
@@ -225,6 +230,30 @@ def find_occluder(
     return aggregate(expert_votes(target, objects, params=params), source)
 
 
+def crowding_neighbour(
+    known_target: KnownObject, candidates: Sequence[KnownObject], params: ReasoningParams
+) -> KnownObject | None:
+    """The neighbour that most crowds the target where a gripper would close on it, or None.
+
+    A parallel-jaw grasp closes across the target's narrower horizontal side, so the neighbours that
+    face that side (they overlap the target's span along the wider side) and stand within
+    ``crowding_gap_m`` of it come first, the nearest winning; then any neighbour within that gap.
+    """
+    t_c, t_e = np.asarray(known_target.center_world), np.asarray(known_target.extent_m)
+    narrow = int(np.argmin(t_e[:2]))
+    wide = 1 - narrow
+    scored: list[tuple[int, float, str, KnownObject]] = []
+    for o in candidates:
+        c, e = np.asarray(o.center_world), np.asarray(o.extent_m)
+        gaps = np.abs(c[:2] - t_c[:2]) - 0.5 * (e[:2] + t_e[:2])
+        gap = float(np.linalg.norm(np.maximum(gaps, 0.0)))
+        if gap > params.crowding_gap_m:
+            continue
+        faces_narrow_side = bool(gaps[wide] < 0.0)
+        scored.append((0 if faces_narrow_side else 1, gap, o.label, o))
+    return min(scored, key=lambda s: s[:3])[3] if scored else None
+
+
 def removal_order(
     target: str,
     objects: Sequence[KnownObject],
@@ -235,7 +264,8 @@ def removal_order(
     """Objects to remove, top-most first, ending at the presumed occluder (or at what covers the target).
 
     When the target is known, the objects that stand on it or overlap its footprint and stand higher are
-    removed (top-most first); otherwise the objects resting on the presumed occluder, then the occluder.
+    removed (top-most first), else the neighbour that crowds it (:func:`crowding_neighbour`); otherwise
+    the objects resting on the presumed occluder, then the occluder.
     """
     p = params or ReasoningParams()
     known_target, candidates = split_target(target, objects, p)
@@ -247,6 +277,11 @@ def removal_order(
             ordered = sorted(covering, key=lambda o: (-_bottom(o), o.label))
             return RemovalOrder(
                 tuple(o.label for o in ordered), "objects above the target, top-most first", source
+            )
+        crowding = crowding_neighbour(known_target, candidates, p)
+        if crowding is not None:
+            return RemovalOrder(
+                (crowding.label,), "the neighbour that leaves the fingers no room beside the target", source
             )
     answer = find_occluder(target, objects, params=p, source=source)
     if answer.occluder_label is None:
