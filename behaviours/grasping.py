@@ -201,11 +201,16 @@ class GraspCriteriaMet(Leaf):
 class SelectGrasp(Leaf):
     """Turn the current target's best fused grasps into a reachable 6-DoF gripper pose. SUCCESS with
     ``grasp_pose``; FAILURE (NO_GRASP / NO_IK) when no grasp has an acceptable, reachable approach.
+    Approaches whose fingers enter another object's box in O' are skipped, and grasps with no other
+    approach are forbidden in the buffer (so q* reflects only feasible grasps from then on).
 
     Usage in YAML: ``- SelectGrasp: {name: Select}``
     """
 
-    READS = {"current_target_id": Port(object, "id in O' of the object to grasp now")}
+    READS = {
+        "current_target_id": Port(object, "id in O' of the object to grasp now"),
+        "objects": Port(list, "the object list O': the fingers stay out of the other objects' boxes"),
+    }
     WRITES = {"grasp_pose": Port(GraspPose, "the chosen gripper pose (TCP frame at the grasp)")}
 
     @dataclass(frozen=True)
@@ -236,12 +241,27 @@ class SelectGrasp(Leaf):
             return arm.solve_ik(T_world_tcp) is not None
 
         params = PoseParams(min_bin_score=self.params.min_bin_score, max_tilt_deg=self.params.max_tilt_deg)
+        objects: list[SceneObject] = self.read("objects", [])
+        obstacles = [o.box for o in objects if o.object_id != target]
+        blocked = 0
         for i in ranked:
-            pose = select_pose(grasps, int(i), params=params, reachable=reachable, object_id=int(target))
+            pose = select_pose(
+                grasps, int(i), params=params, reachable=reachable, object_id=int(target), obstacles=obstacles
+            )
             if pose is not None:
                 self.write("grasp_pose", pose)
                 return self.succeed("grasp selected")
-        return self.fail(ErrorCode.NO_IK, f"none of the {len(ranked)} best grasps is reachable")
+            if select_pose(grasps, int(i), params=params, obstacles=obstacles) is None and select_pose(
+                grasps, int(i), params=params
+            ) is not None:
+                # Every approach puts a finger into a neighbour: the grasp is infeasible, not unlucky.
+                center = grasps.contacts[i] + 0.5 * grasps.widths[i] * grasps.baseline_mu[i]
+                self.buffer.forbid(center, grasps.baseline_mu[i])
+                blocked += 1
+        return self.fail(
+            ErrorCode.NO_IK,
+            f"none of the {len(ranked)} best grasps is reachable ({blocked} put a finger into a neighbour's box)",
+        )
 
 
 class ExecuteGrasp(Leaf):

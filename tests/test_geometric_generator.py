@@ -77,8 +77,10 @@ def test_a_view_from_straight_above_grasps_under_the_rims() -> None:
         on = along[:, axis] > 0.95
         assert on.sum() >= 3
         np.testing.assert_allclose(np.median(g.widths[good][on]), expected[axis], atol=0.005)
-    # The contacts sit below the rim, within the box's height, and a vertical approach is free.
-    assert np.all(g.contacts[good, 2] < BOX.size_m[2] - 0.005) and np.all(g.contacts[good, 2] > 0.01)
+    # The contacts sit on the sides, at most the deepest rim depth below the top; a vertical approach is free.
+    deepest = max(GeometricParams().rim_grasp_depths_m)
+    assert np.all(g.contacts[good, 2] <= BOX.size_m[2] + 0.002)
+    assert np.all(g.contacts[good, 2] >= BOX.size_m[2] - deepest - 0.002)
     assert g.approach_scores[good, 0].mean() > 0.9
 
 

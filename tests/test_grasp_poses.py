@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from visograsp_bt.core.types import GraspSet, approach_directions
+from visograsp_bt.core.types import GraspSet, OrientedBox, approach_directions
 from visograsp_bt.grasping.gripper import GripperModel
-from visograsp_bt.grasping.poses import PoseParams, grasp_pose, ranked_bins, select_pose
+from visograsp_bt.grasping.poses import PoseParams, fingers_enter, grasp_pose, ranked_bins, select_pose
 
 K = 8
 
@@ -96,3 +96,27 @@ def test_without_allowed_back_off_a_low_grasp_keeps_its_centre() -> None:
     g = _low_grasp()
     pose = grasp_pose(g, 0, 0, gripper=GripperModel(max_tcp_rise_m=0.0))
     np.testing.assert_allclose(pose.T_world_grasp[:3, 3], [0.02, 0.0, 0.012])
+
+
+def test_fingers_stay_out_of_the_neighbours_boxes() -> None:
+    # A grasp closing along x from a contact at (0.1, 0.2, 0.08), 4 cm wide: centred at x = 0.12.
+    g = one_grasp()
+    pose = grasp_pose(g, 0, 0)
+    gripper = GripperModel()
+    half_open = 0.5 * gripper.opening_m(0.04)
+    points = gripper.finger_points(pose.T_world_grasp, 0.04)
+    offsets = np.abs(points[:, 0] - 0.12)
+    assert offsets.min() == pytest.approx(half_open) and offsets.max() == pytest.approx(half_open + gripper.finger_thickness_m)
+    # A neighbour whose box reaches into the far finger's slab blocks this approach, not one beside it.
+    identity = np.eye(3)
+    x_box = 0.12 + half_open + gripper.finger_thickness_m - 0.004 + 0.03  # 4 mm into the finger
+    neighbour = OrientedBox(np.array([x_box, 0.2, 0.05]), identity, np.array([0.06, 0.06, 0.10]))
+    assert fingers_enter(pose, [neighbour], shrink_m=0.0)
+    assert not fingers_enter(pose, [neighbour], shrink_m=0.006)  # within the box's own uncertainty
+    aside = OrientedBox(np.array([0.12, 0.2 + 0.06, 0.05]), identity, np.array([0.06, 0.06, 0.10]))
+    assert not fingers_enter(pose, [aside])
+    # Every approach along x hits a neighbour on both sides: the grasp has no pose; along y it has.
+    both = [neighbour, OrientedBox(np.array([0.24 - x_box, 0.2, 0.05]), identity, np.array([0.06, 0.06, 0.10]))]
+    exact = PoseParams(obstacle_shrink_m=0.0)
+    assert select_pose(g, 0, obstacles=both, params=exact) is None
+    assert select_pose(one_grasp(mu=(0.0, 1.0, 0.0)), 0, obstacles=both, params=exact) is not None

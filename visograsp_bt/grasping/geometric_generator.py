@@ -68,8 +68,10 @@ class GeometricParams:
             inner points lie nearer, corners (whose outward direction is ambiguous) farther.
         rim_min_drop_m: the surface beyond a rim must lie at least this much lower (m).
         rim_free_margin_m: tolerance of the free-space test beyond a rim (m).
-        rim_grasp_depth_m: a rim contact sits this far below the rim (m).
-        rim_min_depth_m: rim contacts that cannot sit at least this far below the rim are dropped (m).
+        rim_grasp_depths_m: each rim point gives a contact this far below the rim, for each depth: deep
+            ones hold better, shallow ones keep the fingertips above what the object stands on (m).
+        rim_min_depth_m: rim contacts raised (to clear the surface beyond) above this depth below the
+            rim are dropped (m).
         rim_kappa_factor: the view cosine credited to a rim contact, as a fraction of its top point's
             (the side is not seen; its direction comes from the rim's shape), scaling its kappa.
         edge_probe_m: an inferred far edge is confirmed at this distance beyond its last point (m).
@@ -119,8 +121,8 @@ class GeometricParams:
     rim_offset_tolerance: float = 0.12
     rim_min_drop_m: float = 0.015
     rim_free_margin_m: float = 0.003
-    rim_grasp_depth_m: float = 0.02
-    rim_min_depth_m: float = 0.008
+    rim_grasp_depths_m: tuple[float, ...] = (0.02, 0.0)
+    rim_min_depth_m: float = 0.0
     rim_kappa_factor: float = 0.5
     edge_probe_m: float = 0.008
     occlusion_margin_m: float = 0.025
@@ -261,9 +263,9 @@ class GeometricGraspGenerator:
         found on the search cloud and their direction is refined on the full cloud. The rim is a real
         drop when the frame sees free space ``edge_probe_m`` beyond it and ``rim_min_drop_m`` lower
         (image borders and occluders say nothing). The contact is placed on the unseen vertical side
-        (the 2.5-D assumption of tabletop objects) ``rim_grasp_depth_m`` below the rim, raised so the
-        fingertips of a vertical approach clear the surface seen beyond, and dropped when that leaves
-        less than ``rim_min_depth_m``. Its normal is the outward direction.
+        (the 2.5-D assumption of tabletop objects) at each of ``rim_grasp_depths_m`` below the rim, raised
+        so the fingertips of a vertical approach clear the surface seen beyond, and dropped when that
+        leaves less than ``rim_min_depth_m`` (or repeats a deeper contact). Its normal is the outward direction.
         """
         p = self.params
         g = p.gripper
@@ -301,11 +303,18 @@ class GeometricGraspGenerator:
         floor_z = np.maximum(floor_z, p.cloud.table_z_m)
         rim_z = rims.points[:, 2]
         low = floor_z + g.tip_m + p.table_clearance_m + p.collision_margin_m
-        z = np.maximum(rim_z - p.rim_grasp_depth_m, low)
-        ok = straight & drop & (z <= rim_z - p.rim_min_depth_m)
-        points = np.column_stack([rims.points[:, :2], z])
-        view_cos = p.rim_kappa_factor * rims.view_cos[ok]
-        return SurfaceCloud(points[ok], outward[ok], rims.consistency[ok], view_cos, rims.camera_world)
+        keep, heights = [], []
+        previous = np.full(len(rims), -np.inf)
+        for depth in sorted(p.rim_grasp_depths_m, reverse=True):
+            z = np.maximum(rim_z - depth, low)
+            ok = straight & drop & (z <= rim_z - p.rim_min_depth_m) & (z > previous + 0.5 * p.search_cell_m)
+            previous = np.where(ok, z, previous)
+            keep.append(np.flatnonzero(ok))
+            heights.append(z[ok])
+        idx = np.concatenate(keep)
+        points = np.column_stack([rims.points[idx, :2], np.concatenate(heights)])
+        view_cos = p.rim_kappa_factor * rims.view_cos[idx]
+        return SurfaceCloud(points, outward[idx], rims.consistency[idx], view_cos, rims.camera_world)
 
     def _rim_offsets(
         self, face_points: NDArray[np.float64], queries: NDArray[np.float64]

@@ -140,6 +140,30 @@ class GripperModel:
         rise = np.where(need > 0.0, need / np.maximum(down, 1e-9), 0.0)
         return np.where(rise <= self.max_tcp_rise_m, rise, np.inf)
 
+    def finger_points(self, T_world_grasp: NDArray[np.float64], width_m: float, spacing_m: float = 0.006) -> NDArray[np.float64]:
+        """Points filling both fingers (world frame, m) of a grasp pre-shaped for ``width_m``.
+
+        Args:
+            T_world_grasp: the TCP pose (x = closing direction, z = approach).
+            width_m: estimated object width; the fingers stand at :meth:`opening_m`.
+            spacing_m: largest distance between neighbouring points along each finger axis (m).
+
+        Returns:
+            (N, 3) points on a regular grid in each finger box, faces included.
+
+        """
+        half_open = 0.5 * self.opening_m(width_m)
+
+        def axis(lo: float, hi: float) -> NDArray[np.float64]:
+            return np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) / spacing_m)) + 1))
+
+        xs = axis(half_open, half_open + self.finger_thickness_m)
+        ys = axis(-0.5 * self.finger_width_m, 0.5 * self.finger_width_m)
+        zs = axis(self.palm_face_m, self.tip_m)
+        grid = np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), axis=-1).reshape(-1, 3)
+        local = np.vstack([grid, grid * np.array([-1.0, 1.0, 1.0])])
+        return local @ T_world_grasp[:3, :3].T + T_world_grasp[:3, 3]
+
     def reach_m(self) -> float:
         """Radius around the TCP that contains every checked box (m)."""
         cx, cy, cz = self.camera_center_m

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from visograsp_bt.core.transforms import Mat4, make_transform
-from visograsp_bt.core.types import GraspPose, GraspSet, approach_directions
+from visograsp_bt.core.types import GraspPose, GraspSet, OrientedBox, approach_directions
 from visograsp_bt.grasping.gripper import GripperModel
 
 DEFAULT_GRIPPER = GripperModel()
@@ -29,6 +29,8 @@ class PoseParams:
         table_z_m: height of the table top (m).
         table_clearance_m: the gripper stays this high above the table; near it the TCP backs off
             against the approach by up to the gripper's ``max_tcp_rise_m`` (m).
+        obstacle_shrink_m: the fingers must stay out of the other objects' estimated boxes shrunk by
+            this on every side (m): a box from a few views is a little larger than the object.
 
     """
 
@@ -36,6 +38,7 @@ class PoseParams:
     max_tilt_deg: float = 80.0
     table_z_m: float = 0.0
     table_clearance_m: float = 0.003
+    obstacle_shrink_m: float = 0.005
 
 
 def grasp_pose(
@@ -103,10 +106,39 @@ def select_pose(
     gripper: GripperModel = DEFAULT_GRIPPER,
     reachable: Reachable | None = None,
     object_id: int = -1,
+    obstacles: Sequence[OrientedBox] = (),
 ) -> GraspPose | None:
-    """The best acceptable, reachable approach of grasp ``index`` as a pose, or None if there is none."""
+    """The best acceptable, reachable approach of grasp ``index`` as a pose, or None if there is none.
+
+    Args:
+        grasps: the grasp set (world frame).
+        index: row of the grasp.
+        params: acceptable bins, table and obstacle margins.
+        gripper: the gripper model.
+        reachable: IK check of a TCP pose; every pose is reachable when None.
+        object_id: object of O' the grasp belongs to.
+        obstacles: estimated boxes of the other objects: an approach whose fingers enter one (shrunk by
+            ``params.obstacle_shrink_m``) is skipped. The grasp's collision check saw only the frame's
+            surfaces; a neighbour's far side, hidden in that frame, is known from the object list.
+
+    Returns:
+        The pose, or None.
+
+    """
     for k in ranked_bins(grasps, index, params=params):
         pose = grasp_pose(grasps, index, int(k), params=params, gripper=gripper, object_id=object_id)
+        if fingers_enter(pose, obstacles, gripper=gripper, shrink_m=params.obstacle_shrink_m):
+            continue
         if reachable is None or reachable(pose.T_world_grasp):
             return pose
     return None
+
+
+def fingers_enter(
+    pose: GraspPose, boxes: Sequence[OrientedBox], *, gripper: GripperModel = DEFAULT_GRIPPER, shrink_m: float = 0.0
+) -> bool:
+    """Whether the fingers of ``pose`` enter any of ``boxes`` shrunk by ``shrink_m`` on every side."""
+    if not boxes:
+        return False
+    points = gripper.finger_points(pose.T_world_grasp, pose.width_m)
+    return any(bool(box.contains(points, margin_m=-shrink_m).any()) for box in boxes)
