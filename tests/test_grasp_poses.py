@@ -106,7 +106,8 @@ def test_fingers_stay_out_of_the_neighbours_boxes() -> None:
     half_open = 0.5 * gripper.opening_m(0.04)
     points = gripper.finger_points(pose.T_world_grasp, 0.04)
     offsets = np.abs(points[:, 0] - 0.12)
-    assert offsets.min() == pytest.approx(half_open) and offsets.max() == pytest.approx(half_open + gripper.finger_thickness_m)
+    # The fingers sweep from the pre-shape in to the estimated contacts.
+    assert offsets.min() == pytest.approx(0.02) and offsets.max() == pytest.approx(half_open + gripper.finger_thickness_m)
     # A neighbour whose box reaches into the far finger's slab blocks this approach, not one beside it.
     identity = np.eye(3)
     x_box = 0.12 + half_open + gripper.finger_thickness_m - 0.004 + 0.03  # 4 mm into the finger

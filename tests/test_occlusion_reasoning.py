@@ -98,6 +98,9 @@ def test_removal_order_frees_the_narrow_side_of_a_hemmed_in_target() -> None:
     apple = obj("red apple", (0.06, 0.09, 0.038), (0.075, 0.075, 0.075))
     far = obj("white bowl", (-0.04, 0.25, 0.03), (0.15, 0.15, 0.06), container=True)
     assert removal_order("green pear", [pear, apple, lemon, far]).labels == ("yellow lemon",)
+    # What the target sits in is no neighbour: removing it would take the target along.
+    cup = obj("green cup", (0.06, 0.0, 0.015), (0.064, 0.064, 0.03), container=True)
+    assert removal_order("green pear", [pear, cup, apple, lemon, far]).labels == ("yellow lemon",)
     # Nothing within the crowding gap: the occluder rule answers.
     roomy = obj("yellow lemon", (0.20, 0.0, 0.026), (0.07, 0.05, 0.05))
     assert removal_order("green pear", [pear, roomy, far]).labels == (

@@ -141,15 +141,18 @@ class GripperModel:
         return np.where(rise <= self.max_tcp_rise_m, rise, np.inf)
 
     def finger_points(self, T_world_grasp: NDArray[np.float64], width_m: float, spacing_m: float = 0.006) -> NDArray[np.float64]:
-        """Points filling both fingers (world frame, m) of a grasp pre-shaped for ``width_m``.
+        """Points filling the space both fingers sweep (world frame, m) when closing on ``width_m``.
+
+        Each finger sweeps from the pre-shape (:meth:`opening_m`) in to the estimated contact at half
+        the width: its fingertips pass over whatever the object stands in or on.
 
         Args:
             T_world_grasp: the TCP pose (x = closing direction, z = approach).
-            width_m: estimated object width; the fingers stand at :meth:`opening_m`.
+            width_m: estimated object width.
             spacing_m: largest distance between neighbouring points along each finger axis (m).
 
         Returns:
-            (N, 3) points on a regular grid in each finger box, faces included.
+            (N, 3) points on a regular grid in each finger's swept box, faces included.
 
         """
         half_open = 0.5 * self.opening_m(width_m)
@@ -157,7 +160,7 @@ class GripperModel:
         def axis(lo: float, hi: float) -> NDArray[np.float64]:
             return np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) / spacing_m)) + 1))
 
-        xs = axis(half_open, half_open + self.finger_thickness_m)
+        xs = axis(min(0.5 * width_m, half_open), half_open + self.finger_thickness_m)
         ys = axis(-0.5 * self.finger_width_m, 0.5 * self.finger_width_m)
         zs = axis(self.palm_face_m, self.tip_m)
         grid = np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), axis=-1).reshape(-1, 3)

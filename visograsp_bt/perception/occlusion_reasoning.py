@@ -238,6 +238,8 @@ def crowding_neighbour(
     A parallel-jaw grasp closes across the target's narrower horizontal side, so the neighbours that
     face that side (they overlap the target's span along the wider side) and stand within
     ``crowding_gap_m`` of it come first, the nearest winning; then any neighbour within that gap.
+    Objects whose footprint overlaps the target's (what it stands in or on) are not neighbours:
+    removing them would take the target along.
     """
     t_c, t_e = np.asarray(known_target.center_world), np.asarray(known_target.extent_m)
     narrow = int(np.argmin(t_e[:2]))
@@ -246,6 +248,8 @@ def crowding_neighbour(
     for o in candidates:
         c, e = np.asarray(o.center_world), np.asarray(o.extent_m)
         gaps = np.abs(c[:2] - t_c[:2]) - 0.5 * (e[:2] + t_e[:2])
+        if np.all(gaps < 0.0):
+            continue  # footprints overlap: it carries the target (or covers it, handled before)
         gap = float(np.linalg.norm(np.maximum(gaps, 0.0)))
         if gap > params.crowding_gap_m:
             continue

@@ -7,8 +7,8 @@ name: paper-7-peach-in-cup
 description: Yellow peach in the mouth of a green cup, behind a tall box (coverage + blocking)
 target: yellow peach
 objects:
-  - {label: yellow peach, shape: sphere, size: [0.065, 0.065, 0.065], color: gold, position: [0.05, 0.0, 0.088], mass: 0.15}
-  - {label: green cup, shape: cup, size: [0.064, 0.064, 0.07], color: seagreen, position: [0.05, 0.0, 0.036], mass: 0.08}
+  - {label: yellow peach, shape: sphere, size: [0.065, 0.065, 0.065], color: gold, position: [0.05, 0.0, 0.093], mass: 0.15}
+  - {label: green cup, shape: cup, size: [0.056, 0.056, 0.07], color: seagreen, position: [0.05, 0.0, 0.036], mass: 0.08}
   - {label: blue box, shape: box, size: [0.05, 0.18, 0.17], color: royalblue, position: [-0.04, 0.0, 0.086], mass: 0.35}
   - {label: white mug, shape: cup, size: [0.08, 0.08, 0.09], color: white, position: [0.05, -0.115, 0.046], mass: 0.1}
   - {label: red apple, shape: sphere, size: [0.075, 0.075, 0.075], color: firebrick, position: [0.05, 0.115, 0.038], mass: 0.15}

@@ -7,8 +7,8 @@ name: paper-8-ball-in-cup
 description: Tennis ball in the mouth of a red cup among other cups, behind a tall block (coverage + blocking)
 target: tennis ball
 objects:
-  - {label: tennis ball, shape: sphere, size: [0.067, 0.067, 0.067], color: greenyellow, position: [0.05, 0.0, 0.089], mass: 0.058}
-  - {label: red cup, shape: cup, size: [0.066, 0.066, 0.07], color: red, position: [0.05, 0.0, 0.036], mass: 0.08}
+  - {label: tennis ball, shape: sphere, size: [0.067, 0.067, 0.067], color: greenyellow, position: [0.05, 0.0, 0.094], mass: 0.058}
+  - {label: red cup, shape: cup, size: [0.058, 0.058, 0.07], color: red, position: [0.05, 0.0, 0.036], mass: 0.08}
   - {label: blue cup, shape: cup, size: [0.08, 0.08, 0.10], color: royalblue, position: [0.05, -0.115, 0.051], mass: 0.1}
   - {label: green cup, shape: cup, size: [0.08, 0.08, 0.10], color: seagreen, position: [0.05, 0.115, 0.051], mass: 0.1}
   - {label: wooden block, shape: box, size: [0.05, 0.2, 0.18], color: burlywood, position: [-0.04, 0.0, 0.091], mass: 0.4}
