@@ -268,7 +268,8 @@ class ExecuteGrasp(Leaf):
     """Execute ``grasp_pose``: hover, pre-grasp, approach, close, lift (non-blocking, one phase per tick).
 
     RUNNING while executing; SUCCESS when the gripper reports an object after the lift; FAILURE
-    (GRASP_FAILED: nothing held; NO_IK: pre-grasp unreachable; MOTION_FAILED: protective stop).
+    (GRASP_FAILED: nothing held; NO_IK: pre-grasp unreachable; MOTION_FAILED: protective stop, or a
+    phase outlasting ``phase_timeout_s``).
     Writes ``grasp_attempt`` when an attempt starts and ends (what an experimenter watching the robot
     sees), and ``grasp_outcome``. Stops the arm when pre-empted.
     Usage in YAML: ``- ExecuteGrasp: {name: Execute, lift_height_m: 0.15}``
@@ -291,6 +292,9 @@ class ExecuteGrasp(Leaf):
         """Height of the final lift (m)."""
         grip_force_n: float = GraspExecutionParams.grip_force_n
         """Force limit of the close (N)."""
+        phase_timeout_s: float = 20.0
+        """Watchdog: a phase (hover, pre-grasp, approach, closing, lifting) that lasts longer than this
+        ends the attempt as a motion failure, the arm stopped (s)."""
 
     def setup(self, **kwargs: Any) -> None:
         """Build the grasp primitive on the world's arm and gripper."""
@@ -309,6 +313,7 @@ class ExecuteGrasp(Leaf):
         pose: GraspPose = self.read("grasp_pose")
         self._pose = pose
         self.execution.start(pose.T_world_grasp, pose.width_m)
+        self._phase, self._phase_since = self.execution.phase, self.now_s()
         self._announced = self.execution.phase is not GraspPhase.FAILED
         if self._announced:
             self.attempts += 1
@@ -320,6 +325,10 @@ class ExecuteGrasp(Leaf):
     def update(self) -> Status:
         """Advance the primitive."""
         phase = self.execution.update()
+        if phase is not self._phase:
+            self._phase, self._phase_since = phase, self.now_s()
+        elif self.now_s() - self._phase_since > self.params.phase_timeout_s:
+            phase = self.execution.abandon(f"did not finish within {self.params.phase_timeout_s:g} s")
         if phase not in (GraspPhase.DONE, GraspPhase.FAILED):
             return self.running(f"grasp: {phase.value}")
         outcome = self.execution.outcome

@@ -171,6 +171,21 @@ class GraspExecution:
             MotionError.NONE, "lifted" if self._gripper.object_held() else "lifted, nothing held"
         )
 
+    def abandon(self, message: str) -> GraspPhase:
+        """Stop the arm and end the attempt with ``MotionError.STOPPED`` (e.g. a phase's watchdog fired).
+
+        Args:
+            message: why the attempt was abandoned.
+
+        Returns:
+            FAILED (or the phase it already ended in).
+
+        """
+        if self._phase in (GraspPhase.IDLE, GraspPhase.DONE, GraspPhase.FAILED):
+            return self._phase
+        self._arm.stop()
+        return self._finish(MotionError.STOPPED, f"{self._phase.value}: {message}")
+
     def _begin(self, phase: GraspPhase, state: MotionState) -> GraspPhase:
         if state.error is not MotionError.NONE:
             return self._finish(state.error, f"{phase.value}: {state.message}")

@@ -17,6 +17,7 @@ from drivers.grasp_execution import GraspOutcome
 from behaviours.perception import CaptureFrame, FindOccluder
 from behaviours.planning import DecideGraspOrder, MoveAlongField, MoveToView
 from drivers.fake import FakeWorld
+from drivers.protocols import MotionError, MotionState
 from visograsp_bt.core.transforms import make_transform
 from visograsp_bt.core.types import GraspPose, GraspSet, OrientedBox, RGBDFrame, SceneObject
 from visograsp_bt.grasping.fusion import GraspBuffer
@@ -258,6 +259,25 @@ def test_execute_grasp_reports_nothing_held() -> None:
     assert statuses[-1] == Status.FAILURE
     assert _get("error_code") is ErrorCode.GRASP_FAILED
     assert _get("grasp_attempt")["held"] is False
+
+
+def test_execute_grasp_watchdog_ends_a_phase_that_never_finishes() -> None:
+    world = FakeWorld()
+    world.arm.motion_state = lambda: MotionState(active=True, reached=False, error=MotionError.NONE)  # type: ignore[method-assign]
+    _bb(grasp_pose=GraspPose(make_transform(t=[0.0, 0.0, 0.1]), 0.05, 0.8, 50.0, object_id=4))
+    execute = ExecuteGrasp("Execute", ExecuteGrasp.Params(phase_timeout_s=2.0))
+    execute.setup(world=world)
+    statuses = []
+    for _ in range(40):
+        statuses += _tick(execute)
+        world.step(0.1)
+        if statuses[-1] != Status.RUNNING:
+            break
+    # Expect: RUNNING for the 2 s watchdog, then FAILURE (motion failed) with the arm stopped
+    assert statuses[-1] == Status.FAILURE and 19 <= len(statuses) <= 23
+    assert _get("error_code") is ErrorCode.MOTION_FAILED
+    assert "did not finish within 2 s" in _get("grasp_outcome").message
+    assert world.arm.stops >= 1 and _get("grasp_attempt")["phase"] == "finished"
 
 
 def test_leaves_register_their_types() -> None:
