@@ -6,6 +6,7 @@ motor force (the 2F-85's linkage keeps its fingers symmetric; commanding both al
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,8 +22,10 @@ class SimGripperConfig:
     Attributes:
         open_force_n: motor force per finger while opening (N).
         max_velocity_mps: finger speed (m/s per finger).
-        still_velocity_mps: fingers slower than this count as stopped (m/s).
-        still_substeps: physics steps the fingers must stay stopped before ``is_moving`` turns False.
+        still_travel_m: the fingers count as stopped while the opening varied by less than this over
+            the last ``still_substeps`` physics steps (m): like the 2F-85's stall detection, it ignores
+            the jitter of pads pressing a light object, which a velocity threshold would not.
+        still_substeps: physics steps over which the opening must stay within ``still_travel_m``.
         held_min_width_m: closed fingers stopped wider than this report an object held (m); the
             pads touch at 0. Like the 2F-85's status, the detection latches once the fingers stopped on
             something and clears when they close below this width (the object slipped out).
@@ -34,8 +37,8 @@ class SimGripperConfig:
 
     open_force_n: float = 40.0
     max_velocity_mps: float = FINGER_MAX_VELOCITY_MPS
-    still_velocity_mps: float = 5e-3
-    still_substeps: int = 12
+    still_travel_m: float = 0.001
+    still_substeps: int = 24
     held_min_width_m: float = 0.003
     pad_lateral_friction: float = 1.2
     pad_spinning_friction: float = 0.02
@@ -70,7 +73,8 @@ class SimGripper:
             )
         self._closing = False
         self._contact = False
-        self._still_count = config.still_substeps
+        self._widths: deque[float] = deque(maxlen=config.still_substeps)
+        self._still = True
         self._command(MAX_OPENING_M / 2, config.open_force_n)
 
     @property
@@ -101,8 +105,8 @@ class SimGripper:
         )
 
     def is_moving(self) -> bool:
-        """Whether the fingers moved within the last ``still_substeps`` physics steps."""
-        return self._still_count < self._config.still_substeps
+        """Whether the opening changed by ``still_travel_m`` or more within the last ``still_substeps`` steps."""
+        return not self._still
 
     def object_held(self) -> bool:
         """Closed fingers stopped before meeting: the 2F-85's object-detection status."""
@@ -114,23 +118,25 @@ class SimGripper:
         for j in self._fingers:
             pb.resetJointState(self._body, j, half, 0.0, physicsClientId=self._client)
         self.open(2 * half)
-        self._still_count = self._config.still_substeps
+        self._widths.clear()
+        self._still = True
 
     def after_substep(self) -> None:
         """Update the motion and object detectors (called by the world after every physics step)."""
         states = pb.getJointStates(self._body, self._fingers, physicsClientId=self._client)
-        if max(abs(s[1]) for s in states) < self._config.still_velocity_mps:
-            self._still_count = min(self._still_count + 1, self._config.still_substeps)
-        else:
-            self._still_count = 0
-        wide = sum(s[0] for s in states) > self._config.held_min_width_m
+        width = sum(s[0] for s in states)
+        self._widths.append(width)
+        full = len(self._widths) == self._widths.maxlen
+        self._still = full and max(self._widths) - min(self._widths) < self._config.still_travel_m
+        wide = width > self._config.held_min_width_m
         if not wide:
             self._contact = False
         elif self._closing and not self.is_moving():
             self._contact = True
 
     def _command(self, half_opening_m: float, force_n: float) -> None:
-        self._still_count = 0
+        self._widths.clear()
+        self._still = False
         self._contact = False
         for j in self._fingers:
             pb.setJointMotorControl2(
