@@ -6,8 +6,8 @@ name: paper-1-red-cup
 description: Red cup under a tennis ball, behind a wooden block (packed, blocking + coverage)
 target: red cup
 objects:
-  - {label: red cup, shape: cup, size: [0.07, 0.07, 0.09], color: red, position: [0.04, 0.0, 0.046], mass: 0.06}
-  - {label: tennis ball, shape: sphere, size: [0.067, 0.067, 0.067], color: greenyellow, position: [0.04, 0.0, 0.104], mass: 0.058}
+  - {label: red cup, shape: cup, size: [0.058, 0.058, 0.09], color: red, position: [0.04, 0.0, 0.046], mass: 0.06}
+  - {label: tennis ball, shape: sphere, size: [0.067, 0.067, 0.067], color: greenyellow, position: [0.04, 0.0, 0.114], mass: 0.058}
   - {label: wooden block, shape: box, size: [0.05, 0.14, 0.12], color: burlywood, position: [-0.03, 0.0, 0.061], mass: 0.35}
   - {label: blue box, shape: box, size: [0.06, 0.06, 0.12], color: royalblue, position: [0.04, 0.10, 0.061], mass: 0.2}
   - {label: yellow can, shape: cylinder, size: [0.066, 0.066, 0.12], color: gold, position: [0.04, -0.10, 0.061], mass: 0.3}

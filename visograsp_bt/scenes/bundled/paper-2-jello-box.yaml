@@ -11,5 +11,5 @@ objects:
   - {label: mustard bottle, shape: cylinder, size: [0.055, 0.055, 0.16], color: goldenrod, position: [-0.03, -0.12, 0.081], mass: 0.3}
   - {label: red apple, shape: sphere, size: [0.075, 0.075, 0.075], color: firebrick, position: [0.05, 0.105, 0.038], mass: 0.15}
   - {label: blue mug, shape: cup, size: [0.08, 0.08, 0.09], color: royalblue, position: [0.05, -0.105, 0.046], mass: 0.1}
-  - {label: tuna tin, shape: cylinder, size: [0.08, 0.08, 0.035], color: silver, position: [0.14, -0.04, 0.018], mass: 0.17}
-  - {label: green box, shape: box, size: [0.05, 0.12, 0.09], color: seagreen, position: [0.14, 0.07, 0.046], rpy_deg: [0, 0, 15], mass: 0.12}
+  - {label: tuna tin, shape: cylinder, size: [0.08, 0.08, 0.035], color: silver, position: [0.165, -0.06, 0.018], mass: 0.17}
+  - {label: green box, shape: box, size: [0.05, 0.12, 0.09], color: seagreen, position: [0.165, 0.085, 0.046], rpy_deg: [0, 0, 15], mass: 0.12}
