@@ -24,6 +24,8 @@ def test_short_trial_writes_result_ticks_and_recording(tmp_path: Path) -> None:
     assert RESULT_KEYS <= set(data)
     assert data["scene"] == "paper-3-pringles" and data["target"] == "pringles can"
     assert result.ticks == 20 and abs(result.sim_time_s - 2.0) < 1e-6
+    # The first 2 s observe from the start view: frame ticks were timed.
+    assert result.median_frame_tick_ms > 0.0 and data["median_frame_tick_ms"] == result.median_frame_tick_ms
     assert not result.final_success and result.aborted and "max sim time" in result.abort_reason
     lines = [json.loads(line) for line in (tmp_path / "ticks.jsonl").read_text().splitlines()]
     ticks = [line for line in lines if "tick" in line]

@@ -90,7 +90,7 @@ def run_command(args: argparse.Namespace) -> int:
     summary = {
         k: getattr(result, k)
         for k in ("scene", "target", "final_success", "grasp_attempts", "grasp_successes", "abort_reason",
-                  "sim_time_s", "wall_time_s", "median_tick_ms")
+                  "sim_time_s", "wall_time_s", "median_tick_ms", "median_frame_tick_ms")
     }
     print(json.dumps(summary, default=str))
     print(f"run folder: {out}", file=sys.stderr)

@@ -39,7 +39,10 @@ class RunResult:
         ticks: ticks executed.
         vlm_calls: questions asked of the VLM.
         end_reason: the runner's reason (``EndReason`` value).
-        median_tick_ms: median wall time of a tree tick (ms).
+        median_tick_ms: median wall time of a tree tick (ms), every tick counted (grasp-execution ticks
+            take well under a millisecond and pull it down).
+        median_frame_tick_ms: median wall time of the ticks that captured and processed a frame (ms):
+            the figure for the 10 Hz budget of the perception-planning-fusion loop.
         parameters: the tree's parameters as used.
     """
 
@@ -61,6 +64,7 @@ class RunResult:
     vlm_calls: int = 0
     end_reason: str = ""
     median_tick_ms: float = 0.0
+    median_frame_tick_ms: float = 0.0
     parameters: dict[str, Any] = field(default_factory=dict)
 
     @classmethod

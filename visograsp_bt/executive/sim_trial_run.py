@@ -78,6 +78,7 @@ class _RunStats:
         self.views = 0
         self.vlm_calls = 0
         self.perception_updates = 0
+        self.frame_tick_ms: list[float] = []
         self._last_view: np.ndarray | None = None
         self.labels: dict[int, str] = {}
 
@@ -86,6 +87,7 @@ class _RunStats:
         written = info.written
         frame = written.get("frame")
         if frame is not None:
+            self.frame_tick_ms.append(info.wall_ms)
             x = frame.T_world_camera[:3, 3]
             if self._last_view is None or np.linalg.norm(x - self._last_view) > VIEW_CHANGE_M:
                 self.views += 1
@@ -219,6 +221,7 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
             views=stats.views,
             camera_path_m=float(outcome.blackboard.get("camera_path_m", 0.0)),
             vlm_calls=stats.vlm_calls,
+            median_frame_tick_ms=float(np.median(stats.frame_tick_ms)) if stats.frame_tick_ms else 0.0,
             parameters=dict(tree.parameters),
         )
         result.wall_time_s = time.perf_counter() - t0
