@@ -45,6 +45,16 @@ class CameraIntrinsics:
         """Vertical field of view in degrees."""
         return float(np.degrees(2.0 * np.arctan2(self.height / 2.0, self.fy)))
 
+    def pixels_of(self, p_camera: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]:
+        """Pixel (column u, row v) of each camera-frame point (N, 3), and whether it lies in front of
+        the camera and inside the image."""
+        z = p_camera[:, 2]
+        front = z > 1e-6
+        zs = np.where(front, z, 1.0)
+        u = np.floor(self.fx * p_camera[:, 0] / zs + self.cx).astype(np.int64)
+        v = np.floor(self.fy * p_camera[:, 1] / zs + self.cy).astype(np.int64)
+        return u, v, front & (u >= 0) & (u < self.width) & (v >= 0) & (v < self.height)
+
 
 @dataclass(frozen=True)
 class RGBDFrame:

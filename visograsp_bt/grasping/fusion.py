@@ -367,11 +367,8 @@ class GraspBuffer:
         k = frame.intrinsics
         p_cam = apply(invert(frame.T_world_camera), self._c[: self._n])
         z = p_cam[:, 2]
-        front = z > 1e-6
-        zs = np.where(front, z, 1.0)
-        u = np.floor(k.fx * p_cam[:, 0] / zs + k.cx).astype(np.int64)
-        v = np.floor(k.fy * p_cam[:, 1] / zs + k.cy).astype(np.int64)
-        inside = front & (u >= 1) & (u < k.width - 1) & (v >= 1) & (v < k.height - 1)
+        u, v, in_image = k.pixels_of(p_cam)
+        inside = in_image & (u >= 1) & (u < k.width - 1) & (v >= 1) & (v < k.height - 1)
         depth = np.nan_to_num(frame.depth_m.astype(np.float64), nan=0.0)
         nearest = np.full(self._n, np.inf)
         for du in (-1, 0, 1):

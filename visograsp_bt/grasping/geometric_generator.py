@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from visograsp_bt.core.transforms import apply, invert
 from visograsp_bt.core.types import GraspSet, OrientedBox, RGBDFrame, approach_reference
 from visograsp_bt.grasping.generator import NUM_APPROACH_BINS
 from visograsp_bt.grasping.gripper import GripperModel
@@ -162,13 +163,9 @@ def observed_along_rays(
     """Where the frame looked for each world point: (in view with valid depth, the point's depth, the
     depth observed on its pixel); depths along the optical axis (m)."""
     k = frame.intrinsics
-    T_camera_world = np.linalg.inv(frame.T_world_camera)
-    p_cam = points_world @ T_camera_world[:3, :3].T + T_camera_world[:3, 3]
+    p_cam = apply(invert(frame.T_world_camera), points_world)
     z = p_cam[:, 2]
-    zs = np.where(z > 1e-6, z, 1.0)
-    u = np.floor(k.fx * p_cam[:, 0] / zs + k.cx).astype(np.int64)
-    v = np.floor(k.fy * p_cam[:, 1] / zs + k.cy).astype(np.int64)
-    inside = (z > 1e-6) & (u >= 0) & (u < k.width) & (v >= 0) & (v < k.height)
+    u, v, inside = k.pixels_of(p_cam)
     depth = np.nan_to_num(frame.depth_m[np.clip(v, 0, k.height - 1), np.clip(u, 0, k.width - 1)], nan=0.0)
     return inside & (depth > 0.0), z, depth.astype(np.float64)
 
