@@ -14,8 +14,8 @@ Contacts come from sides seen in the frame and, for views from above where the s
 from under the rims of flat tops (the side is taken to drop vertically below a rim).
 
 The width w is what the fingers must clear: the measured extent, plus ``inferred_width_extra_m`` when
-the far side was only inferred, split between both sides (c lies half of it off the near surface, so the
-grasp centre c + w/2 mu stays at the middle of the measured extent).
+the far side was only inferred (the grasp centre c + w/2 mu then sits a little deeper on the hidden side:
+a curved object's far side, seen obliquely, ends beyond the last point the band finds).
 Approach bins are scored by a box model of the gripper against the cloud and the table; quality is
 antipodality x grasp depth (how far the face rises above the contact) x clearance x
 width margin; kappa is the vMF concentration implied by the normals'
@@ -441,11 +441,7 @@ class GeometricGraspGenerator:
         keep &= antipodal > 0.0
         nominal = width - np.where(observed, 0.0, p.inferred_width_extra_m)
         grip = antipodal * (1.0 - p.depth_weight + p.depth_weight * depth_score)
-        # The safety extra is split between both sides: the contact moves out by half of it, so the grasp
-        # centre c + w/2 mu stays at the middle of the measured extent and neither finger loses clearance
-        # when the opening is capped by the stroke.
-        c = contacts.points - 0.5 * (width - nominal)[:, None] * mu
-        return c[keep], mu[keep], width[keep], nominal[keep], grip[keep], kappa[keep]
+        return contacts.points[keep], mu[keep], width[keep], nominal[keep], grip[keep], kappa[keep]
 
     def _approach_scores(
         self,

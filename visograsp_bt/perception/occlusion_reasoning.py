@@ -235,16 +235,17 @@ def crowding_neighbour(
 ) -> KnownObject | None:
     """The neighbour that most crowds the target where a gripper would close on it, or None.
 
-    A parallel-jaw grasp closes across the target's narrower horizontal side, so the neighbours that
-    face that side (they overlap the target's span along the wider side) and stand within
-    ``crowding_gap_m`` of it come first, the nearest winning; then any neighbour within that gap.
+    A parallel-jaw grasp closes across the target's narrower horizontal side, so only the neighbours
+    that face that side (they overlap the target's span along the wider side) and stand within
+    ``crowding_gap_m`` of it crowd the fingers; the nearest wins. A neighbour at either end of the
+    wider side is in no finger's way.
     Objects whose footprint overlaps the target's (what it stands in or on) are not neighbours:
     removing them would take the target along.
     """
     t_c, t_e = np.asarray(known_target.center_world), np.asarray(known_target.extent_m)
     narrow = int(np.argmin(t_e[:2]))
     wide = 1 - narrow
-    scored: list[tuple[int, float, str, KnownObject]] = []
+    scored: list[tuple[float, str, KnownObject]] = []
     for o in candidates:
         c, e = np.asarray(o.center_world), np.asarray(o.extent_m)
         gaps = np.abs(c[:2] - t_c[:2]) - 0.5 * (e[:2] + t_e[:2])
@@ -253,9 +254,9 @@ def crowding_neighbour(
         gap = float(np.linalg.norm(np.maximum(gaps, 0.0)))
         if gap > params.crowding_gap_m:
             continue
-        faces_narrow_side = bool(gaps[wide] < 0.0)
-        scored.append((0 if faces_narrow_side else 1, gap, o.label, o))
-    return min(scored, key=lambda s: s[:3])[3] if scored else None
+        if gaps[wide] < 0.0:  # faces the narrow side
+            scored.append((gap, o.label, o))
+    return min(scored, key=lambda s: s[:2])[2] if scored else None
 
 
 def removal_order(
