@@ -303,8 +303,8 @@ class GeometricGraspGenerator:
         low = floor_z + g.tip_m + p.table_clearance_m + p.collision_margin_m
         keep, heights = [], []
         previous = np.full(len(rims), -np.inf)
-        for depth in sorted(p.rim_grasp_depths_m, reverse=True):
-            z = np.maximum(rim_z - depth, low)
+        for below_rim_m in sorted(p.rim_grasp_depths_m, reverse=True):
+            z = np.maximum(rim_z - below_rim_m, low)
             ok = straight & drop & (z <= rim_z - p.rim_min_depth_m) & (z > previous + 0.5 * p.search_cell_m)
             previous = np.where(ok, z, previous)
             keep.append(np.flatnonzero(ok))
