@@ -4,4 +4,4 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-exec .venv/bin/visograsp run --scene "${SCENE:-paper-3-pringles}" "$@"
+exec .venv/bin/visograsp run --scene "${SCENE:-paper-2-jello-box}" "$@"
