@@ -12,12 +12,10 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
 from behaviours.breyer import IntegrateTsdf, axis_aligned
+from benchmarks.timing import median_ms
 from drivers.pybullet.trial import SimTrial
 from visograsp_bt.executive.sim_trial_run import privileged_target_boxes
 from visograsp_bt.planning.information_gain import GainParams, box_rays, candidate_views, information_gain
@@ -27,15 +25,6 @@ from visograsp_bt.scenes.resolve import resolve_scene
 
 DEFAULTS = IntegrateTsdf.Params()
 """The volume's margins around the target box: the leaf's defaults."""
-
-
-def _median_ms(fn: Callable[[], object], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return round(float(np.median(times)) * 1e3, 2)
 
 
 def main() -> None:
@@ -68,7 +57,7 @@ def main() -> None:
             "voxels": list(volume.shape),
             "candidate_views": len(views),
             "reachability_filter_ms": round(reach_ms, 1),
-            "integrate_ms": _median_ms(lambda: volume.integrate(frame), args.repeats),
+            "integrate_ms": median_ms(lambda: volume.integrate(frame), args.repeats),
         }
         rays, _, _ = box_rays(views, frame.intrinsics, lower, upper, downsample=GainParams.downsample)
         result["rays_all_views"] = len(rays)
@@ -76,14 +65,14 @@ def main() -> None:
         def ig() -> object:
             return information_gain(volume, views, frame.intrinsics, lower, upper)
 
-        result["ig_all_views_after_1_view_ms"] = _median_ms(ig, args.repeats)
+        result["ig_all_views_after_1_view_ms"] = median_ms(ig, args.repeats)
         result["gains_after_1_view"] = ig().tolist()  # type: ignore[attr-defined]
         for T in views:
             q = arm.solve_ik(camera_to_tcp(T, arm.T_tcp_camera))
             if q is not None:
                 arm.teleport(q)
                 volume.integrate(camera.capture())
-        result["ig_all_views_after_all_views_ms"] = _median_ms(ig, args.repeats)
+        result["ig_all_views_after_all_views_ms"] = median_ms(ig, args.repeats)
         result["gains_after_all_views"] = ig().tolist()  # type: ignore[attr-defined]
     finally:
         trial.world.close()

@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
 import pybullet as pb
 
+from benchmarks.timing import median_ms
 from drivers.grasp_execution import GraspExecutionParams, execute_blocking
 from drivers.pybullet.camera import SimCameraConfig
 from drivers.pybullet.world import SimWorld, SimWorldConfig
@@ -30,15 +30,6 @@ RENDER_REPEATS = 15
 IK_SAMPLES = 60
 TICK_S = 0.1
 TICK_REPEATS = 20
-
-
-def _median_ms(fn: Callable[[], object], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return round(1e3 * float(np.median(times)), 2)
 
 
 def _pile(world: SimWorld, seed: int) -> None:
@@ -81,7 +72,7 @@ def render_costs() -> list[dict[str, object]]:
                 {
                     "renderer": renderer,
                     "resolution": f"{w}x{h}",
-                    "capture_ms": _median_ms(world.camera.capture, RENDER_REPEATS),
+                    "capture_ms": median_ms(world.camera.capture, RENDER_REPEATS),
                 }
             )
             world.close()
@@ -99,12 +90,12 @@ def arm_costs() -> dict[str, object]:
         )
         for _ in range(IK_SAMPLES)
     ]
-    ik_ms = [_median_ms(lambda T=T: world.arm.solve_ik(T), 1) for T in poses]
-    idle = _median_ms(lambda: world.step(TICK_S), TICK_REPEATS)
+    ik_ms = [median_ms(lambda T=T: world.arm.solve_ik(T), 1) for T in poses]
+    idle = median_ms(lambda: world.step(TICK_S), TICK_REPEATS)
     world.arm.move_to_joints(world.arm.joint_state().positions + 0.5)
-    moving = _median_ms(lambda: world.step(TICK_S), TICK_REPEATS)
+    moving = median_ms(lambda: world.step(TICK_S), TICK_REPEATS)
     world.arm.command_velocity(np.array([0.0, 0.05, 0.0]), np.zeros(3))
-    velocity = _median_ms(lambda: world.step(TICK_S), TICK_REPEATS)
+    velocity = median_ms(lambda: world.step(TICK_S), TICK_REPEATS)
     world.close()
     world = SimWorld(SimWorldConfig(), seed=0)
     c = world.client_id
