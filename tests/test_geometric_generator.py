@@ -7,8 +7,8 @@ import pytest
 
 from visograsp_bt.core.types import CameraIntrinsics, OrientedBox, RGBDFrame
 from visograsp_bt.core.views import view_on_sphere
-from visograsp_bt.grasping.geometric_generator import GeometricGraspGenerator, GeometricParams
-from visograsp_bt.grasping.synthetic import Box, Cylinder, render_depth
+from visograsp_bt.grasping.geometric_generator import GeometricGraspGenerator, GeometricParams, profile_circles
+from visograsp_bt.grasping.synthetic import Box, Cylinder, Sphere, render_depth
 
 INTR = CameraIntrinsics.femto_mega()
 VIEW = view_on_sphere([0.0, 0.0, 0.03], 0.45, 45.0, 180.0)
@@ -132,3 +132,28 @@ def test_objects_wider_than_the_stroke_give_no_grasp_across_them() -> None:
     g = GeometricGraspGenerator().generate(render_depth([big], INTR, VIEW))
     assert np.all(g.widths < GeometricParams().gripper.stroke_m)
     assert len(g) == 0 or np.all(np.abs(g.baseline_mu[:, 2]) > 0.3)
+
+
+def test_profile_circles_recover_an_arc_and_reject_a_face_and_top() -> None:
+    angle = np.radians(np.linspace(100.0, 200.0, 30))
+    arc_x, arc_y = 0.03 + 0.035 * np.cos(angle), 0.01 + 0.035 * np.sin(angle)
+    corner_x = np.concatenate([np.zeros(10), np.linspace(0.0, 0.05, 20)])  # a box's near face, then its top
+    corner_y = np.concatenate([np.linspace(0.0, 0.03, 10), np.full(20, 0.03)])
+    group = np.repeat([0, 1], [30, 30])
+    a, b, r, rms, span = profile_circles(group, np.concatenate([arc_x, corner_x]), np.concatenate([arc_y, corner_y]), 3)
+    np.testing.assert_allclose([a[0], b[0], r[0]], [0.03, 0.01, 0.035], atol=1e-9)
+    assert rms[0] < 1e-9 and np.degrees(span[0]) == pytest.approx(100.0)
+    assert rms[1] > GeometricParams().arc_max_rms_frac * r[1]
+    assert np.isnan(r[2])  # a group without points has no circle
+
+
+@pytest.mark.parametrize("elevation_deg", [45.0, 60.0])
+def test_a_spheres_far_side_beyond_the_horizon_comes_from_its_profile_arc(elevation_deg: float) -> None:
+    sphere = Sphere((0.0, 0.0), 0.0375)  # a 75 mm ball: 10 mm short of the stroke
+    view = view_on_sphere([0.0, 0.0, 0.03], 0.45, elevation_deg, 180.0)
+    g = GeometricGraspGenerator().generate(render_depth([sphere], INTR, view))
+    good = g.quality > 0.5
+    assert good.sum() >= 5
+    center = np.array([0.0, 0.0, sphere.radius_m])
+    chord = 2.0 * np.sqrt(sphere.radius_m**2 - (g.contacts[good, 2] - center[2]) ** 2)
+    np.testing.assert_allclose(g.widths[good], chord, atol=0.004)

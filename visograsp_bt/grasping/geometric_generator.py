@@ -13,9 +13,10 @@ tilted beyond the friction cone from horizontal gets zero antipodality):
 Contacts come from sides seen in the frame and, for views from above where the sides are not seen,
 from under the rims of flat tops (the side is taken to drop vertically below a rim).
 
-The width w is what the fingers must clear: the measured extent, plus ``inferred_width_extra_m`` when
-the far side was only inferred (the grasp centre c + w/2 mu then sits a little deeper on the hidden side:
-a curved object's far side, seen obliquely, ends beyond the last point the band finds).
+Where the band's profile (in the vertical plane along d) is an arc — a cylinder lying down, a sphere —
+a circle fitted to it gives the far side at the contact's height, beyond the view's horizon. Otherwise
+the width w is the measured extent plus ``inferred_width_extra_m`` when the far side was only inferred
+(the grasp centre c + w/2 mu then sits a little deeper on the hidden side).
 Approach bins are scored by a box model of the gripper against the cloud and the table; quality is
 antipodality x grasp depth (how far the face rises above the contact) x clearance x
 width margin; kappa is the vMF concentration implied by the normals'
@@ -84,8 +85,14 @@ class GeometricParams:
         curved_extension: an inferred width grows by this fraction times the mean tilt (n . d) of the
             normals at the far visible edge (0.24 recovers a sphere's diameter from its part visible at
             45 deg elevation: 1.71 R, edge normals at 45 deg).
+        arc_max_rms_frac: a contact's profile (the band points up to the gap, in the plane of d and up)
+            is an arc when its circle fit's RMS residual is at most this fraction of the radius...
+        arc_min_radius_m: ... its radius at least this (m) ...
+        arc_min_span_deg: ... and its points span at least this angle around the centre (deg).
         curved_edge_min_tilt: a far edge whose mean normal has at least this horizontal part is curved;
             its horizontal direction then stands in for the hidden far normal in the antipodality.
+        full_spare_stroke_m: a grasp whose measured width leaves this much of the stroke spare earns the
+            full width score; less spare scores linearly less (m).
         full_depth_m: a face rising this far above the contact earns the full grasp-depth score (m).
         depth_weight: share of the quality that the grasp-depth score can take away.
         inferred_antipodality: antipodality credited to an opposite side that was not observed.
@@ -130,7 +137,11 @@ class GeometricParams:
     occlusion_margin_m: float = 0.025
     inferred_width_extra_m: float = 0.01
     curved_extension: float = 0.24
+    arc_max_rms_frac: float = 0.03
+    arc_min_radius_m: float = 0.015
+    arc_min_span_deg: float = 60.0
     curved_edge_min_tilt: float = 0.3
+    full_spare_stroke_m: float = 0.01
     full_depth_m: float = 0.03
     depth_weight: float = 0.2
     inferred_antipodality: float = 0.7
@@ -184,6 +195,50 @@ def _group_sum(index: NDArray[np.int64], values: NDArray[np.float64], size: int)
     )
 
 
+def profile_circles(
+    group: NDArray[np.int64], x: NDArray[np.float64], y: NDArray[np.float64], size: int
+) -> tuple[NDArray[np.float64], ...]:
+    """Least-squares circle through each group's profile points (Kasa's algebraic fit).
+
+    Minimises sum (x^2 + y^2 - 2 a x - 2 b y - c)^2 per group, with r^2 = c + a^2 + b^2.
+
+    Args:
+        group: (N,) group index of each point, in [0, size).
+        x, y: (N,) point coordinates in the profile plane (m).
+        size: number of groups.
+
+    Returns:
+        Per group: centre a, b, radius r (nan where fewer than 3 points or degenerate), RMS distance of
+        the points from the circle, and the angle the points span around the centre (rad), measured from
+        the direction of the origin (the contact) so that the span does not wrap there.
+
+    """
+    z = x * x + y * y
+    cols = (x, y, np.ones_like(x))
+    normal = np.empty((size, 3, 3))
+    rhs = np.empty((size, 3))
+    for i, u in enumerate(cols):
+        rhs[:, i] = np.bincount(group, weights=u * z, minlength=size)
+        for j, v in enumerate(cols):
+            normal[:, i, j] = np.bincount(group, weights=u * v, minlength=size)
+    ok = (normal[:, 2, 2] >= 3) & (np.abs(np.linalg.det(normal)) > 1e-18)
+    sol = np.full((size, 3), np.nan)
+    if ok.any():
+        sol[ok] = np.linalg.solve(normal[ok], rhs[ok][..., None])[..., 0]
+    a, b = 0.5 * sol[:, 0], 0.5 * sol[:, 1]
+    r = np.sqrt(np.maximum(sol[:, 2] + a * a + b * b, 0.0))
+    dx, dy = x - a[group], y - b[group]
+    off = np.hypot(dx, dy) - r[group]
+    n = np.maximum(normal[:, 2, 2], 1.0)
+    rms = np.sqrt(np.bincount(group, weights=np.nan_to_num(off * off, nan=np.inf), minlength=size) / n)
+    angle = np.angle(np.exp(1j * (np.arctan2(dy, dx) - np.arctan2(-b, -a)[group])))
+    lo = np.full(size, np.inf)
+    hi = np.full(size, -np.inf)
+    np.minimum.at(lo, group, np.nan_to_num(angle))
+    np.maximum.at(hi, group, np.nan_to_num(angle))
+    return a, b, r, rms, np.maximum(hi - lo, 0.0)
+
+
 def _pairs(
     tree: cKDTree, centers: NDArray[np.float64], radius: float
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -231,7 +286,7 @@ class GeometricGraspGenerator:
         g = p.gripper
         clearance = np.minimum(1.0, scores.sum(axis=1) / p.min_free_bins)
         # The safety extra of inferred widths is not the object's: judge the stroke on the measured width.
-        width_margin = np.clip((g.stroke_m - nominal_width) / g.width_margin_m, 0.0, 1.0)
+        width_margin = np.clip((g.stroke_m - nominal_width) / p.full_spare_stroke_m, 0.0, 1.0)
         quality = antipodal * clearance * width_margin
         return GraspSet(c, mu, kappa, scores, width, quality)
 
@@ -408,10 +463,29 @@ class GeometricGraspGenerator:
         np.maximum.at(edge_top, qi[edge], vert[edge])
         beyond = contacts.points + (t_inf + p.edge_probe_m)[:, None] * d + np.maximum(edge_top, 0.0)[:, None] * up
         seen_past_edge = seen_through(frame, beyond, p.occlusion_margin_m)
-        # The true edge lies on average half a sampling cell beyond the last point.
-        t_inf *= 1.0 + p.curved_extension * turn
-        t_inf += 0.5 * p.search_cell_m + p.inferred_width_extra_m
-        inferable = gap.any(axis=1) & seen_past_edge & (t_inf > g.min_width_m) & (t_inf < g.stroke_m)
+        # A profile that is an arc (a cylinder lying down, a sphere) continues along its circle beyond
+        # the horizon of the view: its far side at the contact's height is where the circle comes back
+        # down. Other profiles (a box's face and top) keep the visible extent, stretched by the turn
+        # of the normals at its far edge.
+        a, b, r, rms, span = profile_circles(qi[before_gap], t[before_gap], vert[before_gap], m)
+        with np.errstate(invalid="ignore"):
+            circular = (
+                (rms <= p.arc_max_rms_frac * r)
+                & (r >= p.arc_min_radius_m)
+                & (span >= np.radians(p.arc_min_span_deg))
+                & (a > 0.0)
+                & (r > np.abs(b))
+            )
+        t_arc = np.where(circular, a + np.sqrt(np.maximum(r * r - b * b, 0.0)), 0.0)
+        # Otherwise the true edge lies on average half a sampling cell beyond the last point, and the
+        # fingers clear the safety extra beyond it (the arc's far side is estimated, not assumed).
+        measured = np.where(
+            circular,
+            np.maximum(t_arc, t_inf),
+            t_inf * (1.0 + p.curved_extension * turn) + 0.5 * p.search_cell_m,
+        )
+        t_inf = measured + np.where(circular, 0.0, p.inferred_width_extra_m)
+        inferable = gap.any(axis=1) & seen_past_edge & (measured > g.min_width_m) & (t_inf < g.stroke_m)
         keep = observed | inferable
         n_far = np.where(observed[:, None], search.normals[np.maximum(first, 0)], 0.0)
         mu = np.where(observed[:, None], d + n_far, d)
@@ -439,7 +513,7 @@ class GeometricGraspGenerator:
         )
         kappa = np.minimum(k_near, k_far) * support / (support + p.support_half_points)
         keep &= antipodal > 0.0
-        nominal = width - np.where(observed, 0.0, p.inferred_width_extra_m)
+        nominal = np.where(observed, t_obs, measured)
         grip = antipodal * (1.0 - p.depth_weight + p.depth_weight * depth_score)
         return contacts.points[keep], mu[keep], width[keep], nominal[keep], grip[keep], kappa[keep]
 

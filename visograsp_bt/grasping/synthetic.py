@@ -1,4 +1,4 @@
-"""Analytic depth images of boxes and upright cylinders on the table, for tests and benchmarks.
+"""Analytic depth images of boxes, upright cylinders and spheres on the table, for tests and benchmarks.
 
 Ray casting without a simulator: every pixel's ray is intersected with the table plane z = 0 and the
 primitives; the nearest hit gives the depth along the optical axis.
@@ -6,6 +6,7 @@ primitives; the nearest hit gives the depth along the optical axis.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,7 +37,15 @@ class Cylinder:
     height_m: float
 
 
-Primitive = Box | Cylinder
+@dataclass(frozen=True)
+class Sphere:
+    """A sphere resting on the table."""
+
+    center_xy: tuple[float, float]
+    radius_m: float
+
+
+Primitive = Box | Cylinder | Sphere
 
 
 def _ray_box(o: NDArray[np.float64], d: NDArray[np.float64], box: Box) -> NDArray[np.float64]:
@@ -74,6 +83,19 @@ def _ray_cylinder(o: NDArray[np.float64], d: NDArray[np.float64], cyl: Cylinder)
     return np.minimum(side, top)
 
 
+def _ray_sphere(o: NDArray[np.float64], d: NDArray[np.float64], sphere: Sphere) -> NDArray[np.float64]:
+    oc = o - np.array([sphere.center_xy[0], sphere.center_xy[1], sphere.radius_m])
+    a = np.einsum("ij,ij->i", d, d)
+    b = 2.0 * (d @ oc)
+    disc = b * b - 4.0 * a * (oc @ oc - sphere.radius_m**2)
+    with np.errstate(invalid="ignore"):
+        t = (-b - np.sqrt(disc)) / (2.0 * a)
+    return np.where((disc >= 0.0) & (t > 0.0), t, np.inf)
+
+
+_RAY_CASTS: dict[type, Callable[..., NDArray[np.float64]]] = {Box: _ray_box, Cylinder: _ray_cylinder, Sphere: _ray_sphere}
+
+
 def render_depth(
     primitives: list[Primitive], intrinsics: CameraIntrinsics, T_world_camera: Mat4, *, stamp_s: float = 0.0
 ) -> RGBDFrame:
@@ -101,7 +123,7 @@ def render_depth(
         np.inf,
     )
     for prim in primitives:
-        t = np.minimum(t, _ray_box(o, d, prim) if isinstance(prim, Box) else _ray_cylinder(o, d, prim))
+        t = np.minimum(t, _RAY_CASTS[type(prim)](o, d, prim))
     depth = np.where(np.isfinite(t), t, 0.0).reshape(H, W).astype(np.float32)  # rays_cam has z = 1
     color = np.full((H, W, 3), 128, dtype=np.uint8)
     return RGBDFrame(

@@ -9,6 +9,6 @@ objects:
   - {label: cereal box, shape: box, size: [0.06, 0.22, 0.145], color: gold, position: [-0.02, 0.0, 0.0735], mass: 0.4}
   - {label: red can, shape: cylinder, size: [0.066, 0.066, 0.122], color: red, position: [-0.06, -0.16, 0.062], mass: 0.35}
   - {label: green bowl, shape: bowl, size: [0.14, 0.14, 0.06], color: seagreen, position: [0.1, 0.19, 0.031], mass: 0.15}
-  - {label: white box, shape: box, size: [0.06, 0.14, 0.08], color: white, position: [0.17, -0.02, 0.041], mass: 0.1}
+  - {label: white box, shape: box, size: [0.06, 0.14, 0.08], color: white, position: [0.185, -0.02, 0.041], mass: 0.1}
   - {label: blue cup, shape: cup, size: [0.08, 0.08, 0.09], color: royalblue, position: [0.06, -0.17, 0.046], mass: 0.1}
   - {label: orange, shape: sphere, size: [0.07, 0.07, 0.07], color: darkorange, position: [-0.06, 0.16, 0.036], mass: 0.14}
