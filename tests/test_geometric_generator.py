@@ -7,8 +7,12 @@ import pytest
 
 from visograsp_bt.core.types import CameraIntrinsics, OrientedBox, RGBDFrame
 from visograsp_bt.core.views import view_on_sphere
-from visograsp_bt.grasping.geometric_generator import GeometricGraspGenerator, GeometricParams, profile_circles
-from visograsp_bt.grasping.synthetic import Box, Cylinder, Sphere, render_depth
+from visograsp_bt.grasping.geometric_generator import (
+    GeometricGraspGenerator,
+    GeometricParams,
+    profile_circles,
+)
+from visograsp_bt.grasping.synthetic import Box, Cup, Cylinder, Sphere, render_depth
 
 INTR = CameraIntrinsics.femto_mega()
 VIEW = view_on_sphere([0.0, 0.0, 0.03], 0.45, 45.0, 180.0)
@@ -140,7 +144,9 @@ def test_profile_circles_recover_an_arc_and_reject_a_face_and_top() -> None:
     corner_x = np.concatenate([np.zeros(10), np.linspace(0.0, 0.05, 20)])  # a box's near face, then its top
     corner_y = np.concatenate([np.linspace(0.0, 0.03, 10), np.full(20, 0.03)])
     group = np.repeat([0, 1], [30, 30])
-    a, b, r, rms, span = profile_circles(group, np.concatenate([arc_x, corner_x]), np.concatenate([arc_y, corner_y]), 3)
+    a, b, r, rms, span = profile_circles(
+        group, np.concatenate([arc_x, corner_x]), np.concatenate([arc_y, corner_y]), 3
+    )
     np.testing.assert_allclose([a[0], b[0], r[0]], [0.03, 0.01, 0.035], atol=1e-9)
     assert rms[0] < 1e-9 and np.degrees(span[0]) == pytest.approx(100.0)
     assert rms[1] > GeometricParams().arc_max_rms_frac * r[1]
@@ -157,3 +163,16 @@ def test_a_spheres_far_side_beyond_the_horizon_comes_from_its_profile_arc(elevat
     center = np.array([0.0, 0.0, sphere.radius_m])
     chord = 2.0 * np.sqrt(sphere.radius_m**2 - (g.contacts[good, 2] - center[2]) ** 2)
     np.testing.assert_allclose(g.widths[good], chord, atol=0.004)
+
+
+def test_a_cup_is_grasped_around_its_cavity_with_both_fingers_outside() -> None:
+    cup = Cup((0.0, 0.0), 0.029, 0.09)  # the red cup of paper scene 1: the far outer wall is never seen
+    view = view_on_sphere([0.0, 0.0, 0.05], 0.45, 45.0, 180.0)
+    frame = render_depth([cup], INTR, view)
+    across = GeometricGraspGenerator().generate(frame)
+    wide = across.quality > 0.5
+    assert wide.sum() >= 3
+    assert np.all(across.widths[wide] >= 2 * cup.radius_m)
+    assert np.all(across.widths[wide] <= 2 * cup.radius_m + GeometricParams().inferred_width_extra_m + 0.005)
+    without = GeometricGraspGenerator(params=GeometricParams(cavity_min_facing=2.0)).generate(frame)
+    assert not np.any((without.quality > 0.5) & (without.widths >= 2 * cup.radius_m))

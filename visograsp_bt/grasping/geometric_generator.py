@@ -85,6 +85,9 @@ class GeometricParams:
         curved_extension: an inferred width grows by this fraction times the mean tilt (n . d) of the
             normals at the far visible edge (0.24 recovers a sphere's diameter from its part visible at
             45 deg elevation: 1.71 R, edge normals at 45 deg).
+        wall_max_thickness_m: a near part at most this deep along d is a wall; a far rim as well (m).
+        cavity_min_facing: the surface between a wall and a far rim faces back along -d by at least this
+            on average (mean n . d <= -this) when it is the inside of a cavity.
         arc_max_rms_frac: a contact's profile (the band points up to the gap, in the plane of d and up)
             is an arc when its circle fit's RMS residual is at most this fraction of the radius...
         arc_min_radius_m: ... its radius at least this (m) ...
@@ -137,6 +140,8 @@ class GeometricParams:
     occlusion_margin_m: float = 0.025
     inferred_width_extra_m: float = 0.01
     curved_extension: float = 0.24
+    wall_max_thickness_m: float = 0.012
+    cavity_min_facing: float = 0.3
     arc_max_rms_frac: float = 0.03
     arc_min_radius_m: float = 0.015
     arc_min_span_deg: float = 60.0
@@ -204,7 +209,8 @@ def profile_circles(
 
     Args:
         group: (N,) group index of each point, in [0, size).
-        x, y: (N,) point coordinates in the profile plane (m).
+        x: (N,) point coordinates along the profile plane's horizontal axis (m).
+        y: (N,) point coordinates along its vertical axis (m).
         size: number of groups.
 
     Returns:
@@ -452,6 +458,10 @@ class GeometricGraspGenerator:
         t_inf = np.zeros(m)
         before_gap = in_band & (t < t_gap[qi])
         np.maximum.at(t_inf, qi[before_gap], t[before_gap])
+        # A thin near wall facing a far wall across a cavity (a cup's rim) spans the cavity.
+        hollow, t_far_wall = self._far_walls(qi, t, vert, n_dot_d, in_band, before_gap, t_gap, t_inf)
+        t_inf = np.where(hollow, t_far_wall, t_inf)
+        before_gap = in_band & (t <= t_inf[qi])
         # A far edge whose normals already turn away along d (a sphere's horizon seen from above) continues
         # beyond the visible extent; a flat top ending in a sharp edge does not.
         edge = before_gap & (t >= t_inf[qi] - p.band_bin_m)
@@ -475,6 +485,7 @@ class GeometricGraspGenerator:
                 & (span >= np.radians(p.arc_min_span_deg))
                 & (a > 0.0)
                 & (r > np.abs(b))
+                & ~hollow
             )
         t_arc = np.where(circular, a + np.sqrt(np.maximum(r * r - b * b, 0.0)), 0.0)
         # Otherwise the true edge lies on average half a sampling cell beyond the last point, and the
@@ -497,7 +508,7 @@ class GeometricGraspGenerator:
         edge_h = edge_mean * np.array([1.0, 1.0, 0.0])
         edge_h_norm = np.linalg.norm(edge_h, axis=1)
         hint = np.einsum("ij,ij->i", edge_h, d) / np.maximum(edge_h_norm, 1e-12)
-        s_hint = np.where(edge_h_norm > p.curved_edge_min_tilt, _cone_score(hint, cos_cone), 1.0)
+        s_hint = np.where((edge_h_norm > p.curved_edge_min_tilt) & ~hollow, _cone_score(hint, cos_cone), 1.0)
         s_far = np.where(
             observed,
             _cone_score(np.einsum("ij,ij->i", n_far, mu), cos_cone),
@@ -516,6 +527,61 @@ class GeometricGraspGenerator:
         nominal = np.where(observed, t_obs, measured)
         grip = antipodal * (1.0 - p.depth_weight + p.depth_weight * depth_score)
         return contacts.points[keep], mu[keep], width[keep], nominal[keep], grip[keep], kappa[keep]
+
+    def _far_walls(
+        self,
+        qi: NDArray[np.int64],
+        t: NDArray[np.float64],
+        vert: NDArray[np.float64],
+        n_dot_d: NDArray[np.float64],
+        in_band: NDArray[np.bool_],
+        before_gap: NDArray[np.bool_],
+        t_gap: NDArray[np.float64],
+        t_near: NDArray[np.float64],
+    ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+        """Whether each contact's near part is a thin wall with a far wall across a cavity, and where
+        that far wall ends along d (m): a cup or bowl seen over its rim.
+
+        The near part (the band up to the first gap) must be at most ``wall_max_thickness_m`` deep; beyond
+        the gap, points at the near rim's height (within ``rim_level_m``) form a rim at most that deep,
+        and the surface between the gap and that rim faces back towards the contact on average (the
+        inside of the far wall). Two thin objects standing close, of the same height, look the same
+        from one view.
+
+        Args:
+            qi: per (contact, search point) pair: the contact's index.
+            t: per pair: the point's coordinate along the contact's d (m).
+            vert: per pair: its coordinate along up (m).
+            n_dot_d: per pair: the point's normal along d.
+            in_band: per pair: whether the point lies in the contact's band.
+            before_gap: pairs up to the first gap along d.
+            t_gap: (M,) where each contact's first gap starts along d (m).
+            t_near: (M,) extent of each contact's near part (m).
+
+        Returns:
+            (M,) whether the contact faces a cavity, and (M,) the far end of the far wall's rim (m).
+
+        """
+        p = self.params
+        m = len(t_near)
+        near_top = np.full(m, -np.inf)
+        np.maximum.at(near_top, qi[before_gap], vert[before_gap])
+        far = in_band & (t >= t_gap[qi]) & (t < p.gripper.stroke_m)
+        rim = far & (np.abs(vert - near_top[qi]) <= p.rim_level_m)
+        lo = np.full(m, np.inf)
+        hi = np.full(m, -np.inf)
+        np.minimum.at(lo, qi[rim], t[rim])
+        np.maximum.at(hi, qi[rim], t[rim])
+        inside = far & (t <= hi[qi])
+        n_inside = np.bincount(qi[inside], minlength=m)
+        facing = np.bincount(qi[inside], weights=n_dot_d[inside], minlength=m) / np.maximum(n_inside, 1)
+        hollow = (
+            (t_near <= p.wall_max_thickness_m)
+            & (np.bincount(qi[rim], minlength=m) >= 3)
+            & (hi - lo <= p.wall_max_thickness_m)
+            & (facing <= -p.cavity_min_facing)
+        )
+        return hollow, np.where(hollow, hi, 0.0)
 
     def _approach_scores(
         self,

@@ -1,4 +1,4 @@
-"""Analytic depth images of boxes, upright cylinders and spheres on the table, for tests and benchmarks.
+"""Analytic depth images of boxes, upright cylinders, cups and spheres on the table, for tests and benchmarks.
 
 Ray casting without a simulator: every pixel's ray is intersected with the table plane z = 0 and the
 primitives; the nearest hit gives the depth along the optical axis.
@@ -45,7 +45,17 @@ class Sphere:
     radius_m: float
 
 
-Primitive = Box | Cylinder | Sphere
+@dataclass(frozen=True)
+class Cup:
+    """An upright open cup standing on the table: a cylinder with walls and a floor ``wall_m`` thick."""
+
+    center_xy: tuple[float, float]
+    radius_m: float
+    height_m: float
+    wall_m: float = 0.003
+
+
+Primitive = Box | Cylinder | Cup | Sphere
 
 
 def _ray_box(o: NDArray[np.float64], d: NDArray[np.float64], box: Box) -> NDArray[np.float64]:
@@ -83,6 +93,34 @@ def _ray_cylinder(o: NDArray[np.float64], d: NDArray[np.float64], cyl: Cylinder)
     return np.minimum(side, top)
 
 
+def _ray_cup(o: NDArray[np.float64], d: NDArray[np.float64], cup: Cup) -> NDArray[np.float64]:
+    ox, oy = o[0] - cup.center_xy[0], o[1] - cup.center_xy[1]
+    a = d[:, 0] ** 2 + d[:, 1] ** 2
+    b = 2.0 * (ox * d[:, 0] + oy * d[:, 1])
+    inner_r = cup.radius_m - cup.wall_m
+
+    def side(radius: float, sign: float, z_low: float) -> NDArray[np.float64]:
+        disc = b * b - 4.0 * a * (ox**2 + oy**2 - radius**2)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t_hit = (-b + sign * np.sqrt(disc)) / (2.0 * a)
+        z = o[2] + t_hit * d[:, 2]
+        return np.where((disc >= 0.0) & (t_hit > 0.0) & (z >= z_low) & (z <= cup.height_m), t_hit, np.inf)
+
+    def disc_at(z: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t_z = (z - o[2]) / d[:, 2]
+        return t_z, (ox + t_z * d[:, 0]) ** 2 + (oy + t_z * d[:, 1]) ** 2
+
+    t_top, rho2_top = disc_at(cup.height_m)
+    rim = np.where((t_top > 0.0) & (rho2_top >= inner_r**2) & (rho2_top <= cup.radius_m**2), t_top, np.inf)
+    t_floor, rho2_floor = disc_at(cup.wall_m)
+    floor = np.where((t_floor > 0.0) & (rho2_floor <= inner_r**2), t_floor, np.inf)
+    # Through the mouth the ray meets the inside: the far inner wall or the floor.
+    mouth = (t_top > 0.0) & (rho2_top < inner_r**2)
+    inside = np.where(mouth, np.minimum(side(inner_r, 1.0, cup.wall_m), floor), np.inf)
+    return np.minimum(np.minimum(side(cup.radius_m, -1.0, 0.0), rim), inside)
+
+
 def _ray_sphere(o: NDArray[np.float64], d: NDArray[np.float64], sphere: Sphere) -> NDArray[np.float64]:
     oc = o - np.array([sphere.center_xy[0], sphere.center_xy[1], sphere.radius_m])
     a = np.einsum("ij,ij->i", d, d)
@@ -93,7 +131,12 @@ def _ray_sphere(o: NDArray[np.float64], d: NDArray[np.float64], sphere: Sphere) 
     return np.where((disc >= 0.0) & (t > 0.0), t, np.inf)
 
 
-_RAY_CASTS: dict[type, Callable[..., NDArray[np.float64]]] = {Box: _ray_box, Cylinder: _ray_cylinder, Sphere: _ray_sphere}
+_RAY_CASTS: dict[type, Callable[..., NDArray[np.float64]]] = {
+    Box: _ray_box,
+    Cylinder: _ray_cylinder,
+    Cup: _ray_cup,
+    Sphere: _ray_sphere,
+}
 
 
 def render_depth(
