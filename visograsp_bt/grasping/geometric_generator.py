@@ -14,7 +14,9 @@ Contacts come from sides seen in the frame and, for views from above where the s
 from under the rims of flat tops (the side is taken to drop vertically below a rim).
 
 Where the band's profile (in the vertical plane along d) is an arc — a cylinder lying down, a sphere —
-a circle fitted to it gives the far side at the contact's height, beyond the view's horizon. Otherwise
+a circle fitted to it gives the far side at the contact's height, beyond the view's horizon. Where the
+near part is a thin wall facing a far rim across a cavity (a cup seen over its rim), the width spans
+the cavity to the far rim, so both fingers stay outside. Otherwise
 the width w is the measured extent plus ``inferred_width_extra_m`` when the far side was only inferred
 (the grasp centre c + w/2 mu then sits a little deeper on the hidden side).
 Approach bins are scored by a box model of the gripper against the cloud and the table; quality is
