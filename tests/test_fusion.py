@@ -107,6 +107,19 @@ def test_zero_kappa_grasps_keep_a_unit_baseline() -> None:
     assert g.kappa[0] == 0.0
 
 
+def test_quality_follows_the_later_views() -> None:
+    # Three poor views (0.4) then three good ones (0.6): a plain mean sits at q_max = 0.5, the moving
+    # average with rate 1/2 reaches 0.4 + 0.2 * (1 - 1/8) = 0.575.
+    buf = GraspBuffer(K)
+    for i, q in enumerate([0.4, 0.4, 0.4, 0.6, 0.6, 0.6]):
+        buf.update(grasps([0.0, 0.0, 0.05], [1.0, 0.0, 0.0], quality=q), 0.1 * i)
+    assert len(buf) == 1
+    assert buf.grasps().quality[0] == pytest.approx(0.575)
+    # Several matches in one view count as that view's mean q, once.
+    buf.update(grasps([[0.0, 0.0, 0.05], [0.002, 0.0, 0.05]], [[1.0, 0.0, 0.0]] * 2, quality=0.2), 1.0)
+    assert buf.grasps().quality[0] == pytest.approx(0.5 * 0.575 + 0.5 * 0.2)
+
+
 def test_quality_stays_bounded_while_evidence_grows() -> None:
     buf = GraspBuffer(K)
     for i in range(20):

@@ -15,9 +15,12 @@ Deliberate differences from the public code, each covered by ``tests/test_fusion
   form (contact c + w mu, baseline -mu, bins re-indexed with :func:`flip_bins`), so the same grasp
   seen from its other contact fuses after sign alignment, while a baseline pointing the opposite way
   from the same contact (a different grasp) does not.
-* Quality stays bounded: ``quality`` is the mean of the fused observations' q (in [0, 1]); the
-  evidence grows in ``kappa``, ``observations`` and ``views`` instead. The contact weights of Eq. (8)
-  use the accumulated quality mass ``sum q``.
+* Quality stays bounded and follows the views: each view moves ``quality`` a fraction
+  ``quality_rate`` towards that view's mean q of the grasp (an exponential moving average, in
+  [0, 1]); the evidence grows in ``kappa``, ``observations`` and ``views`` instead. q depends on the
+  view (how much of the approach space it sees free), so a plain mean kept a grasp seen at 0.38-0.42
+  from the first views and 0.58 from the next-best view under q_max = 0.5 (paper-3's can, seed 0).
+  The contact weights of Eq. (8) use the accumulated quality mass ``sum q``.
 
 Ageing: a buffered grasp is removed when a frame sees through its contact (observed free space, the
 object moved or was taken away), when its object is removed explicitly (:meth:`remove_object`) or when
@@ -69,6 +72,8 @@ class FusionParams:
         max_age_s: grasps not re-observed for this long are dropped by :meth:`GraspBuffer.prune` (s).
         attribution_radius_m: a grasp belongs to the object whose points lie within this distance of
             either contact (m); objects without points use their box grown by this margin.
+        quality_rate: weight of a new view's q in the fused quality (1: the latest view only; 1/n
+            would be the plain mean over n views).
         failed_radius_m: a grasp is like a failed one when its centre lies this close to the failed
             grasp's centre and its baseline is aligned with it (``min_cos``, either sign) (m).
         initial_capacity: preallocated rows of the buffer (it doubles when full).
@@ -83,6 +88,7 @@ class FusionParams:
     max_age_s: float = 60.0
     attribution_radius_m: float = 0.015
     failed_radius_m: float = 0.02
+    quality_rate: float = 0.5
     initial_capacity: int = 1024
 
 
@@ -101,7 +107,7 @@ class BestGrasp:
 
     Attributes:
         grasp: the grasp as a one-row set (approach scores are means per observation, in [0, 1]).
-        quality: q*, mean quality of the fused observations.
+        quality: q*, the fused quality (moving average of the views' q, in [0, 1]).
         kappa: kappa*, fused vMF precision of the baseline.
         observations: raw grasps fused into it.
         views: updates (frames) that contributed to it.
@@ -164,7 +170,7 @@ class GraspBuffer:
         self._kappa = np.zeros(capacity)
         self._delta = np.zeros((capacity, self.num_bins))
         self._w = np.zeros(capacity)
-        self._q_mean = np.zeros(capacity)
+        self._q = np.zeros(capacity)
         self._q_mass = np.zeros(capacity)
         self._obs = np.zeros(capacity, dtype=np.int64)
         self._views = np.zeros(capacity, dtype=np.int64)
@@ -182,7 +188,7 @@ class GraspBuffer:
             "_kappa",
             "_delta",
             "_w",
-            "_q_mean",
+            "_q",
             "_q_mass",
             "_obs",
             "_views",
@@ -217,7 +223,7 @@ class GraspBuffer:
             self._kappa[:n].copy(),
             self._delta[:n] / np.maximum(self._obs[:n, None], 1),
             self._w[:n].copy(),
-            self._q_mean[:n].copy(),
+            self._q[:n].copy(),
         )
 
     def update(self, new: GraspSet, stamp_s: float) -> FusionStats:
@@ -295,7 +301,8 @@ class GraspBuffer:
         self._mu[t] = _normalized_or(self._kappa[t, None] * self._mu[t] + km_sum, self._mu[t])
         self._kappa[t] += k_sum
         self._delta[t] += d_sum
-        self._q_mean[t] = (self._obs[t] * self._q_mean[t] + q_sum) / (self._obs[t] + n_sum)
+        rate = self.params.quality_rate
+        self._q[t] = (1.0 - rate) * self._q[t] + rate * q_sum / n_sum
         self._q_mass[t] = mass
         self._obs[t] += n_sum
         self._views[t] += 1
@@ -328,7 +335,7 @@ class GraspBuffer:
         )
         self._kappa[rows] = _group_sum(inv, g.kappa, m)
         self._delta[rows] = _group_sum(inv, g.approach_scores, m)
-        self._q_mean[rows] = q_sum / n_sum
+        self._q[rows] = q_sum / n_sum
         self._q_mass[rows] = q_sum
         self._obs[rows] = n_sum
         self._views[rows] = 1
@@ -449,7 +456,7 @@ class GraspBuffer:
         if object_id is not None:
             ok &= self._object[:n] == object_id
         idx = np.flatnonzero(ok)
-        return idx[np.lexsort((-self._kappa[idx], -self._q_mean[idx]))]
+        return idx[np.lexsort((-self._kappa[idx], -self._q[idx]))]
 
     def best_grasp(self, object_id: int | None = None) -> BestGrasp | None:
         """The highest-quality grasp (criterion i of §IV-D) with an approachable bin, on ``object_id``.
@@ -467,7 +474,7 @@ class GraspBuffer:
         i = int(ranked[0])
         return BestGrasp(
             grasp=self.grasps().take(np.array([i])),
-            quality=float(self._q_mean[i]),
+            quality=float(self._q[i]),
             kappa=float(self._kappa[i]),
             observations=int(self._obs[i]),
             views=int(self._views[i]),
