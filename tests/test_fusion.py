@@ -120,6 +120,12 @@ def test_quality_follows_the_later_views() -> None:
     assert buf.grasps().quality[0] == pytest.approx(0.5 * 0.575 + 0.5 * 0.2)
 
 
+@pytest.mark.parametrize("rate", [0.0, -0.5, 1.5])
+def test_a_quality_rate_outside_the_unit_interval_is_refused(rate: float) -> None:
+    with pytest.raises(ValueError, match="quality_rate"):
+        FusionParams(quality_rate=rate)
+
+
 def test_quality_stays_bounded_while_evidence_grows() -> None:
     buf = GraspBuffer(K)
     for i in range(20):

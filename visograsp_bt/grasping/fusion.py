@@ -72,10 +72,10 @@ class FusionParams:
         max_age_s: grasps not re-observed for this long are dropped by :meth:`GraspBuffer.prune` (s).
         attribution_radius_m: a grasp belongs to the object whose points lie within this distance of
             either contact (m); objects without points use their box grown by this margin.
-        quality_rate: weight of a new view's q in the fused quality (1: the latest view only; 1/n
-            would be the plain mean over n views).
         failed_radius_m: a grasp is like a failed one when its centre lies this close to the failed
             grasp's centre and its baseline is aligned with it (``min_cos``, either sign) (m).
+        quality_rate: weight of a new view's q in the fused quality, in (0, 1] (1: the latest view
+            only; 1/n would be the plain mean over n views).
         initial_capacity: preallocated rows of the buffer (it doubles when full).
 
     """
@@ -90,6 +90,11 @@ class FusionParams:
     failed_radius_m: float = 0.02
     quality_rate: float = 0.5
     initial_capacity: int = 1024
+
+    def __post_init__(self) -> None:
+        """Reject a quality rate that would leave q outside [0, 1] or never update it."""
+        if not 0.0 < self.quality_rate <= 1.0:
+            raise ValueError(f"FusionParams.quality_rate must lie in (0, 1], got {self.quality_rate}")
 
 
 @dataclass(frozen=True)
