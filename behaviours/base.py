@@ -19,7 +19,9 @@ tuning values as a frozen dataclass ``Params``; a tree file only wires ports to 
             return self.fail(ErrorCode.TARGET_NOT_VISIBLE, "target occluded")
 
 Lifecycle (py_trees): ``__init__`` only stores configuration; ``setup(world=..., clock=..., **services)``
-connects to the world and services; ``initialise`` resets per-activation state; ``update`` never blocks;
+connects to the world and services (the leaf keeps a :class:`drivers.facade.WorldView` of the world: the
+protocol's members only, never the simulator behind them); ``initialise`` resets per-activation state;
+``update`` never blocks;
 ``terminate`` cancels work (a leaf with ``MOVES_ARM = True`` stops the arm when pre-empted).
 """
 
@@ -34,8 +36,9 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import py_trees
 from py_trees.common import Access, Status
 
+from drivers.facade import WorldView, device_view
+
 if TYPE_CHECKING:
-    from drivers.protocols import World
     from visograsp_bt.executive.clock import Clock
 
 
@@ -85,6 +88,7 @@ class Port:
         type: the Python type of the value (for documentation and ``visograsp tree show``).
         description: what the value means, with units.
         key: blackboard key used when the tree file does not remap the port (the port's name if None).
+
     """
 
     type: type | str
@@ -117,17 +121,21 @@ class Leaf(py_trees.behaviour.Behaviour):
         WRITES: output port name -> :class:`Port` (``error_code``/``error_msg`` are added for every leaf).
         Params: frozen dataclass of tuning values; fields without default are required in tree files.
         MOVES_ARM: when True, :meth:`terminate` stops the arm if the leaf is pre-empted.
+        PRIVILEGED: names of simulation ground-truth services the leaf is defined with (Breyer's
+            baseline only); the runner hands such a service to the leaves that name it and to no other.
 
     Args:
         name: unique instance name (shown in logs).
         params: tuning values; the class defaults when omitted.
         remap: port name -> blackboard key; ports not listed use their own name as key.
+
     """
 
     READS: ClassVar[Mapping[str, Port]] = {}
     WRITES: ClassVar[Mapping[str, Port]] = {}
     Params: ClassVar[type] = NoParams
     MOVES_ARM: ClassVar[bool] = False
+    PRIVILEGED: ClassVar[frozenset[str]] = frozenset()
 
     def __init__(self, name: str, params: Any = None, *, remap: Mapping[str, str] | None = None) -> None:
         super().__init__(name=name)
@@ -148,7 +156,7 @@ class Leaf(py_trees.behaviour.Behaviour):
             self.bb.register_key(key=port, access=Access.READ, remap_to=_absolute(self.keys[port]))
         for port in writes:
             self.bb.register_key(key=port, access=Access.WRITE, remap_to=_absolute(self.keys[port]))
-        self.world: World | None = None
+        self.world: WorldView | None = None
         self.clock: Clock | None = None
         self.feedback_message = "not started"
 
@@ -171,10 +179,12 @@ class Leaf(py_trees.behaviour.Behaviour):
         """Receive the world, the run's clock and services (py_trees: "a simulator instance").
 
         Args:
-            **kwargs: ``world`` (:class:`drivers.protocols.World`), ``clock`` (the run's clock) and any
-                services a subclass needs; subclasses call ``super().setup(**kwargs)`` first.
+            **kwargs: ``world`` (:class:`drivers.protocols.World`; the leaf keeps only its
+                :class:`drivers.facade.WorldView`), ``clock`` (the run's clock) and any services a subclass
+                needs; subclasses call ``super().setup(**kwargs)`` first.
+
         """
-        self.world = kwargs.get("world")
+        self.world = device_view(kwargs.get("world"))
         self.clock = kwargs.get("clock")
 
     def terminate(self, new_status: Status) -> None:

@@ -9,8 +9,8 @@ high quality for several updates, when the gain is exhausted, or after a maximum
 PRIVILEGED INPUT OF THIS BASELINE ONLY: as in the paper's comparison (where they were annotated by
 hand), the method is given the axis-aligned boxes of the target and the objects near it. In
 simulation they come from the referee's ground truth through the ``privileged_target_boxes`` service
-(label -> :class:`OrientedBox`), which only :class:`TargetFromPrivilegedBox` reads. No other strategy
-receives it.
+(label -> :class:`OrientedBox`), which only :class:`TargetFromPrivilegedBox` declares (``PRIVILEGED``):
+the runner gives it to that leaf alone, and the trial computes it only for a tree that has the leaf.
 
 Services (``setup`` kwargs): ``world`` (arm, camera), ``privileged_target_boxes``, ``grasp_buffer``.
 """
@@ -75,6 +75,7 @@ class TargetFromPrivilegedBox(Leaf):
         "target_id": Port(object, "id of the target object"),
         "current_target_id": Port(object, "id of the object to grasp (always the target)"),
     }
+    PRIVILEGED = frozenset({"privileged_target_boxes"})
 
     def setup(self, **kwargs: Any) -> None:
         """Receive ``privileged_target_boxes`` (label -> OrientedBox)."""

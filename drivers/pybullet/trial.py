@@ -1,8 +1,8 @@
 """One simulated trial's setup: the world, the settled scene, the referee, the arm at the initial view.
 
-The initial view looks at the scene's workspace centre (mean xy of the objects' file positions, see
-:func:`drivers.pybullet.scene_builder.workspace_center`) from 45 deg elevation on the robot's side,
-with a seeded jitter of elevation and azimuth so that trials with different seeds start from slightly
+The initial view looks at the cell's workspace centre (``SimWorldConfig.workspace_center_world``: the
+simulated table's centre, never where the scene's objects are) from 45 deg elevation on the robot's
+side, with a seeded jitter of elevation and azimuth so that trials with different seeds start from slightly
 different views, as a real arm's start pose varies.
 """
 
@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 
 from drivers.pybullet.referee import Referee, RefereeConfig
 from drivers.pybullet.scene_builder import (
@@ -21,7 +22,6 @@ from drivers.pybullet.scene_builder import (
     choose_hidden_target,
     settle,
     spawn_scene,
-    workspace_center,
 )
 from drivers.pybullet.world import SimWorld, SimWorldConfig
 from visograsp_bt.core.transforms import Mat4
@@ -68,6 +68,7 @@ class SimTrial:
         referee: the ground-truth referee (for the trial runner and evaluation only).
         settle_report: how the scene settled.
         T_world_camera_initial: the initial camera pose.
+        workspace_center_world: the point the views aim at (from the world's table configuration).
 
     """
 
@@ -77,6 +78,7 @@ class SimTrial:
     referee: Referee
     settle_report: SettleReport
     T_world_camera_initial: Mat4
+    workspace_center_world: NDArray[np.float64]
 
     @staticmethod
     def create(
@@ -105,9 +107,11 @@ class SimTrial:
 
         """
         settings = settings or TrialSettings()
-        world = SimWorld(world_config or SimWorldConfig(), seed)
+        world_config = world_config or SimWorldConfig()
+        world = SimWorld(world_config, seed)
+        center = np.asarray(world_config.workspace_center_world, dtype=float)
         try:
-            T_world_camera = initial_camera_pose(scene, settings.view, np.random.default_rng(seed))
+            T_world_camera = initial_camera_pose(center, settings.view, np.random.default_rng(seed))
             q = world.arm.solve_ik(world.camera_pose_to_tcp(T_world_camera))
             if q is None:
                 raise UserInputError(f"scene '{scene.name}': the initial view is out of the arm's reach")
@@ -132,12 +136,14 @@ class SimTrial:
         except BaseException:
             world.close()
             raise
-        return SimTrial(scene, world, spawned, referee, report, world.camera.pose())
+        return SimTrial(scene, world, spawned, referee, report, world.camera.pose(), center)
 
 
-def initial_camera_pose(scene: Scene, view: InitialViewSettings, rng: np.random.Generator) -> Mat4:
-    """The jittered initial ``T_world_camera`` looking at the scene's workspace centre."""
+def initial_camera_pose(
+    workspace_center_world: NDArray[np.float64], view: InitialViewSettings, rng: np.random.Generator
+) -> Mat4:
+    """Return the jittered initial ``T_world_camera`` looking at the workspace centre."""
     d_el, d_az = rng.uniform(-view.jitter_deg, view.jitter_deg, size=2)
     return view_on_sphere(
-        workspace_center(scene), view.radius_m, view.elevation_deg + d_el, view.azimuth_deg + d_az
+        workspace_center_world, view.radius_m, view.elevation_deg + d_el, view.azimuth_deg + d_az
     )

@@ -28,6 +28,7 @@ from drivers.pybullet.assets.ur10e_2f85 import (
 from drivers.pybullet.camera import SimCamera, SimCameraConfig
 from drivers.pybullet.gripper import SimGripper, SimGripperConfig
 from drivers.pybullet.robot import HOME_JOINTS_RAD, SimArm, SimArmConfig
+from drivers.pybullet.scene_builder import WORKSPACE_CENTER_HEIGHT_M
 from visograsp_bt.core.transforms import Mat4, invert, make_transform, rpy_deg_to_matrix
 
 PHYSICS_RATE_HZ = 240.0
@@ -50,6 +51,10 @@ class SimWorldConfig:
         arm: arm settings.
         gripper: gripper settings.
         camera: wrist camera settings.
+        workspace_center_world: the point the start view and the fixed views aim at (m): the centre
+            of the simulated table's top (the origin, see :func:`drivers.pybullet.objects.create_table`)
+            raised to the middle of tabletop clutter. On the robot the cell file gives it; it never
+            comes from where the scene's objects are.
 
     """
 
@@ -59,6 +64,7 @@ class SimWorldConfig:
     arm: SimArmConfig = field(default_factory=SimArmConfig)
     gripper: SimGripperConfig = field(default_factory=SimGripperConfig)
     camera: SimCameraConfig = field(default_factory=SimCameraConfig)
+    workspace_center_world: tuple[float, float, float] = (0.0, 0.0, WORKSPACE_CENTER_HEIGHT_M)
 
 
 class SimWorld:

@@ -1,8 +1,13 @@
-"""``visograsp run --scene SCENE [--tree FILE] [--seed N] [--out DIR] [--set k=v ...]``: one trial."""
+"""``visograsp run --scene SCENE [--tree FILE] [--seed N] [--out DIR] [--set k=v ...]``: one trial.
+
+``--clock sim|wall`` picks who moves time (docs/clocks.md); ``--dry-run`` prints the motion commands
+instead of sending them; ``--cell FILE`` (the robot) is refused until the hardware drivers land.
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -13,7 +18,7 @@ import yaml
 from visograsp_bt import REPO_ROOT
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.loader import parse_set_args
-from visograsp_bt.executive.sim_trial_run import DEFAULT_TREE, TrialOptions, run_trial
+from visograsp_bt.executive.sim_trial_run import CLOCKS, DEFAULT_TREE, TrialOptions, run_trial
 from visograsp_bt.perception.config import PerceptionConfig
 from visograsp_bt.scenes.resolve import resolve_scene
 
@@ -39,7 +44,19 @@ def add_trial_arguments(parser: argparse.ArgumentParser) -> None:
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add ``run``."""
     parser = subparsers.add_parser("run", help="run one trial of a tree on a scene in simulation")
-    parser.add_argument("--scene", required=True, help="bundled name, scene file, or random-pile:SEED / random-packed:SEED")
+    parser.add_argument("--scene", help="bundled name, scene file, or random-pile:SEED / random-packed:SEED")
+    parser.add_argument(
+        "--cell", type=Path, metavar="FILE", help="run on the robot cell in FILE (not available yet)"
+    )
+    parser.add_argument(
+        "--clock", choices=CLOCKS, default="sim",
+        help="sim: physics stepped between ticks (default); wall: 10 Hz of the wall clock, the world moving "
+        "in real time (--max-sim-time is then wall seconds)",
+    )
+    parser.add_argument(
+        "--dry-run", action="store_true",
+        help="read state and print every arm/gripper command instead of sending it (nothing moves)",
+    )
     parser.add_argument("--tree", type=Path, default=DEFAULT_TREE, help="tree file (default: trees/viso_grasp.yaml)")
     parser.add_argument("--seed", type=int, default=0, help="trial seed")
     parser.add_argument("--out", type=Path, help="output folder (default: a new folder under logs/)")
@@ -62,7 +79,9 @@ def perception_config(path: Path | None) -> PerceptionConfig:
     return PerceptionConfig.from_dict(data, where=str(path))
 
 
-def trial_options(args: argparse.Namespace, *, tree: Path, seed: int, progress: bool, record: bool) -> TrialOptions:
+def trial_options(
+    args: argparse.Namespace, *, tree: Path, seed: int, progress: bool, record: bool
+) -> TrialOptions:
     """TrialOptions from the shared command-line arguments."""
     return TrialOptions(
         tree=tree,
@@ -80,8 +99,18 @@ def trial_options(args: argparse.Namespace, *, tree: Path, seed: int, progress: 
 def run_command(args: argparse.Namespace) -> int:
     """Run the trial; exit 0 when the target was held, 1 when not, 2 on bad input."""
     try:
+        if args.cell is not None:
+            raise UserInputError(
+                f"--cell {args.cell}: running on the robot is not available yet: the UR, Robotiq and camera "
+                "drivers (issue #15 part 1) have not landed; use --scene S [--clock wall] in simulation"
+            )
+        if args.scene is None:
+            raise UserInputError("run needs --scene SCENE (simulation) or --cell FILE (robot)")
         scene, hidden = resolve_scene(args.scene)
-        options = trial_options(args, tree=args.tree, seed=args.seed, progress=not args.quiet, record=not args.no_record)
+        options = trial_options(
+            args, tree=args.tree, seed=args.seed, progress=not args.quiet, record=not args.no_record
+        )
+        options = dataclasses.replace(options, clock=args.clock, dry_run=args.dry_run)
         out = args.out or LOGS_DIR / f"{time.strftime('%Y%m%d-%H%M%S')}-{scene.name}-{args.tree.stem}-s{args.seed}"
         result = run_trial(scene, options, out, hidden_target=hidden)
     except UserInputError as exc:
@@ -90,8 +119,10 @@ def run_command(args: argparse.Namespace) -> int:
     summary = {
         k: getattr(result, k)
         for k in ("scene", "target", "final_success", "grasp_attempts", "grasp_successes", "abort_reason",
-                  "sim_time_s", "wall_time_s", "median_tick_ms", "median_frame_tick_ms")
+                  "sim_time_s", "wall_time_s", "median_tick_ms", "median_frame_tick_ms", "clock")
     }
+    if result.clock == "wall":
+        summary.update(tick_overruns=result.tick_overruns, realtime=result.realtime)
     print(json.dumps(summary, default=str))
     print(f"run folder: {out}", file=sys.stderr)
     return 0 if result.final_success else 1

@@ -1,13 +1,18 @@
-"""The run's clock: simulated time advanced by the runner, or the wall clock on hardware.
+"""The run's clock: simulated time advanced by the runner, or the wall clock.
 
-Leaves and the sim-clock decorators read time only through a :class:`Clock` handed to them in
-``setup(clock=...)``; nothing in a tree reads :func:`time.monotonic` directly, so a simulated run is
-deterministic and can run faster or slower than real time.
+The runner owns the clock (see ``docs/clocks.md``). On a :class:`SimClock` it steps the world by one
+period after every tick and advances the clock by the same amount, so a simulated run is deterministic
+and runs as fast or as slowly as the machine allows. On a :class:`WallClock` the world moves by itself
+(a robot, or the real-time simulator) and the runner waits for the next tick's deadline.
+
+Leaves and the time-based decorators read time only through the :class:`Clock` handed to them in
+``setup(clock=...)``; nothing in a tree reads :func:`time.monotonic` or sleeps.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
 
@@ -29,6 +34,7 @@ class SimClock:
 
     Args:
         start_s: time at construction (s); usually the world's ``now_s()`` before the first tick.
+
     """
 
     def __init__(self, start_s: float = 0.0) -> None:
@@ -47,14 +53,31 @@ class SimClock:
 
 
 class WallClock:
-    """Monotonic wall time since construction, for runs on hardware (the world's ``step`` sleeps)."""
+    """Wall time since construction; the runner waits on it between ticks (robot, real-time simulator).
 
-    def __init__(self) -> None:
-        self._t0 = time.monotonic()
+    Args:
+        time_source: monotonic seconds (injectable: tests drive a fake clock, nothing sleeps).
+        sleep: waits the given seconds (injectable with ``time_source``).
+
+    """
+
+    def __init__(
+        self,
+        time_source: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        self._time, self._sleep = time_source, sleep
+        self._t0 = time_source()
 
     def now_s(self) -> float:
         """Wall seconds since construction."""
-        return time.monotonic() - self._t0
+        return self._time() - self._t0
 
     def advance(self, dt_s: float) -> None:
-        """Nothing to do: wall time advances by itself while the world sleeps in ``step``."""
+        """Nothing to do: wall time advances by itself."""
+
+    def sleep_until(self, t_s: float) -> None:
+        """Wait until ``now_s() >= t_s`` (returns at once when that time has passed)."""
+        remaining = t_s - self.now_s()
+        if remaining > 0.0:
+            self._sleep(remaining)

@@ -44,6 +44,11 @@ class RunResult:
         median_frame_tick_ms: median wall time of the ticks that captured and processed a frame (ms):
             the figure for the 10 Hz budget of the perception-planning-fusion loop.
         parameters: the tree's parameters as used.
+        clock: "sim" (physics stepped between ticks) or "wall" (the world moved by itself in real time).
+        tick_overruns: wall clock only: ticks that ended after their 100 ms deadline.
+        realtime: wall clock only: the real-time simulator's ``real_time_factor``, ``lag_s``,
+            ``dropped_s``, ``sim_s``, ``wall_s`` and ``frames`` (see ``drivers.pybullet.realtime``).
+
     """
 
     scene: str
@@ -66,6 +71,9 @@ class RunResult:
     median_tick_ms: float = 0.0
     median_frame_tick_ms: float = 0.0
     parameters: dict[str, Any] = field(default_factory=dict)
+    clock: str = "sim"
+    tick_overruns: int = 0
+    realtime: dict[str, float] = field(default_factory=dict)
 
     @classmethod
     def from_outcome(cls, outcome: RunOutcome, **fields: Any) -> RunResult:
@@ -76,6 +84,8 @@ class RunResult:
             ticks=outcome.ticks,
             end_reason=outcome.reason.value,
             median_tick_ms=outcome.median_tick_ms,
+            clock=outcome.clock,
+            tick_overruns=outcome.overruns,
             **fields,
         )
 
@@ -96,6 +106,7 @@ class RunResult:
 
         Raises:
             UserInputError: missing file, bad JSON or missing keys.
+
         """
         p = Path(path)
         p = p / RESULT_FILE if p.is_dir() else p

@@ -1,7 +1,12 @@
 """Tick a tree against a :class:`drivers.protocols.World` at a fixed period on the run's clock.
 
-Per tick: tick the tree (measured), hand a :class:`TickInfo` to the observers, then ``world.step`` exactly
-one period and advance the clock; leaves never step the world. The run ends on root SUCCESS/FAILURE,
+The runner owns the clock. Per tick: tick the tree (measured), hand a :class:`TickInfo` to the
+observers, then wait one period: on a :class:`SimClock` by ``world.step`` of exactly one period and
+advancing the clock; on a :class:`WallClock` by waiting for the next tick's deadline while the world
+moves by itself. A tick that ends after its deadline is an *overrun*: it is logged and counted, and the
+next tick starts at once on a schedule restarted from then (missed periods are dropped, never made up
+by ticking faster). Leaves never step the world and receive it only as a
+:class:`drivers.facade.WorldView`. The run ends on root SUCCESS/FAILURE,
 on the caller's stop condition (e.g. the referee's ``trial_over``: the runner knows no referee), at
 ``max_sim_time_s``, on Ctrl-C or on an exception. However it ends: the arm is stopped, the tree shut
 down, observers closed, and the blackboard singleton cleared (after a final snapshot).
@@ -24,8 +29,9 @@ from py_trees.behaviour import Behaviour
 from py_trees.blackboard import ActivityType, Blackboard
 from py_trees.common import Status
 
+from drivers.facade import device_view
 from drivers.protocols import World
-from visograsp_bt.executive.clock import Clock, SimClock
+from visograsp_bt.executive.clock import Clock, SimClock, WallClock
 from visograsp_bt.executive.loader import LoadedTree
 from visograsp_bt.executive.observers import NodeRecord, Observer, StatusChange, TickInfo, index_nodes
 
@@ -73,6 +79,9 @@ class RunOutcome:
         observer_wall_ms: wall time spent in observers per tick (ms).
         traceback: formatted traceback when ``reason`` is EXCEPTION.
         blackboard: the blackboard's final contents (key without '/').
+        clock: "sim" or "wall".
+        overrun_ms: on the wall clock, by how much each late tick missed its deadline (ms).
+
     """
 
     reason: EndReason
@@ -85,11 +94,18 @@ class RunOutcome:
     observer_wall_ms: list[float] = field(default_factory=list)
     traceback: str = ""
     blackboard: dict[str, Any] = field(default_factory=dict)
+    clock: str = "sim"
+    overrun_ms: list[float] = field(default_factory=list)
 
     @property
     def median_tick_ms(self) -> float:
         """Median wall time of a tree tick (ms), 0 without ticks."""
         return float(np.median(self.tick_wall_ms)) if self.tick_wall_ms else 0.0
+
+    @property
+    def overruns(self) -> int:
+        """Ticks that ended after their deadline on the wall clock."""
+        return len(self.overrun_ms)
 
 
 StopCondition = Callable[[], "str | bool | None"]
@@ -107,26 +123,32 @@ def run_tree(
     max_sim_time_s: float = DEFAULT_MAX_SIM_TIME_S,
     initial_blackboard: Mapping[str, Any] | None = None,
     services: Mapping[str, Any] | None = None,
+    privileged_services: Mapping[str, Any] | None = None,
 ) -> RunOutcome:
     """Run a tree until it finishes, the stop condition holds, or time runs out.
 
     Args:
         tree: a loaded tree (its initial blackboard is written first) or a bare py_trees root.
-        world: the robot and its clock; stepped by exactly ``period_s`` after every tick.
+        world: the robot and its clock; on a sim clock stepped by exactly ``period_s`` after every tick.
         period_s: tick period (s of run time).
-        clock: the run's clock; a :class:`SimClock` starting at ``world.now_s()`` when omitted.
+        clock: the run's clock; a :class:`SimClock` starting at ``world.now_s()`` when omitted, or a
+            :class:`WallClock` for a world that moves by itself.
         stop_when: checked after every step; a truthy return ends the run (its text is the detail).
         observers: receive every tick, closed at the end in order.
         max_sim_time_s: run-time limit (s).
         initial_blackboard: extra keys written before the first tick (after the tree's own).
-        services: extra ``setup`` kwargs for the leaves (``world`` and ``clock`` are always passed).
+        services: extra ``setup`` kwargs for the leaves (``world`` as a
+            :class:`drivers.facade.WorldView` and ``clock`` are always passed).
+        privileged_services: simulation ground truth given only to the nodes that declare its name in
+            their ``PRIVILEGED`` class attribute (Breyer's baseline); every other node never sees it.
 
     Returns:
         The outcome; exceptions and Ctrl-C are reported in it, not raised.
+
     """
     root = tree.root if isinstance(tree, LoadedTree) else tree
     clock = clock or SimClock(world.now_s())
-    outcome = RunOutcome(reason=EndReason.EXCEPTION)
+    outcome = RunOutcome(reason=EndReason.EXCEPTION, clock="wall" if isinstance(clock, WallClock) else "sim")
     bt = py_trees.trees.BehaviourTree(root)
     wall_start = time.perf_counter()
     try:
@@ -138,7 +160,8 @@ def run_tree(
         }
         for key, value in seed.items():
             Blackboard.set(_absolute(key), value)
-        bt.setup(world=world, clock=clock, **(services or {}))
+        common = {**(services or {}), "world": device_view(world), "clock": clock}
+        _setup_nodes(root, common, privileged_services)
         types = tree.node_types if isinstance(tree, LoadedTree) else {}
         _loop(bt, types, world, clock, period_s, stop_when, observers, max_sim_time_s, outcome)
     except KeyboardInterrupt:
@@ -167,6 +190,7 @@ def _loop(
     nodes = tuple(index_nodes(bt.root, types))
     previous = {n.path: Status.INVALID for n in nodes}
     start_s = clock.now_s()
+    deadline_s = start_s
     while True:
         if outcome.sim_time_s >= max_sim_time_s - 1e-9:
             outcome.reason, outcome.detail = EndReason.MAX_SIM_TIME, f"{max_sim_time_s:g} s"
@@ -182,8 +206,11 @@ def _loop(
         outcome.observer_wall_ms.append((time.perf_counter() - t1) * 1e3)
         outcome.tick_wall_ms.append(wall_ms)
         outcome.ticks += 1
-        world.step(period_s)
-        clock.advance(period_s)
+        if isinstance(clock, WallClock):
+            deadline_s = _wait_for_next_tick(clock, deadline_s + period_s, outcome)
+        else:
+            world.step(period_s)
+            clock.advance(period_s)
         outcome.sim_time_s = round(clock.now_s() - start_s, SIM_TIME_DECIMALS)
         if bt.root.status == Status.SUCCESS:
             outcome.reason = EndReason.SUCCESS
@@ -201,6 +228,29 @@ def _loop(
             outcome.reason = EndReason.STOP_CONDITION
             outcome.detail = stop if isinstance(stop, str) else EndReason.STOP_CONDITION.value
             return
+
+
+def _setup_nodes(root: Behaviour, kwargs: Mapping[str, Any], privileged: Mapping[str, Any] | None) -> None:
+    """Call ``setup`` of every node with ``kwargs`` and the privileged services the node declares."""
+    for node in root.iterate():
+        declared: frozenset[str] = getattr(node, "PRIVILEGED", frozenset())
+        node.setup(**kwargs, **{k: v for k, v in (privileged or {}).items() if k in declared})
+
+
+def _wait_for_next_tick(clock: WallClock, deadline_s: float, outcome: RunOutcome) -> float:
+    """Sleep until ``deadline_s``; past it, count the overrun and restart the schedule from now.
+
+    Returns:
+        The deadline the next tick started on (``deadline_s``, or now after an overrun).
+
+    """
+    late_s = clock.now_s() - deadline_s
+    if late_s <= 0.0:
+        clock.sleep_until(deadline_s)
+        return deadline_s
+    outcome.overrun_ms.append(late_s * 1e3)
+    LOG.info("tick %d overran its deadline by %.1f ms", outcome.ticks, late_s * 1e3)
+    return deadline_s + late_s
 
 
 def _tick_info(

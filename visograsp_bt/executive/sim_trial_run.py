@@ -1,13 +1,19 @@
 """One simulated trial of a tree on a scene: what ``visograsp run`` and ``visograsp bench`` execute.
 
 Builds the world and the referee (:class:`drivers.pybullet.trial.SimTrial`), the services the leaves
-use (AMOV3D, the grasp generator, the RT-UMGF buffer), loads the tree, runs it on the sim clock with
-the tick log, the MCAP recording and the experimenter (:class:`TrialReferee`) attached, and writes
-``result.json``. The decision logic receives only the world's devices and these services.
+use (AMOV3D, the grasp generator, the RT-UMGF buffer), loads the tree, runs it with the tick log, the
+MCAP recording and the experimenter (:class:`TrialReferee`) attached, and writes ``result.json``.
+
+On the sim clock the runner steps physics between ticks; on the wall clock the world steps itself in
+real time on its own thread (:class:`drivers.pybullet.realtime.RealtimeSimWorld`) and the tree ticks
+at 10 Hz of the wall clock, as on the robot. The decision logic receives only a
+:class:`drivers.facade.WorldView` of the world's devices and these services; the referee's true boxes
+are computed only for a tree with a leaf defined with them (Breyer's baseline).
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -16,12 +22,16 @@ from typing import Any
 
 import numpy as np
 
+from drivers.dry_run import DryRunWorld
+from drivers.protocols import World
 from drivers.pybullet.camera import SimCameraConfig
+from drivers.pybullet.realtime import RealtimeSimWorld
 from drivers.pybullet.trial import SimTrial
 from drivers.pybullet.world import SimWorldConfig
 from visograsp_bt import REPO_ROOT
 from visograsp_bt.core.types import OrientedBox
-from visograsp_bt.executive.loader import load_tree
+from visograsp_bt.executive.clock import Clock, SimClock, WallClock
+from visograsp_bt.executive.loader import LoadedTree, load_tree
 from visograsp_bt.executive.observers import Observer, TickInfo, TickLogger
 from visograsp_bt.executive.progress import ProgressPrinter
 from visograsp_bt.executive.recorder import McapRecorder
@@ -58,6 +68,10 @@ class TrialOptions:
         max_sim_time_s: sim-time budget of the trial (s).
         progress: print progress lines to stderr.
         record: write ``run.mcap``.
+        clock: "sim" (the runner steps physics between ticks) or "wall" (the world moves by itself in
+            real time; the budget is then wall seconds).
+        dry_run: print the commands that would move the arm or gripper instead of sending them.
+
     """
 
     tree: Path = DEFAULT_TREE
@@ -69,6 +83,12 @@ class TrialOptions:
     max_sim_time_s: float = 240.0
     progress: bool = True
     record: bool = True
+    clock: str = "sim"
+    dry_run: bool = False
+
+
+CLOCKS = ("sim", "wall")
+"""Values of ``TrialOptions.clock``."""
 
 
 class _RunStats:
@@ -116,7 +136,7 @@ class _ProgressWithLabels(ProgressPrinter):
         attempt = info.blackboard.get("grasp_attempt") or {}
         view = {
             **dict(info.blackboard),
-            "current_target_id": self.stats.labels.get(current, current),
+            "current_target_id": self.stats.labels.get(current, current) if isinstance(current, int) else current,
             "grasp_attempt": attempt.get("number", 0),
         }
         super().on_tick(TickInfo(**{**info.__dict__, "blackboard": view}))
@@ -128,7 +148,8 @@ PRIVILEGED_NEIGHBOUR_M = 0.15
 
 def privileged_target_boxes(trial: SimTrial, *, radius_m: float = PRIVILEGED_NEIGHBOUR_M) -> dict[str, OrientedBox]:
     """PRIVILEGED INPUT of Breyer's baseline only (hand-annotated in the paper): the referee's true boxes
-    of the target and of the objects whose axis-aligned boxes lie within ``radius_m`` of the target's."""
+    of the target and of the objects whose axis-aligned boxes lie within ``radius_m`` of the target's.
+    """
     boxes = trial.referee.ground_truth_boxes()
     if trial.scene.target not in boxes:
         return {}
@@ -141,9 +162,30 @@ def privileged_target_boxes(trial: SimTrial, *, radius_m: float = PRIVILEGED_NEI
     return {label: box for label, box in boxes.items() if gap_m(box) <= radius_m}
 
 
-def build_services(trial: SimTrial, options: TrialOptions) -> dict[str, Any]:
-    """The services the leaves receive in ``setup`` (perception, grasp generation and fusion)."""
-    amov3d = build_amov3d(options.perception, segmentation_source=trial.world.camera.last_segmentation)
+def privileged_services(trial: SimTrial, tree: LoadedTree) -> dict[str, Any]:
+    """Return the referee's ground truth that the tree's leaves are defined with (``Leaf.PRIVILEGED``).
+
+    Only Breyer's baseline declares ``privileged_target_boxes``; for every other tree this is empty and
+    the true boxes are never computed.
+    """
+    declared = set().union(*(getattr(node, "PRIVILEGED", frozenset()) for node in tree.root.iterate()))
+    if "privileged_target_boxes" not in declared:
+        return {}
+    return {"privileged_target_boxes": privileged_target_boxes(trial)}
+
+
+def build_services(trial: SimTrial, options: TrialOptions, camera: Any = None) -> dict[str, Any]:
+    """Build the services the leaves receive in ``setup`` (perception, grasp generation and fusion).
+
+    Args:
+        trial: the trial.
+        options: backends.
+        camera: the camera whose frames the simulated detector explains (the real-time world's
+            streaming camera; the trial's camera when None).
+
+    """
+    source = (camera or trial.world.camera).last_segmentation
+    amov3d = build_amov3d(options.perception, segmentation_source=source)
     generator: GraspGenerator
     if options.grasp_checkpoint:
         from visograsp_bt.grasping.learned_generator import LearnedGraspGenerator
@@ -156,7 +198,6 @@ def build_services(trial: SimTrial, options: TrialOptions) -> dict[str, Any]:
         "grasp_generator": generator,
         "grasp_buffer": GraspBuffer(generator.num_bins),
         "vlm_blocking": options.perception.vlm != "http",
-        "privileged_target_boxes": privileged_target_boxes(trial),
     }
 
 
@@ -174,15 +215,26 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
 
     Raises:
         UserInputError: a bad tree file, override, scene or model path.
+
     """
     t0 = time.perf_counter()
+    if options.clock not in CLOCKS:
+        raise ValueError(f"clock must be one of {CLOCKS}, not {options.clock!r}")
     tree = load_tree(options.tree, overrides=options.overrides, provided_keys=PROVIDED_KEYS)
     world_config = SimWorldConfig(camera=SimCameraConfig(depth_noise=options.depth_noise))
     trial = SimTrial.create(scene, seed=options.seed, world_config=world_config, hidden_target=hidden_target)
     scene = trial.scene
+    realtime: RealtimeSimWorld | None = None
     try:
-        world = RefereedWorld(trial.world, trial.referee)
-        supervisor = TrialReferee(world, trial.referee)
+        clock: Clock = SimClock(trial.world.now_s())
+        referee: Any = trial.referee
+        if options.clock == "wall":
+            wall = WallClock()
+            clock = wall
+            realtime = RealtimeSimWorld(trial.world, wall.now_s)
+            referee = realtime.serialised(trial.referee)
+        world = RefereedWorld(realtime or trial.world, trial.referee)
+        supervisor = TrialReferee(world, referee)
         stats = _RunStats()
         observers: list[Observer] = [stats, supervisor]
         if out_dir is not None:
@@ -191,18 +243,24 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
                 observers.append(McapRecorder(out_dir))
         if options.progress:
             observers.append(_ProgressWithLabels(stats))
-        services = build_services(trial, options)
-        center = trial.T_world_camera_initial[:3, 3] + 0.5 * trial.T_world_camera_initial[:3, 2]
+        services = build_services(trial, options, camera=realtime.camera if realtime else None)
+        privileged = privileged_services(trial, tree)
+        driven: World = world  # type: ignore[assignment]
+        if options.dry_run:
+            driven = DryRunWorld(driven, lambda line: print(line, file=sys.stderr, flush=True))
+        if realtime is not None:
+            realtime.start()
         outcome = run_tree(
             tree,
-            world,  # type: ignore[arg-type]
+            driven,
+            clock=clock,
             stop_when=supervisor.stop_condition,
             observers=observers,
             max_sim_time_s=options.max_sim_time_s,
-            initial_blackboard={"target_label": scene.target, "view_center": center},
+            initial_blackboard={"target_label": scene.target, "view_center": trial.workspace_center_world},
             services=services,
+            privileged_services=privileged,
         )
-        referee = trial.referee
         abort = referee.abort_reason
         if abort is None and not referee.target_held:
             abort = f"{outcome.reason.value}: {outcome.detail}" if outcome.detail else outcome.reason.value
@@ -223,12 +281,16 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
             vlm_calls=stats.vlm_calls,
             median_frame_tick_ms=float(np.median(stats.frame_tick_ms)) if stats.frame_tick_ms else 0.0,
             parameters=dict(tree.parameters),
+            realtime=realtime.stats().to_dict() if realtime is not None else {},
         )
         result.wall_time_s = time.perf_counter() - t0
         if outcome.reason is EndReason.EXCEPTION:
             result.events.append({"t_s": outcome.sim_time_s, "kind": "exception", "traceback": outcome.traceback})
     finally:
-        trial.world.close()
+        if realtime is not None:
+            realtime.close()
+        else:
+            trial.world.close()
     if out_dir is not None:
         result.write(out_dir)
     return result

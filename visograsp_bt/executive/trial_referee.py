@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from drivers.pybullet.realtime import RealtimeSimWorld
 from drivers.pybullet.referee import Referee
 from drivers.pybullet.world import SimWorld
 from visograsp_bt.executive.observers import TickInfo
@@ -26,20 +27,29 @@ class RefereedWorld:
     """A :class:`SimWorld` whose steps are split into physics steps while an attempt is being watched.
 
     Physics is identical to ``SimWorld.step`` (the same sequence of fixed-size steps); only the referee's
-    ``watch`` runs in between. Everything else is delegated to the wrapped world.
+    ``watch`` runs in between. Everything else is delegated to the wrapped world. A world that steps
+    itself (:class:`drivers.pybullet.realtime.RealtimeSimWorld`) calls the referee from its physics
+    thread after every step instead. The experimenter's view: never handed to a leaf.
     """
 
-    def __init__(self, world: SimWorld, referee: Referee) -> None:
+    def __init__(self, world: SimWorld | RealtimeSimWorld, referee: Referee) -> None:
         self._world = world
         self._referee = referee
         self.watching = False
+        self._self_stepping = isinstance(world, RealtimeSimWorld)
+        if isinstance(world, RealtimeSimWorld):
+            world.add_substep_hook(self._watch_substep)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._world, name)
 
+    def _watch_substep(self) -> None:
+        if self.watching:
+            self._referee.watch()
+
     def step(self, dt_s: float) -> None:
         """Advance the world; let the referee watch every physics step of an attempt."""
-        if not self.watching:
+        if not self.watching or self._self_stepping:
             self._world.step(dt_s)
             return
         for _ in range(int(round(dt_s / self._world.physics_dt_s))):
@@ -53,6 +63,7 @@ class TrialReferee:
     Args:
         world: the refereed world (the observer switches its watching on and off).
         referee: the trial's referee.
+
     """
 
     def __init__(self, world: RefereedWorld, referee: Referee) -> None:
