@@ -58,6 +58,9 @@ class RealtimeStats:
         lag_s: how far sim time trails wall time now (s): ``wall_s - sim_s``.
         dropped_s: backlog dropped instead of made up (s); ``lag_s`` minus this is the backlog.
         frames: camera frames rendered.
+        physics_cpu_s: CPU time of the physics thread (stepping and rendering) (s): ``sim_s`` over it
+            is the real-time factor this simulator reaches with a core to itself, whatever the
+            machine's load.
 
     """
 
@@ -67,6 +70,7 @@ class RealtimeStats:
     lag_s: float
     dropped_s: float
     frames: int
+    physics_cpu_s: float
 
     def to_dict(self) -> dict[str, float]:
         """Plain-JSON form, rounded to 1 ms."""
@@ -177,6 +181,7 @@ class RealtimeSimWorld:
         self._thread: threading.Thread | None = None
         self._wall0_s = self._sim0_s = 0.0
         self._dropped_s = 0.0
+        self._physics_cpu_s = 0.0
 
     @property
     def physics_dt_s(self) -> float:
@@ -215,7 +220,9 @@ class RealtimeSimWorld:
         """Real-time factor and lag so far."""
         wall = max(self._now_s() - self._wall0_s, 1e-9)
         sim = self._world.now_s() - self._sim0_s
-        return RealtimeStats(wall, sim, sim / wall, wall - sim, self._dropped_s, self.camera.frames)
+        return RealtimeStats(
+            wall, sim, sim / wall, wall - sim, self._dropped_s, self.camera.frames, self._physics_cpu_s
+        )
 
     def close(self) -> None:
         """Stop the physics thread, then the simulator (nothing moves once it stops stepping)."""
@@ -235,7 +242,9 @@ class RealtimeSimWorld:
         s, world, dt = self._settings, self._world, self._world.physics_dt_s
         frame_period_s = 1.0 / s.frame_rate_hz
         next_frame_s = world.now_s() + frame_period_s
+        cpu0_s = time.thread_time()
         while not self._stop.is_set():
+            self._physics_cpu_s = time.thread_time() - cpu0_s
             with self.lock:
                 for _ in range(s.substeps_per_lock):
                     world.step(dt)
