@@ -135,9 +135,9 @@ class WorldView:
 
     def __init__(self, world: World) -> None:
         self._world = world
-        self.arm = ArmView(world.arm)
-        self.gripper = GripperView(world.gripper)
-        self.camera = CameraView(world.camera)
+        self.arm: Arm = ArmView(world.arm)
+        self.gripper: Gripper = GripperView(world.gripper)
+        self.camera: Camera = CameraView(world.camera)
 
     def now_s(self) -> float:
         """Return the world's clock (leaves use the run's clock from ``setup`` first)."""

@@ -15,7 +15,7 @@ from visograsp_bt.core.transforms import make_transform
 def test_dry_run_prints_every_motion_command_and_sends_none() -> None:
     fake = FakeWorld()
     lines: list[str] = []
-    world = DryRunWorld(fake, lines.append)
+    world = DryRunWorld(fake, lines.append)  # type: ignore[arg-type]
     assert isinstance(world, World)
     T = make_transform(t=[0.1, 0.2, 0.3])
     assert world.arm.move_to_pose(T, linear=True) == NOT_SENT

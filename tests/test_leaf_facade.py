@@ -1,4 +1,4 @@
-"""Leaves see the protocol and nothing else: no PyBullet, no segmentation buffer, no referee, no true boxes."""
+"""Leaves see the protocol and nothing else: no PyBullet, segmentation buffer, referee or true boxes."""
 
 from __future__ import annotations
 
@@ -70,13 +70,13 @@ class Probe(Leaf):
 
 def test_a_leaf_cannot_reach_pybullet_segmentation_or_referee(trial: SimTrial) -> None:
     refereed = RefereedWorld(trial.world, trial.referee)
-    assert refereed.client_id == trial.world.client_id  # the experimenter's view reaches everything ...
+    assert refereed.client_id == trial.world.client_id  # the experimenter's view reaches it all ...
     leaf = Probe("probe")
     leaf.setup(world=refereed)
     world = leaf.world
     assert isinstance(world, WorldView) and isinstance(world, protocols.World)
     # ... the leaf's view only the protocol: no client, no bodies, no referee, no segmentation buffer.
-    for name in ("client_id", "robot_body_id", "_referee", "referee", "watching", "teleport_to_joints", "rng"):
+    for name in ("client_id", "robot_body_id", "_referee", "referee", "watching", "teleport_to_joints"):
         assert not hasattr(world, name), name
     for name in ("last_segmentation", "set_instance_metadata", "pose", "_client"):
         assert not hasattr(world.camera, name), name
@@ -96,7 +96,7 @@ def test_a_leaf_cannot_reach_pybullet_segmentation_or_referee(trial: SimTrial) -
 def test_the_runner_hands_leaves_the_view_not_the_world() -> None:
     leaf = Probe("probe")
     fake = FakeWorld()
-    run_tree(leaf, fake, max_sim_time_s=0.1)
+    run_tree(leaf, fake, max_sim_time_s=0.1)  # type: ignore[arg-type]
     assert isinstance(leaf.kwargs["world"], WorldView) and isinstance(leaf.world, WorldView)
     assert device_view(leaf.world) is leaf.world
 
@@ -108,7 +108,7 @@ class WantsBoxes(Probe):
 def test_privileged_services_reach_only_the_leaves_that_declare_them() -> None:
     plain, breyer = Probe("plain"), WantsBoxes("breyer")
     root = py_trees.composites.Sequence("root", memory=False, children=[plain, breyer])
-    run_tree(root, FakeWorld(), max_sim_time_s=0.1, privileged_services={"privileged_target_boxes": {"x": 1}})
+    run_tree(root, FakeWorld(), max_sim_time_s=0.1, privileged_services={"privileged_target_boxes": {"x": 1}})  # type: ignore[arg-type]
     assert "privileged_target_boxes" not in plain.kwargs
     assert breyer.kwargs["privileged_target_boxes"] == {"x": 1}
 

@@ -6,14 +6,15 @@ import json
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pytest
 
 from drivers.facade import device_view
+from drivers.protocols import World
 from drivers.pybullet.realtime import RealtimeSimWorld
 from drivers.pybullet.trial import SimTrial
-from drivers.protocols import World
 from visograsp_bt.executive.clock import WallClock
 from visograsp_bt.executive.sim_trial_run import TrialOptions, run_trial
 from visograsp_bt.scenes.schema import load_scene
@@ -29,10 +30,12 @@ def realtime() -> Iterator[tuple[RealtimeSimWorld, WallClock]]:
     world.close()
 
 
-def test_the_world_moves_by_itself_and_motions_are_polled(realtime: tuple[RealtimeSimWorld, WallClock]) -> None:
+def test_the_world_moves_by_itself_and_motions_are_polled(
+    realtime: tuple[RealtimeSimWorld, WallClock],
+) -> None:
     world, clock = realtime
-    assert isinstance(world, World)
-    view = device_view(world)
+    assert isinstance(cast(object, world), World)
+    view = device_view(world)  # type: ignore[arg-type]
     assert view is not None
     sim0 = world.sim_time_s()
     T_start = view.arm.tcp_pose()
@@ -53,7 +56,9 @@ def test_the_world_moves_by_itself_and_motions_are_polled(realtime: tuple[Realti
     assert stats.physics_cpu_s > 0.0
 
 
-def test_capture_returns_the_latest_frame_without_rendering(realtime: tuple[RealtimeSimWorld, WallClock]) -> None:
+def test_capture_returns_the_latest_frame_without_rendering(
+    realtime: tuple[RealtimeSimWorld, WallClock],
+) -> None:
     world, clock = realtime
     first = world.camera.capture()
     again = world.camera.capture()

@@ -77,7 +77,7 @@ def test_wall_clock_ticks_on_a_10_hz_schedule_and_counts_overruns_without_catchi
     clock = WallClock(time_source=fake, sleep=fake.sleep)
     leaf = Costly("work", fake, [0.01, 0.25, 0.01, 0.01, 0.33, 0.02])
     world = FakeWorld()
-    outcome = run_tree(leaf, world, clock=clock, max_sim_time_s=0.95)
+    outcome = run_tree(leaf, world, clock=clock, max_sim_time_s=0.95)  # type: ignore[arg-type]
     # tick 2 ends at 0.35, 0.15 s after its deadline (0.2): the next tick starts at once, and the
     # schedule restarts from there (0.45, ...), it does not tick twice to make up the lost period.
     # Tick 5 (0.55 + 0.33 s) misses 0.65 by 0.23 s: tick 6 starts at 0.88 and ends the 0.95 s budget.
@@ -93,7 +93,7 @@ def test_sim_clock_still_steps_the_world_one_period_per_tick() -> None:
     fake = FakeTime()
     leaf = Costly("work", fake, [0.5, 0.5, 0.5])
     world = FakeWorld()
-    outcome = run_tree(leaf, world, clock=SimClock(), max_sim_time_s=0.3)
+    outcome = run_tree(leaf, world, clock=SimClock(), max_sim_time_s=0.3)  # type: ignore[arg-type]
     assert world.steps == [0.1, 0.1, 0.1] and outcome.overruns == 0 and outcome.clock == "sim"
     assert leaf.started_at == [0.0, 0.1, 0.2]  # tick cost does not move sim time
 
@@ -142,7 +142,9 @@ class Counter(Leaf):
 
 
 @pytest.mark.parametrize(("name", "make"), _clocks())
-def test_rate_limit_ticks_its_child_once_per_period_on_either_clock(name: str, make: Callable[..., Any]) -> None:
+def test_rate_limit_ticks_its_child_once_per_period_on_either_clock(
+    name: str, make: Callable[..., Any]
+) -> None:
     clock, advance = make()
     child = Counter("child")
     limit = RateLimit("limit", child, period_s=0.25)
