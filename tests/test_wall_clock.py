@@ -19,16 +19,17 @@ from behaviours.base import Leaf
 from behaviours.breyer import MoveToViewPose
 from behaviours.generic import WaitSimTime
 from behaviours.grasping import ExecuteGrasp, ReleaseObject
-from behaviours.planning import MoveToView
+from behaviours.planning import MoveAlongField, MoveToView
 from drivers.fake import FakeArm, FakeGripper, FakeWorld
 from drivers.protocols import MotionState
 from visograsp_bt.core.transforms import Mat4, make_transform
-from visograsp_bt.core.types import GraspPose
+from visograsp_bt.core.types import GraspPose, OrientedBox, SceneObject
 from visograsp_bt.core.views import view_on_sphere
 from visograsp_bt.executive.clock import Clock, SimClock, WallClock
 from visograsp_bt.executive.runner import EndReason, run_tree
 from visograsp_bt.executive.sim_decorators import RateLimit, SimTimeout
 from visograsp_bt.grasping.fusion import GraspBuffer
+from visograsp_bt.planning.rules import DecisionKind, PlanningDecision
 
 
 class FakeTime:
@@ -278,3 +279,27 @@ def test_move_to_view_pose_commands_velocity_each_tick(slow: Slow) -> None:
     # The fake TCP never moves: the leaf keeps commanding one twist per tick, then reports the stall.
     assert ticks[-1][1] == Status.SUCCESS and len(ticks) == 11
     assert slow.world.arm.commands.count("command_velocity") == 10
+
+
+def test_move_along_field_commands_one_twist_per_tick(slow: Slow) -> None:
+    def obj(object_id: int, center: list[float], extent: list[float]) -> SceneObject:
+        box = OrientedBox(np.array(center), np.eye(3), np.array(extent))
+        return SceneObject(object_id, f"o{object_id}", "red", "plain", "", box, np.zeros((0, 3)))
+
+    target = obj(1, [0.0, 0.0, 0.04], [0.06, 0.06, 0.08])
+    occluder = obj(2, [-0.08, 0.0, 0.1], [0.04, 0.2, 0.2])
+    slow.world.arm._tcp = view_on_sphere((0.0, 0.0, 0.04), 0.3, 45.0, 180.0)
+    _bb(
+        objects=[target, occluder],
+        decision=PlanningDecision(DecisionKind.VIEW_PLAN, 1, high_occluder_ids=(2,)),
+        camera_path=None,
+        at_stagnation=False,
+    )
+    leaf = MoveAlongField("Field")
+    leaf.setup(world=slow.world, clock=slow.clock)
+    for _ in range(5):
+        before = slow.fake.t_s
+        leaf.tick_once()
+        assert slow.fake.t_s == before and leaf.status == Status.RUNNING
+        slow.fake.t_s += 0.1
+    assert slow.world.arm.commands.count("command_velocity") == 5
