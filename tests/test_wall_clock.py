@@ -303,3 +303,15 @@ def test_move_along_field_commands_one_twist_per_tick(slow: Slow) -> None:
         assert slow.fake.t_s == before and leaf.status == Status.RUNNING
         slow.fake.t_s += 0.1
     assert slow.world.arm.commands.count("command_velocity") == 5
+
+
+def test_a_slowed_wall_clock_runs_at_its_rate_and_sleeps_in_wall_seconds() -> None:
+    fake = FakeTime()
+    clock = WallClock(time_source=fake, sleep=fake.sleep, rate=0.25)
+    fake.t_s += 2.0
+    assert clock.now_s() == pytest.approx(0.5)
+    clock.sleep_until(0.6)  # 0.1 s of run time = 0.4 s of wall time
+    assert fake.sleeps == [pytest.approx(0.4)] and clock.now_s() == pytest.approx(0.6)
+    for bad in (0.0, -1.0, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="rate"):
+            WallClock(rate=bad)

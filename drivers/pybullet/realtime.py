@@ -29,13 +29,19 @@ from drivers.pybullet.camera import SimCamera
 from drivers.pybullet.world import SimWorld
 from visograsp_bt.core.types import CameraIntrinsics, InstanceSegmentation, RGBDFrame
 
+PACING_POLL_S = 0.002
+"""Wall seconds the physics thread waits before checking again when it is ahead of the run's clock."""
+
 
 @dataclass(frozen=True)
 class RealtimeSettings:
     """Pacing of the real-time simulator.
 
     Attributes:
-        frame_rate_hz: camera frames rendered per second of sim time.
+        frame_rate_hz: camera frames rendered per second of sim time while the tree takes them.
+        idle_frame_rate_hz: frames per second of sim time while nobody takes them (during a grasp):
+            rendering is most of the simulator's cost besides physics, and the latest frame stays at
+            most this period old.
         substeps_per_lock: physics steps per hold of the lock (at 240 Hz, 4 steps = 16.7 ms of sim time).
         max_catch_up_s: sim time may trail wall time by this much and catch up by running faster; a
             larger backlog is dropped (counted in :attr:`RealtimeStats.dropped_s`) (s).
@@ -43,6 +49,7 @@ class RealtimeSettings:
     """
 
     frame_rate_hz: float = 10.0
+    idle_frame_rate_hz: float = 2.0
     substeps_per_lock: int = 4
     max_catch_up_s: float = 0.25
 
@@ -52,10 +59,11 @@ class RealtimeStats:
     """How well the simulator kept up with the wall clock.
 
     Attributes:
-        wall_s: wall time since the physics thread started (s).
-        sim_s: sim time stepped in that wall time (s).
-        real_time_factor: ``sim_s / wall_s`` (1.0 = kept up).
-        lag_s: how far sim time trails wall time now (s): ``wall_s - sim_s``.
+        wall_s: time on the run's clock since the physics thread started (s): wall seconds, times the
+            clock's rate when it is slowed.
+        sim_s: sim time stepped meanwhile (s).
+        real_time_factor: ``sim_s / wall_s`` (1.0 = kept up with the run's clock).
+        lag_s: how far sim time trails the run's clock now (s): ``wall_s - sim_s``.
         dropped_s: backlog dropped instead of made up (s); ``lag_s`` minus this is the backlog.
         frames: camera frames rendered.
         physics_cpu_s: CPU time of the physics thread (stepping and rendering) (s): ``sim_s`` over it
@@ -120,19 +128,23 @@ class LatestFrameCamera:
         self._handed: InstanceSegmentation | None = None
         self._guard = threading.Lock()
         self.frames = 0
+        self.taken = False
+        self.rendered_at_s = 0.0
 
     @property
     def intrinsics(self) -> CameraIntrinsics:
         """Pinhole model of the aligned colour and depth images."""
         return self._camera.intrinsics
 
-    def render(self) -> None:
-        """Render a frame now (physics thread, under the world's lock)."""
+    def render(self, sim_time_s: float) -> None:
+        """Render a frame now (physics thread, under the world's lock) at sim time ``sim_time_s``."""
         frame = self._camera.capture()
         frame = dataclasses.replace(frame, stamp_s=self._now_s())
         with self._guard:
             self._latest = (frame, self._camera.last_segmentation())
             self.frames += 1
+            self.taken = False
+            self.rendered_at_s = sim_time_s
 
     def capture(self) -> RGBDFrame:
         """Return the latest frame the driver holds (never renders, never waits)."""
@@ -140,6 +152,7 @@ class LatestFrameCamera:
             if self._latest is None:
                 raise RuntimeError("the camera has delivered no frame yet (start the world first)")
             frame, self._handed = self._latest
+            self.taken = True
         return frame
 
     def last_segmentation(self) -> InstanceSegmentation:
@@ -155,7 +168,8 @@ class RealtimeSimWorld:
 
     Args:
         world: the simulated cell, set up (scene settled, arm at its start pose) and not yet stepping.
-        now_s: the run's wall clock (pacing and frame stamps), e.g. ``WallClock.now_s``.
+        now_s: the run's wall clock (pacing and frame stamps), e.g. ``WallClock.now_s``; a slowed
+            clock (``WallClock(rate=...)``) slows the world with it.
         settings: pacing.
 
     Attributes:
@@ -199,7 +213,7 @@ class RealtimeSimWorld:
     def start(self) -> None:
         """Render the first frame and start the physics thread."""
         with self.lock:
-            self.camera.render()
+            self.camera.render(self._world.now_s())
         self._wall0_s, self._sim0_s = self._now_s(), self._world.now_s()
         self._thread = threading.Thread(target=self._run, name="realtime-physics", daemon=True)
         self._thread.start()
@@ -213,8 +227,10 @@ class RealtimeSimWorld:
         return self._world.now_s()
 
     def step(self, dt_s: float) -> None:
-        """Wait ``dt_s`` of wall time (the world moves by itself, as on hardware)."""
-        time.sleep(max(0.0, dt_s))
+        """Wait ``dt_s`` on the run's clock (the world moves by itself, as on hardware)."""
+        end_s = self._now_s() + dt_s
+        while self._now_s() < end_s and self._fault is None:
+            time.sleep(PACING_POLL_S)
 
     def stats(self) -> RealtimeStats:
         """Real-time factor and lag so far."""
@@ -240,23 +256,25 @@ class RealtimeSimWorld:
 
     def _loop(self) -> None:
         s, world, dt = self._settings, self._world, self._world.physics_dt_s
-        frame_period_s = 1.0 / s.frame_rate_hz
+        frame_period_s, idle_period_s = 1.0 / s.frame_rate_hz, 1.0 / s.idle_frame_rate_hz
         next_frame_s = world.now_s() + frame_period_s
         cpu0_s = time.thread_time()
         while not self._stop.is_set():
             self._physics_cpu_s = time.thread_time() - cpu0_s
+            ahead_s = (world.now_s() - self._sim0_s) - (self._now_s() - self._wall0_s - self._dropped_s)
+            if ahead_s > 0.0:
+                self._stop.wait(PACING_POLL_S)
+                continue
+            if -ahead_s > s.max_catch_up_s:
+                self._dropped_s += -ahead_s - s.max_catch_up_s
             with self.lock:
                 for _ in range(s.substeps_per_lock):
                     world.step(dt)
                     for hook in self._hooks:
                         hook()
-                if world.now_s() >= next_frame_s - 1e-9:
-                    self.camera.render()
-                    next_frame_s = max(next_frame_s + frame_period_s, world.now_s())
-            ahead_s = (world.now_s() - self._sim0_s) - (self._now_s() - self._wall0_s - self._dropped_s)
-            if ahead_s > 0.0:
-                self._stop.wait(ahead_s)
-            elif -ahead_s > s.max_catch_up_s:
-                self._dropped_s += -ahead_s - s.max_catch_up_s
-            else:
-                time.sleep(0)  # let the tick thread take the lock between bursts
+                now_s = world.now_s()
+                due = now_s >= next_frame_s - 1e-9 and self.camera.taken
+                if due or now_s - self.camera.rendered_at_s >= idle_period_s - 1e-9:
+                    self.camera.render(now_s)
+                    next_frame_s = max(next_frame_s + frame_period_s, now_s)
+            time.sleep(0)  # let the tick thread take the lock between bursts

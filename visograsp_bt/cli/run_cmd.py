@@ -54,6 +54,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "in real time (--max-sim-time is then wall seconds)",
     )
     parser.add_argument(
+        "--real-time-factor", type=float, default=1.0, metavar="F",
+        help="with --clock wall: run the simulated world and the clock at F times real time, 0 < F <= 1 "
+        "(slow motion for a machine that cannot step physics in real time; default 1)",
+    )
+    parser.add_argument(
         "--dry-run", action="store_true",
         help="read state and print every arm/gripper command instead of sending it (nothing moves)",
     )
@@ -96,6 +101,16 @@ def trial_options(
     )
 
 
+def real_time_factor(args: argparse.Namespace) -> float:
+    """Check ``--real-time-factor``: in (0, 1], and only with ``--clock wall``."""
+    rate = float(args.real_time_factor)
+    if not 0.0 < rate <= 1.0:  # also refuses nan
+        raise UserInputError(f"--real-time-factor {args.real_time_factor}: must lie in (0, 1]")
+    if rate != 1.0 and args.clock != "wall":
+        raise UserInputError("--real-time-factor applies to --clock wall only")
+    return rate
+
+
 def run_command(args: argparse.Namespace) -> int:
     """Run the trial; exit 0 when the target was held, 1 when not, 2 on bad input."""
     try:
@@ -110,7 +125,9 @@ def run_command(args: argparse.Namespace) -> int:
         options = trial_options(
             args, tree=args.tree, seed=args.seed, progress=not args.quiet, record=not args.no_record
         )
-        options = dataclasses.replace(options, clock=args.clock, dry_run=args.dry_run)
+        options = dataclasses.replace(
+            options, clock=args.clock, dry_run=args.dry_run, clock_rate=real_time_factor(args)
+        )
         out = args.out or LOGS_DIR / f"{time.strftime('%Y%m%d-%H%M%S')}-{scene.name}-{args.tree.stem}-s{args.seed}"
         result = run_trial(scene, options, out, hidden_target=hidden)
     except UserInputError as exc:

@@ -58,6 +58,13 @@ class WallClock:
     Args:
         time_source: monotonic seconds (injectable: tests drive a fake clock, nothing sleeps).
         sleep: waits the given seconds (injectable with ``time_source``).
+        rate: run seconds per wall second, in (0, 1]; 1 on the robot. Below 1 the clock runs slower
+            than the wall: a real-time simulator paced to it moves in slow motion, for machines that
+            cannot step physics in real time (everything else stays as on the robot: the world moves
+            by itself, ticks are 0.1 s of this clock apart, overruns are counted).
+
+    Raises:
+        ValueError: ``rate`` outside (0, 1].
 
     """
 
@@ -65,13 +72,17 @@ class WallClock:
         self,
         time_source: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
+        *,
+        rate: float = 1.0,
     ) -> None:
-        self._time, self._sleep = time_source, sleep
+        if not 0.0 < rate <= 1.0:
+            raise ValueError(f"WallClock rate must lie in (0, 1], not {rate}")
+        self._time, self._sleep, self.rate = time_source, sleep, float(rate)
         self._t0 = time_source()
 
     def now_s(self) -> float:
-        """Wall seconds since construction."""
-        return self._time() - self._t0
+        """Run seconds since construction: wall seconds times ``rate``."""
+        return (self._time() - self._t0) * self.rate
 
     def advance(self, dt_s: float) -> None:
         """Nothing to do: wall time advances by itself."""
@@ -80,4 +91,4 @@ class WallClock:
         """Wait until ``now_s() >= t_s`` (returns at once when that time has passed)."""
         remaining = t_s - self.now_s()
         if remaining > 0.0:
-            self._sleep(remaining)
+            self._sleep(remaining / self.rate)

@@ -71,6 +71,8 @@ class TrialOptions:
         clock: "sim" (the runner steps physics between ticks) or "wall" (the world moves by itself in
             real time; the budget is then wall seconds).
         dry_run: print the commands that would move the arm or gripper instead of sending them.
+        clock_rate: on the wall clock, run seconds per wall second, in (0, 1]: below 1 the real-time
+            world moves in slow motion, for a machine that cannot step physics in real time.
 
     """
 
@@ -85,6 +87,7 @@ class TrialOptions:
     record: bool = True
     clock: str = "sim"
     dry_run: bool = False
+    clock_rate: float = 1.0
 
 
 CLOCKS = ("sim", "wall")
@@ -133,10 +136,11 @@ class _ProgressWithLabels(ProgressPrinter):
     def on_tick(self, info: TickInfo) -> None:
         """Print when the branch, the current target or the attempt changes."""
         current = info.blackboard.get("current_target_id")
+        label = self.stats.labels.get(current, current) if isinstance(current, int) else current
         attempt = info.blackboard.get("grasp_attempt") or {}
         view = {
             **dict(info.blackboard),
-            "current_target_id": self.stats.labels.get(current, current) if isinstance(current, int) else current,
+            "current_target_id": label,
             "grasp_attempt": attempt.get("number", 0),
         }
         super().on_tick(TickInfo(**{**info.__dict__, "blackboard": view}))
@@ -229,7 +233,7 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
         clock: Clock = SimClock(trial.world.now_s())
         referee: Any = trial.referee
         if options.clock == "wall":
-            wall = WallClock()
+            wall = WallClock(rate=options.clock_rate)
             clock = wall
             realtime = RealtimeSimWorld(trial.world, wall.now_s)
             referee = realtime.serialised(trial.referee)
@@ -281,7 +285,7 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
             vlm_calls=stats.vlm_calls,
             median_frame_tick_ms=float(np.median(stats.frame_tick_ms)) if stats.frame_tick_ms else 0.0,
             parameters=dict(tree.parameters),
-            realtime=realtime.stats().to_dict() if realtime is not None else {},
+            realtime={**realtime.stats().to_dict(), "clock_rate": options.clock_rate} if realtime else {},
         )
         result.wall_time_s = time.perf_counter() - t0
         if outcome.reason is EndReason.EXCEPTION:
