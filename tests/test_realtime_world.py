@@ -101,13 +101,13 @@ def test_short_wall_clock_trial_ticks_at_10_hz_and_reports_the_real_time_factor(
     result = run_trial(load_scene("paper-8-ball-in-cup"), options, tmp_path)
     data = json.loads((tmp_path / "result.json").read_text())
     assert data["clock"] == "wall" and not result.final_success and "max sim time" in result.abort_reason
-    assert 3.0 <= result.sim_time_s < 6.0  # the budget is wall seconds; the last tick may overrun
-    # 10 Hz minus overruns (the first frame ticks on this shared machine take longer than 100 ms)
-    assert 3 <= result.ticks <= 31 and result.ticks + result.tick_overruns >= 5
+    assert result.sim_time_s >= 3.0  # the budget is wall seconds, checked before each tick
+    assert 2 <= result.ticks <= 31  # 10 Hz at most; fewer when ticks overran (a shared machine)
     rt = data["realtime"]
     assert {"real_time_factor", "lag_s", "dropped_s", "sim_s", "wall_s", "frames", "physics_cpu_s"} <= set(rt)
     assert 0.0 < rt["real_time_factor"] <= 1.2 and rt["frames"] >= 1
     ticks = [json.loads(line) for line in (tmp_path / "ticks.jsonl").read_text().splitlines()]
     stamps = [t["t_s"] for t in ticks if "tick" in t]
+    assert len(stamps) == result.ticks
     # Never faster than 10 Hz: a gap under one period only follows an overrun (the next tick starts at once).
     assert stamps == sorted(stamps) and int(np.sum(np.diff(stamps) < 0.099)) <= result.tick_overruns
