@@ -81,8 +81,9 @@ class RealtimeStats:
     physics_cpu_s: float
 
     def to_dict(self) -> dict[str, float]:
-        """Plain-JSON form, rounded to 1 ms."""
-        return {k: round(float(v), 3) for k, v in dataclasses.asdict(self).items()}
+        """Plain-JSON form, times rounded to 1 ms."""
+        values = dataclasses.asdict(self).items()
+        return {k: v if isinstance(v, int) else round(float(v), 3) for k, v in values}
 
 
 class Serialised:
