@@ -84,9 +84,7 @@ def perception_config(path: Path | None) -> PerceptionConfig:
     return PerceptionConfig.from_dict(data, where=str(path))
 
 
-def trial_options(
-    args: argparse.Namespace, *, tree: Path, seed: int, progress: bool, record: bool
-) -> TrialOptions:
+def trial_options(args: argparse.Namespace, *, tree: Path, seed: int, progress: bool, record: bool) -> TrialOptions:
     """TrialOptions from the shared command-line arguments."""
     return TrialOptions(
         tree=tree,
@@ -122,9 +120,7 @@ def run_command(args: argparse.Namespace) -> int:
         if args.scene is None:
             raise UserInputError("run needs --scene SCENE (simulation) or --cell FILE (robot)")
         scene, hidden = resolve_scene(args.scene)
-        options = trial_options(
-            args, tree=args.tree, seed=args.seed, progress=not args.quiet, record=not args.no_record
-        )
+        options = trial_options(args, tree=args.tree, seed=args.seed, progress=not args.quiet, record=not args.no_record)
         options = dataclasses.replace(
             options, clock=args.clock, dry_run=args.dry_run, clock_rate=real_time_factor(args)
         )
