@@ -34,7 +34,8 @@ NEW_VIEW_DEG = 3.0
 
 class _ViewGate:
     """Tells new views from repeats: a frame from (almost) the camera pose of the last accepted one, with
-    no grasp attempt since (an attempt may change the scene), repeats that observation."""
+    no grasp attempt since (an attempt may change the scene), repeats that observation.
+    """
 
     def __init__(self, new_view_m: float, new_view_deg: float) -> None:
         self.new_view_m, self.new_view_deg = new_view_m, new_view_deg
@@ -113,7 +114,9 @@ class FuseGrasps(Leaf):
         "frame": Port(RGBDFrame, "latest RGB-D frame (for free-space carving)"),
         "frame_grasps": Port(GraspSet, "this frame's grasps"),
         "objects": Port(list, "the object list O' (for attribution)"),
-        "grasp_attempt": Port(dict, "the latest grasp attempt (a new one re-enables fusion at the same view)"),
+        "grasp_attempt": Port(
+            dict, "the latest grasp attempt (a new one re-enables fusion at the same view)"
+        ),
     }
     WRITES = {
         "fused_grasps": Port(GraspSet, "the fused grasp buffer"),
@@ -260,7 +263,8 @@ class SelectGrasp(Leaf):
                 blocked += 1
         return self.fail(
             ErrorCode.NO_IK,
-            f"none of the {len(ranked)} best grasps is reachable ({blocked} put a finger into a neighbour's box)",
+            f"none of the {len(ranked)} best grasps is reachable"
+            f" ({blocked} put a finger into a neighbour's box)",
         )
 
 
@@ -417,6 +421,13 @@ class ReleaseObject(Leaf):
         return self.succeed("object removed" if self._held else "failed attempt cleared")
 
 
-LEAVES: tuple[type[Leaf], ...] = (GenerateGrasps, FuseGrasps, GraspCriteriaMet, SelectGrasp, ExecuteGrasp, ReleaseObject)
+LEAVES: tuple[type[Leaf], ...] = (
+    GenerateGrasps,
+    FuseGrasps,
+    GraspCriteriaMet,
+    SelectGrasp,
+    ExecuteGrasp,
+    ReleaseObject,
+)
 """Leaves registered by :func:`visograsp_bt.executive.registry.default_registry`."""
 

@@ -110,7 +110,9 @@ class UpdateObjectList(Leaf):
         )
         if result.target_visible:
             return self.succeed("target in view")
-        return self.succeed("target known, not in view" if result.target_id is not None else "target not found yet")
+        return self.succeed(
+            "target known, not in view" if result.target_id is not None else "target not found yet"
+        )
 
 
 class _AskVlm(Leaf):
@@ -190,7 +192,9 @@ class FindOccluder(_AskVlm):
         }
         self.write("vlm_log", _append_log(self.read("vlm_log", []), entry))
         if occluder_id is None:
-            return self.fail(ErrorCode.NO_OCCLUDER, f"VLM named no known occluder ({answer.occluder_label!r})")
+            return self.fail(
+                ErrorCode.NO_OCCLUDER, f"VLM named no known occluder ({answer.occluder_label!r})"
+            )
         self.write("occluder_id", occluder_id)
         return self.succeed(f"presumed occluder: {answer.occluder_label}")
 

@@ -83,7 +83,9 @@ class DecideGraspOrder(Leaf):
             focus = self.read("occluder_id", None)
         if focus not in known:
             self.write("current_target_id", None)
-            self.write("decision", PlanningDecision(DecisionKind.TARGET_UNKNOWN, None, reason="no focus object"))
+            self.write(
+                "decision", PlanningDecision(DecisionKind.TARGET_UNKNOWN, None, reason="no focus object")
+            )
             return self.fail(ErrorCode.TARGET_NOT_FOUND, "target not found and no presumed occluder")
         quality = self.read("grasp_quality", {}).get(focus)
         params = RelationParams(
@@ -107,7 +109,11 @@ class DecideGraspOrder(Leaf):
         stagnant_without_grasp = bool(self.read("at_stagnation", False)) and not (
             quality is not None and quality[0] > self.params.q_max
         )
-        if stagnant_without_grasp and removal in known and decision.kind is not DecisionKind.REMOVE_OBJECT_ABOVE:
+        if (
+            stagnant_without_grasp
+            and removal in known
+            and decision.kind is not DecisionKind.REMOVE_OBJECT_ABOVE
+        ):
             current = removal
         self.write("decision", decision)
         self.write("current_target_id", current)
@@ -194,7 +200,11 @@ class MoveAlongField(Leaf):
         if self._stagnant_since is None and self.read("at_stagnation", False):
             return self.succeed("view already at stagnation")
         decision: PlanningDecision = self.read("decision")
-        field = self._field(decision, self.read("objects", [])) if decision.kind is DecisionKind.VIEW_PLAN else None
+        field = (
+            self._field(decision, self.read("objects", []))
+            if decision.kind is DecisionKind.VIEW_PLAN
+            else None
+        )
         if field is None:
             self.write("at_stagnation", True)
             return self.succeed("nothing to plan: view kept")
@@ -205,7 +215,9 @@ class MoveAlongField(Leaf):
             reach = ik_reachability(
                 arm.solve_ik, arm.T_tcp_camera, joint_positions=lambda: arm.joint_state().positions
             )
-            self._follower = FieldFollower(field, is_reachable=reach, params=MotionParams(max_speed_mps=self.params.max_speed_mps))
+            self._follower = FieldFollower(
+                field, is_reachable=reach, params=MotionParams(max_speed_mps=self.params.max_speed_mps)
+            )
         self._follower.field = field
         step = self._follower.step(T_now[:3, 3], T_now)
         self._record(field, T_now[:3, 3])
@@ -222,7 +234,9 @@ class MoveAlongField(Leaf):
         self.write("at_stagnation", False)
         v, w = tcp_twist(T_now, step.T_world_camera, arm.T_tcp_camera, 0.1)
         arm.command_velocity(v, w)
-        return self.running("moving along the V-NBV field" if not step.projected else "detour around reach limit")
+        return self.running(
+            "moving along the V-NBV field" if not step.projected else "detour around reach limit"
+        )
 
 
 class MoveToView(Leaf):
@@ -286,7 +300,9 @@ class MoveToView(Leaf):
             self._state = arm.move_to_joints(self._q_initial)
         else:
             center = np.asarray(self.read("view_center"), dtype=float)
-            T_world_camera = view_on_sphere(center, self.params.radius_m, TOP_DOWN_ELEVATION_DEG, INITIAL_AZIMUTH_DEG)
+            T_world_camera = view_on_sphere(
+                center, self.params.radius_m, TOP_DOWN_ELEVATION_DEG, INITIAL_AZIMUTH_DEG
+            )
             self._state = arm.move_to_pose(camera_to_tcp(T_world_camera, arm.T_tcp_camera))
 
     def update(self) -> Status:
@@ -299,9 +315,13 @@ class MoveToView(Leaf):
         if state.error is MotionError.UNREACHABLE:
             return self.fail(ErrorCode.NO_IK, f"{self.params.view} view unreachable: {state.message}")
         if state.error is not MotionError.NONE:
-            return self.fail(ErrorCode.MOTION_FAILED, f"move to {self.params.view} view failed: {state.message}")
+            return self.fail(
+                ErrorCode.MOTION_FAILED, f"move to {self.params.view} view failed: {state.message}"
+            )
         if state.active:
-            return self.running("retreating upward" if self._retreating else f"moving to the {self.params.view} view")
+            return self.running(
+                "retreating upward" if self._retreating else f"moving to the {self.params.view} view"
+            )
         self.write("at_stagnation", False)
         return self.succeed(f"at the {self.params.view} view")
 

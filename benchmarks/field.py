@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 
@@ -71,9 +72,9 @@ def main() -> None:
             "steps_max": int(steps.max()),
             "max_steps_bound": MotionParams().max_steps,
             "occluder_points": field.num_points,
-            "single_query_median_us": round(_median_us(lambda f=field, x=x: f.velocity(x), REPEATS), 2),
+            "single_query_median_us": round(_median_us(partial(field.velocity, x), REPEATS), 2),
             "batch_per_point_median_us": round(
-                _median_us(lambda f=field, b=batch: f.velocity_batch(b), REPEATS // 20) / BATCH_SIZE, 3
+                _median_us(partial(field.velocity_batch, batch), REPEATS // 20) / BATCH_SIZE, 3
             ),
         }
     print(json.dumps(result))

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import replace
+from functools import partial
 
 import numpy as np
 import pybullet as pb
@@ -19,13 +20,14 @@ import pybullet as pb
 from benchmarks.timing import median_ms
 from drivers.grasp_execution import GraspExecutionParams, execute_blocking
 from drivers.pybullet.camera import SimCameraConfig
+from drivers.pybullet.rendering import Renderer
 from drivers.pybullet.world import SimWorld, SimWorldConfig
 from visograsp_bt.core.transforms import make_transform
 from visograsp_bt.core.views import view_on_sphere
 
 NUM_OBJECTS = 12
 RESOLUTIONS_PX = ((320, 240), (424, 240), (640, 480))
-RENDERERS = ("tiny", "egl")
+RENDERERS: tuple[Renderer, ...] = ("tiny", "egl")
 RENDER_REPEATS = 15
 IK_SAMPLES = 60
 TICK_S = 0.1
@@ -90,7 +92,7 @@ def arm_costs() -> dict[str, object]:
         )
         for _ in range(IK_SAMPLES)
     ]
-    ik_ms = [median_ms(lambda T=T: world.arm.solve_ik(T), 1) for T in poses]
+    ik_ms = [median_ms(partial(world.arm.solve_ik, T), 1) for T in poses]
     idle = median_ms(lambda: world.step(TICK_S), TICK_REPEATS)
     world.arm.move_to_joints(world.arm.joint_state().positions + 0.5)
     moving = median_ms(lambda: world.step(TICK_S), TICK_REPEATS)

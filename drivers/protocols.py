@@ -97,7 +97,9 @@ class Arm(Protocol):
         """Start a motion of the TCP to a pose (joint-space, or a straight Cartesian line if ``linear``)."""
         ...
 
-    def command_velocity(self, v_world_mps: NDArray[np.float64], w_world_radps: NDArray[np.float64]) -> MotionState:
+    def command_velocity(
+        self, v_world_mps: NDArray[np.float64], w_world_radps: NDArray[np.float64]
+    ) -> MotionState:
         """Command a TCP twist in the world frame until the next command (view motion).
 
         Returns a state with ``error`` set when the command would leave the joint limits or the
@@ -148,9 +150,20 @@ class Gripper(Protocol):
 class World(Protocol):
     """Everything a run talks to: the robot's devices and the clock."""
 
-    arm: Arm
-    gripper: Gripper
-    camera: Camera
+    @property
+    def arm(self) -> Arm:
+        """The arm."""
+        ...
+
+    @property
+    def gripper(self) -> Gripper:
+        """The gripper."""
+        ...
+
+    @property
+    def camera(self) -> Camera:
+        """The wrist camera."""
+        ...
 
     def now_s(self) -> float:
         """The run's clock: sim time in simulation, wall time on hardware."""

@@ -162,9 +162,12 @@ name: breyer-sanity
 description: red can next to a box
 target: red can
 objects:
-  - {label: red can, shape: cylinder, size: [0.066, 0.066, 0.122], color: red, position: [0.05, 0.0, 0.062], mass: 0.35}
-  - {label: white box, shape: box, size: [0.06, 0.14, 0.08], color: white, position: [-0.06, 0.0, 0.041], mass: 0.1}
-  - {label: orange, shape: sphere, size: [0.07, 0.07, 0.07], color: darkorange, position: [0.05, 0.3, 0.036], mass: 0.14}
+  - {label: red can, shape: cylinder, size: [0.066, 0.066, 0.122], color: red,
+     position: [0.05, 0.0, 0.062], mass: 0.35}
+  - {label: white box, shape: box, size: [0.06, 0.14, 0.08], color: white,
+     position: [-0.06, 0.0, 0.041], mass: 0.1}
+  - {label: orange, shape: sphere, size: [0.07, 0.07, 0.07], color: darkorange,
+     position: [0.05, 0.3, 0.036], mass: 0.14}
 """
 
 

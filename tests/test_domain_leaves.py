@@ -13,10 +13,10 @@ from py_trees.common import Status
 
 from behaviours.base import ErrorCode, Leaf
 from behaviours.grasping import ExecuteGrasp, FuseGrasps, GenerateGrasps, GraspCriteriaMet, ReleaseObject
-from drivers.grasp_execution import GraspOutcome
 from behaviours.perception import CaptureFrame, FindOccluder
 from behaviours.planning import DecideGraspOrder, MoveAlongField, MoveToView
 from drivers.fake import FakeWorld
+from drivers.grasp_execution import GraspOutcome
 from drivers.protocols import MotionError, MotionState
 from visograsp_bt.core.transforms import make_transform
 from visograsp_bt.core.types import GraspPose, GraspSet, OrientedBox, RGBDFrame, SceneObject
@@ -33,7 +33,9 @@ def clean_blackboard() -> Iterator[None]:
     Blackboard.clients.clear()
 
 
-def _obj(object_id: int, label: str, center: tuple[float, float, float], extent: tuple[float, float, float]) -> SceneObject:
+def _obj(
+    object_id: int, label: str, center: tuple[float, float, float], extent: tuple[float, float, float]
+) -> SceneObject:
     box = OrientedBox(np.array(center), np.eye(3), np.array(extent))
     return SceneObject(object_id, label, "red", "plain", "", box, np.zeros((0, 3)))
 
@@ -106,7 +108,14 @@ def test_capture_frame_writes_frame_and_rejects_empty_depth() -> None:
 def test_decide_grasp_order_removes_object_lying_on_target_first() -> None:
     target = _obj(1, "red cup", (0.0, 0.0, 0.05), (0.08, 0.08, 0.10))
     ball = _obj(2, "tennis ball", (0.0, 0.0, 0.13), (0.065, 0.065, 0.065))
-    _bb(objects=[target, ball], target_id=1, occluder_id=None, removal_id=None, at_stagnation=False, grasp_quality={})
+    _bb(
+        objects=[target, ball],
+        target_id=1,
+        occluder_id=None,
+        removal_id=None,
+        at_stagnation=False,
+        grasp_quality={},
+    )
     leaf = DecideGraspOrder("Decide")
     leaf.setup(world=FakeWorld())
     assert _tick(leaf) == [Status.SUCCESS]
@@ -116,14 +125,23 @@ def test_decide_grasp_order_removes_object_lying_on_target_first() -> None:
 
 def test_decide_grasp_order_uses_occluder_then_removal_order() -> None:
     block = _obj(5, "wooden block", (-0.1, 0.0, 0.075), (0.05, 0.15, 0.15))
-    _bb(objects=[block], target_id=None, occluder_id=None, removal_id=None, at_stagnation=False, grasp_quality={})
+    _bb(
+        objects=[block],
+        target_id=None,
+        occluder_id=None,
+        removal_id=None,
+        at_stagnation=False,
+        grasp_quality={},
+    )
     leaf = DecideGraspOrder("Decide")
     leaf.setup(world=FakeWorld())
     # Expect: FAILURE while neither the target nor a presumed occluder is known
     assert _tick(leaf) == [Status.FAILURE]
     assert _get("error_code") is ErrorCode.TARGET_NOT_FOUND
     other = _obj(6, "blue box", (0.2, 0.0, 0.03), (0.06, 0.06, 0.06))
-    _bb(objects=[block, other], occluder_id=5, removal_id=6, at_stagnation=True, grasp_quality={5: (0.2, 1.0)})
+    _bb(
+        objects=[block, other], occluder_id=5, removal_id=6, at_stagnation=True, grasp_quality={5: (0.2, 1.0)}
+    )
     # Expect: the occluder is the focus; at stagnation without a good grasp the VLM's removal choice wins
     assert _tick(leaf) == [Status.SUCCESS]
     assert _get("current_target_id") == 6
@@ -132,7 +150,14 @@ def test_decide_grasp_order_uses_occluder_then_removal_order() -> None:
 def test_fixed_view_turns_view_planning_into_grasping() -> None:
     target = _obj(1, "pear", (0.0, 0.0, 0.03), (0.06, 0.06, 0.06))
     tall = _obj(2, "cereal box", (-0.08, 0.0, 0.12), (0.05, 0.2, 0.24))
-    _bb(objects=[target, tall], target_id=1, occluder_id=None, removal_id=None, at_stagnation=False, grasp_quality={})
+    _bb(
+        objects=[target, tall],
+        target_id=1,
+        occluder_id=None,
+        removal_id=None,
+        at_stagnation=False,
+        grasp_quality={},
+    )
     moving = DecideGraspOrder("Decide")
     moving.setup(world=FakeWorld())
     _tick(moving)

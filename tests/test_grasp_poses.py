@@ -107,7 +107,9 @@ def test_fingers_stay_out_of_the_neighbours_boxes() -> None:
     points = gripper.finger_points(pose.T_world_grasp, 0.04)
     offsets = np.abs(points[:, 0] - 0.12)
     # The fingers sweep from the pre-shape in to the estimated contacts.
-    assert offsets.min() == pytest.approx(0.02) and offsets.max() == pytest.approx(half_open + gripper.finger_thickness_m)
+    assert offsets.min() == pytest.approx(0.02) and offsets.max() == pytest.approx(
+        half_open + gripper.finger_thickness_m
+    )
     # A neighbour whose box reaches into the far finger's slab blocks this approach, not one beside it.
     identity = np.eye(3)
     x_box = 0.12 + half_open + gripper.finger_thickness_m - 0.004 + 0.03  # 4 mm into the finger
@@ -117,7 +119,10 @@ def test_fingers_stay_out_of_the_neighbours_boxes() -> None:
     aside = OrientedBox(np.array([0.12, 0.2 + 0.06, 0.05]), identity, np.array([0.06, 0.06, 0.10]))
     assert not fingers_enter(pose, [aside])
     # Every approach along x hits a neighbour on both sides: the grasp has no pose; along y it has.
-    both = [neighbour, OrientedBox(np.array([0.24 - x_box, 0.2, 0.05]), identity, np.array([0.06, 0.06, 0.10]))]
+    both = [
+        neighbour,
+        OrientedBox(np.array([0.24 - x_box, 0.2, 0.05]), identity, np.array([0.06, 0.06, 0.10])),
+    ]
     exact = PoseParams(obstacle_shrink_m=0.0)
     assert select_pose(g, 0, obstacles=both, params=exact) is None
     assert select_pose(one_grasp(mu=(0.0, 1.0, 0.0)), 0, obstacles=both, params=exact) is not None

@@ -93,7 +93,11 @@ def test_logs_show_replays_statuses_at_a_tick(run_dir: Path, capsys: pytest.Capt
     assert code == 0
     assert "scene fake" in out and "4 ticks" in out
     # Expect at tick 2: Wait still running, the fallback not yet reached
-    assert "Tick 2 of 4" in out and "[*] Wait (WaitSimTime) -- waiting" in out and "[-] Fallback (Selector)" in out
+    assert (
+        "Tick 2 of 4" in out
+        and "[*] Wait (WaitSimTime) -- waiting" in out
+        and "[-] Fallback (Selector)" in out
+    )
     code, _ = cli("logs", "show", str(run_dir))
     out = capsys.readouterr().out
     # Expect at the last tick: Attempt failed, Recover succeeded, the root succeeded

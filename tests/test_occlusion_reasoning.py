@@ -102,7 +102,9 @@ def test_removal_order_frees_the_narrow_side_of_a_hemmed_in_target() -> None:
     cup = obj("green cup", (0.06, 0.0, 0.015), (0.064, 0.064, 0.03), container=True)
     assert removal_order("green pear", [pear, cup, apple, lemon, far]).labels == ("yellow lemon",)
     # A neighbour at the pear's end is in no finger's way; nothing else within the gap: the occluder rule.
-    assert removal_order("green pear", [pear, apple, far]).labels == (find_occluder("green pear", [pear, apple, far]).occluder_label,)
+    assert removal_order("green pear", [pear, apple, far]).labels == (
+        find_occluder("green pear", [pear, apple, far]).occluder_label,
+    )
     # Nothing within the crowding gap: the occluder rule answers.
     roomy = obj("yellow lemon", (0.20, 0.0, 0.026), (0.07, 0.05, 0.05))
     assert removal_order("green pear", [pear, roomy, far]).labels == (

@@ -15,7 +15,9 @@ def test_rendered_box_backprojects_to_its_extent() -> None:
     try:
         half = [0.05, 0.03, 0.04]
         col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client)
-        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=[1, 0, 0, 1], physicsClientId=client)
+        vis = pb.createVisualShape(
+            pb.GEOM_BOX, halfExtents=half, rgbaColor=[1, 0, 0, 1], physicsClientId=client
+        )
         body = pb.createMultiBody(0.1, col, vis, basePosition=[0.1, 0.05, 0.04], physicsClientId=client)
         K = CameraIntrinsics.femto_mega(320, 240)
         T_world_camera = view_on_sphere([0, 0, 0], 0.5, 45, 180)

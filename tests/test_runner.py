@@ -197,7 +197,11 @@ def test_keyboard_interrupt_is_a_clean_end(tmp_path: Path) -> None:
 def test_bare_root_and_failure_reason() -> None:
     root = StatusQueue("Fails", StatusQueue.Params(queue=("RUNNING",), eventually="FAILURE"))
     outcome = run_tree(root, FakeWorld(), initial_blackboard={"error_code": ErrorCode.NONE, "error_msg": ""})
-    assert outcome.reason is EndReason.FAILURE and outcome.ticks == 2 and outcome.detail == "Fails: scripted failure"
+    assert (
+        outcome.reason is EndReason.FAILURE
+        and outcome.ticks == 2
+        and outcome.detail == "Fails: scripted failure"
+    )
 
 
 def test_progress_printer_prints_only_changes(tmp_path: Path) -> None:

@@ -105,7 +105,9 @@ class SimGripper:
         )
 
     def is_moving(self) -> bool:
-        """Whether the opening changed by ``still_travel_m`` or more within the last ``still_substeps`` steps."""
+        """Whether the opening changed by ``still_travel_m`` or more within the last ``still_substeps``
+        steps.
+        """
         return not self._still
 
     def object_held(self) -> bool:

@@ -217,7 +217,10 @@ def _box_mesh(
     half: NDArray[np.float64],
 ) -> tuple[list[list[float]], list[int], list[list[float]], list[list[float]]]:
     """A box as 6 quads with their own 0..1 texture coordinates (PyBullet's GEOM_BOX has no usable UVs)."""
-    verts, tris, normals, uvs = [], [], [], []
+    verts: list[list[float]] = []
+    tris: list[int] = []
+    normals: list[list[float]] = []
+    uvs: list[list[float]] = []
     for axis in range(3):
         u_axis, v_axis = (axis + 1) % 3, (axis + 2) % 3
         for sign in (-1.0, 1.0):

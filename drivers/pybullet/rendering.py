@@ -55,7 +55,10 @@ def view_matrix(T_world_camera: Mat4) -> list[float]:
 
 
 def depth_buffer_to_m(buffer: NDArray[np.float32], near_m: float, far_m: float) -> NDArray[np.float32]:
-    """Metric depth along the optical axis from OpenGL's [0, 1] depth buffer; the far plane reads 0 (invalid)."""
+    """Metric depth along the optical axis from OpenGL's [0, 1] depth buffer.
+
+    The far plane reads 0 (invalid).
+    """
     d = buffer.astype(np.float64)
     z = far_m * near_m / (far_m - (far_m - near_m) * d)
     z[d >= 1.0 - 1e-7] = 0.0
@@ -74,7 +77,8 @@ def render(
         settings: clipping planes and renderer.
 
     Returns:
-        ``(color (H, W, 3) uint8, depth_m (H, W) float32 with 0 = invalid, body_ids (H, W) int32 with -1 = none)``.
+        ``(color (H, W, 3) uint8, depth_m (H, W) float32 with 0 = invalid,
+        body_ids (H, W) int32 with -1 = none)``.
     """
     W, H = intrinsics.width, intrinsics.height
     renderer = pb.ER_TINY_RENDERER if settings.renderer == "tiny" else pb.ER_BULLET_HARDWARE_OPENGL
@@ -88,7 +92,9 @@ def render(
         physicsClientId=client_id,
     )
     color = np.asarray(rgba, dtype=np.uint8).reshape(H, W, 4)[:, :, :3].copy()
-    depth_m = depth_buffer_to_m(np.asarray(depth, dtype=np.float32).reshape(H, W), settings.near_m, settings.far_m)
-    body_ids = np.asarray(seg, dtype=np.int64).reshape(H, W)
-    body_ids = np.where(body_ids >= 0, body_ids & ((1 << 24) - 1), -1).astype(np.int32)
+    depth_m = depth_buffer_to_m(
+        np.asarray(depth, dtype=np.float32).reshape(H, W), settings.near_m, settings.far_m
+    )
+    seg_ids = np.asarray(seg, dtype=np.int64).reshape(H, W)
+    body_ids = np.where(seg_ids >= 0, seg_ids & ((1 << 24) - 1), -1).astype(np.int32)
     return color, depth_m, body_ids

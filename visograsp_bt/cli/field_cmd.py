@@ -98,7 +98,7 @@ def _plot(args: argparse.Namespace) -> int:
             decision.proximal_high_ids or decision.high_occluder_ids,
             key=lambda i: float(np.linalg.norm(np.asarray(by_id[i].box.center_world) - centre)),
         )
-        rows = [((nearest,), "single occluder")]
+        rows: list[tuple[tuple[int, ...], str]] = [((nearest,), "single occluder")]
         if len(decision.high_occluder_ids) > 1:
             rows.append((decision.high_occluder_ids, "all High occluders"))
         panels = []

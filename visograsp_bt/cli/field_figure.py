@@ -18,6 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
+from mpl_toolkits.mplot3d.axes3d import Axes3D  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
 from visograsp_bt.core.types import OrientedBox  # noqa: E402
@@ -68,13 +69,15 @@ def _grid(sphere: Hemisphere, n_el: int, n_az: int) -> NDArray[np.float64]:
     return np.array(pts)
 
 
-def _draw_box(ax: Axes, box: OrientedBox, color: str) -> None:
+def _draw_box(ax: Axes3D, box: OrientedBox, color: str) -> None:
     c = box.corners()
     for a, b in _BOX_EDGES:
         ax.plot(*zip(c[a], c[b], strict=True), color=color, lw=1.2)
 
 
-def _draw_3d(ax: Axes, panel: FieldPanel, target_box: OrientedBox | None, paths: Sequence[ViewPath]) -> None:
+def _draw_3d(
+    ax: Axes3D, panel: FieldPanel, target_box: OrientedBox | None, paths: Sequence[ViewPath]
+) -> None:
     sphere = panel.field.sphere
     s, R = sphere.center_world, sphere.radius_m
     u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 37), np.linspace(0, np.pi / 2, 10))
@@ -96,12 +99,14 @@ def _draw_3d(ax: Axes, panel: FieldPanel, target_box: OrientedBox | None, paths:
         _draw_box(ax, box, "tab:blue")
     if target_box is not None:
         _draw_box(ax, target_box, "green")
-    ax.scatter(*panel.field.target_world, color="green", s=40, depthshade=False)
+    t = panel.field.target_world
+    ax.scatter(t[0], t[1], t[2], color="green", s=40, depthshade=False)
     for p in paths:
         P = p.positions_world
         ax.plot(P[:, 0], P[:, 1], P[:, 2], color="navy", lw=1.5)
-        ax.scatter(*P[0], color="red", s=18, depthshade=False)
-        ax.scatter(*P[-1], color="gold", edgecolor="k", marker="*", s=120, depthshade=False)
+        ax.scatter(P[0, 0], P[0, 1], P[0, 2], color="red", s=18, depthshade=False)
+        end = P[-1]
+        ax.scatter(end[0], end[1], end[2], color="gold", edgecolor="k", marker="*", s=120, depthshade=False)
     ax.set_box_aspect((1, 1, 0.5))
     ax.set_xlim(s[0] - R, s[0] + R)
     ax.set_ylim(s[1] - R, s[1] + R)

@@ -31,16 +31,24 @@ def add_trial_arguments(parser: argparse.ArgumentParser) -> None:
         "--perception", type=Path, metavar="FILE",
         help="YAML with AMOV3D backends: vlm, detector, segmenter, grounding_dino_dir, sam2_dir, http_vlm",
     )
-    parser.add_argument("--grasp-checkpoint", metavar="PATH", help="learned grasp generator checkpoint (local file)")
+    parser.add_argument(
+        "--grasp-checkpoint", metavar="PATH", help="learned grasp generator checkpoint (local file)"
+    )
     parser.add_argument("--depth-noise", action="store_true", help="simulate depth-sensor noise")
-    parser.add_argument("--max-sim-time", type=float, default=TrialOptions.max_sim_time_s, help="sim-time budget (s)")
+    parser.add_argument(
+        "--max-sim-time", type=float, default=TrialOptions.max_sim_time_s, help="sim-time budget (s)"
+    )
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add ``run``."""
     parser = subparsers.add_parser("run", help="run one trial of a tree on a scene in simulation")
-    parser.add_argument("--scene", required=True, help="bundled name, scene file, or random-pile:SEED / random-packed:SEED")
-    parser.add_argument("--tree", type=Path, default=DEFAULT_TREE, help="tree file (default: trees/viso_grasp.yaml)")
+    parser.add_argument(
+        "--scene", required=True, help="bundled name, scene file, or random-pile:SEED / random-packed:SEED"
+    )
+    parser.add_argument(
+        "--tree", type=Path, default=DEFAULT_TREE, help="tree file (default: trees/viso_grasp.yaml)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="trial seed")
     parser.add_argument("--out", type=Path, help="output folder (default: a new folder under logs/)")
     parser.add_argument("--no-record", action="store_true", help="skip the MCAP recording")
@@ -62,7 +70,9 @@ def perception_config(path: Path | None) -> PerceptionConfig:
     return PerceptionConfig.from_dict(data, where=str(path))
 
 
-def trial_options(args: argparse.Namespace, *, tree: Path, seed: int, progress: bool, record: bool) -> TrialOptions:
+def trial_options(
+    args: argparse.Namespace, *, tree: Path, seed: int, progress: bool, record: bool
+) -> TrialOptions:
     """TrialOptions from the shared command-line arguments."""
     return TrialOptions(
         tree=tree,
@@ -81,8 +91,13 @@ def run_command(args: argparse.Namespace) -> int:
     """Run the trial; exit 0 when the target was held, 1 when not, 2 on bad input."""
     try:
         scene, hidden = resolve_scene(args.scene)
-        options = trial_options(args, tree=args.tree, seed=args.seed, progress=not args.quiet, record=not args.no_record)
-        out = args.out or LOGS_DIR / f"{time.strftime('%Y%m%d-%H%M%S')}-{scene.name}-{args.tree.stem}-s{args.seed}"
+        options = trial_options(
+            args, tree=args.tree, seed=args.seed, progress=not args.quiet, record=not args.no_record
+        )
+        out = (
+            args.out
+            or LOGS_DIR / f"{time.strftime('%Y%m%d-%H%M%S')}-{scene.name}-{args.tree.stem}-s{args.seed}"
+        )
         result = run_trial(scene, options, out, hidden_target=hidden)
     except UserInputError as exc:
         print(f"visograsp: {exc}", file=sys.stderr)

@@ -45,9 +45,12 @@ class CameraIntrinsics:
         """Vertical field of view in degrees."""
         return float(np.degrees(2.0 * np.arctan2(self.height / 2.0, self.fy)))
 
-    def pixels_of(self, p_camera: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]:
+    def pixels_of(
+        self, p_camera: NDArray[np.float64]
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]:
         """Pixel (column u, row v) of each camera-frame point (N, 3), and whether it lies in front of
-        the camera and inside the image."""
+        the camera and inside the image.
+        """
         z = p_camera[:, 2]
         front = z > 1e-6
         zs = np.where(front, z, 1.0)
@@ -133,7 +136,7 @@ class OrientedBox:
         local = (np.atleast_2d(p_world) - self.center_world) @ self.R_world_box
         return np.all(np.abs(local) <= self.extent_m / 2.0 + margin_m, axis=1)
 
-    def to_dict(self) -> dict[str, list[float]]:
+    def to_dict(self) -> dict[str, list[float] | list[list[float]]]:
         """Plain-JSON form."""
         return {
             "center_world": [float(v) for v in self.center_world],

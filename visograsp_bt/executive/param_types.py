@@ -33,34 +33,18 @@ def coerce(value: Any, tp: Any) -> Any:
     Raises:
         TypeError: with a message "must be <type>, got <value> (<its type>)".
     """
-    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    origin = typing.get_origin(tp)
     if tp is Any:
         return value
     if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        for option in (a for a in args if a is not type(None)):
-            try:
-                return coerce(value, option)
-            except TypeError:
-                continue
-        raise TypeError(f"must be {type_label(tp)}, got {_describe(value)}")
+        return _coerce_union(value, tp)
     if origin is typing.Literal:
-        if value in args:
+        if value in typing.get_args(tp):
             return value
-        raise TypeError(f"must be one of {', '.join(repr(a) for a in args)}, got {_describe(value)}")
+        options = ", ".join(repr(a) for a in typing.get_args(tp))
+        raise TypeError(f"must be one of {options}, got {_describe(value)}")
     if origin in (tuple, list):
-        if not isinstance(value, list | tuple):
-            raise TypeError(f"must be a list ({type_label(tp)}), got {_describe(value)}")
-        if origin is list:
-            return [coerce(v, args[0]) for v in value] if args else list(value)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(coerce(v, args[0]) for v in value)
-        if args and len(args) != len(value):
-            raise TypeError(
-                f"must be a list of {len(args)} values ({type_label(tp)}), got {_describe(value)}"
-            )
-        return tuple(coerce(v, a) for v, a in zip(value, args, strict=True)) if args else tuple(value)
+        return _coerce_sequence(value, tp)
     if tp is float:
         if isinstance(value, int | float) and not isinstance(value, bool):
             return float(value)
@@ -70,6 +54,31 @@ def coerce(value: Any, tp: Any) -> Any:
     elif isinstance(tp, type) and isinstance(value, tp):
         return value
     raise TypeError(f"must be {type_label(tp)}, got {_describe(value)}")
+
+
+def _coerce_union(value: Any, tp: Any) -> Any:
+    args = typing.get_args(tp)
+    if value is None and type(None) in args:
+        return None
+    for option in (a for a in args if a is not type(None)):
+        try:
+            return coerce(value, option)
+        except TypeError:
+            continue
+    raise TypeError(f"must be {type_label(tp)}, got {_describe(value)}")
+
+
+def _coerce_sequence(value: Any, tp: Any) -> Any:
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if not isinstance(value, list | tuple):
+        raise TypeError(f"must be a list ({type_label(tp)}), got {_describe(value)}")
+    if origin is list:
+        return [coerce(v, args[0]) for v in value] if args else list(value)
+    if len(args) == 2 and args[1] is Ellipsis:
+        return tuple(coerce(v, args[0]) for v in value)
+    if args and len(args) != len(value):
+        raise TypeError(f"must be a list of {len(args)} values ({type_label(tp)}), got {_describe(value)}")
+    return tuple(coerce(v, a) for v, a in zip(value, args, strict=True)) if args else tuple(value)
 
 
 def parse_override(text: str, default: Any) -> Any:

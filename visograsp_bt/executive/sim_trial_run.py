@@ -116,7 +116,7 @@ class _ProgressWithLabels(ProgressPrinter):
         attempt = info.blackboard.get("grasp_attempt") or {}
         view = {
             **dict(info.blackboard),
-            "current_target_id": self.stats.labels.get(current, current),
+            "current_target_id": current if current is None else self.stats.labels.get(current, current),
             "grasp_attempt": attempt.get("number", 0),
         }
         super().on_tick(TickInfo(**{**info.__dict__, "blackboard": view}))
@@ -126,9 +126,12 @@ PRIVILEGED_NEIGHBOUR_M = 0.15
 """Breyer's baseline is given the boxes of the objects this close to the target's box (gap, m)."""
 
 
-def privileged_target_boxes(trial: SimTrial, *, radius_m: float = PRIVILEGED_NEIGHBOUR_M) -> dict[str, OrientedBox]:
+def privileged_target_boxes(
+    trial: SimTrial, *, radius_m: float = PRIVILEGED_NEIGHBOUR_M
+) -> dict[str, OrientedBox]:
     """PRIVILEGED INPUT of Breyer's baseline only (hand-annotated in the paper): the referee's true boxes
-    of the target and of the objects whose axis-aligned boxes lie within ``radius_m`` of the target's."""
+    of the target and of the objects whose axis-aligned boxes lie within ``radius_m`` of the target's.
+    """
     boxes = trial.referee.ground_truth_boxes()
     if trial.scene.target not in boxes:
         return {}
@@ -160,7 +163,9 @@ def build_services(trial: SimTrial, options: TrialOptions) -> dict[str, Any]:
     }
 
 
-def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidden_target: bool = False) -> RunResult:
+def run_trial(
+    scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidden_target: bool = False
+) -> RunResult:
     """Run one trial and write its files to ``out_dir`` (nothing written when None).
 
     Args:
@@ -226,7 +231,9 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
         )
         result.wall_time_s = time.perf_counter() - t0
         if outcome.reason is EndReason.EXCEPTION:
-            result.events.append({"t_s": outcome.sim_time_s, "kind": "exception", "traceback": outcome.traceback})
+            result.events.append(
+                {"t_s": outcome.sim_time_s, "kind": "exception", "traceback": outcome.traceback}
+            )
     finally:
         trial.world.close()
     if out_dir is not None:

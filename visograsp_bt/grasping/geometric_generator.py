@@ -179,7 +179,8 @@ def observed_along_rays(
     frame: RGBDFrame, points_world: NDArray[np.float64]
 ) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
     """Where the frame looked for each world point: (in view with valid depth, the point's depth, the
-    depth observed on its pixel); depths along the optical axis (m)."""
+    depth observed on its pixel); depths along the optical axis (m).
+    """
     k = frame.intrinsics
     p_cam = apply(invert(frame.T_world_camera), points_world)
     z = p_cam[:, 2]
@@ -190,7 +191,8 @@ def observed_along_rays(
 
 def seen_through(frame: RGBDFrame, points_world: NDArray[np.float64], margin_m: float) -> NDArray[np.bool_]:
     """(N,) whether the frame saw each point as free or as surface: in view, and no surface nearer than
-    the point by more than ``margin_m`` on its pixel's ray."""
+    the point by more than ``margin_m`` on its pixel's ray.
+    """
     valid, z, depth = observed_along_rays(frame, points_world)
     return valid & (depth >= z - margin_m)
 
@@ -326,7 +328,8 @@ class GeometricGraspGenerator:
         (image borders and occluders say nothing). The contact is placed on the unseen vertical side
         (the 2.5-D assumption of tabletop objects) at each of ``rim_grasp_depths_m`` below the rim, raised
         so the fingertips of a vertical approach clear the surface seen beyond, and dropped when that
-        leaves less than ``rim_min_depth_m`` (or repeats a deeper contact). Its normal is the outward direction.
+        leaves less than ``rim_min_depth_m`` (or repeats a deeper contact). Its normal is the outward
+        direction.
         """
         p = self.params
         g = p.gripper
@@ -360,7 +363,9 @@ class GeometricGraspGenerator:
         valid, _, depth = observed_along_rays(frame, beyond)
         ray = beyond - frame.T_world_camera[:3, 3]
         ray_z = ray @ frame.T_world_camera[:3, 2]
-        floor_z = np.where(valid, frame.T_world_camera[2, 3] + ray[:, 2] * depth / np.maximum(ray_z, 1e-9), np.inf)
+        floor_z = np.where(
+            valid, frame.T_world_camera[2, 3] + ray[:, 2] * depth / np.maximum(ray_z, 1e-9), np.inf
+        )
         floor_z = np.maximum(floor_z, p.cloud.table_z_m)
         rim_z = rims.points[:, 2]
         low = floor_z + g.tip_m + p.table_clearance_m + p.collision_margin_m
@@ -381,7 +386,8 @@ class GeometricGraspGenerator:
         self, face_points: NDArray[np.float64], queries: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Horizontal offsets of each query from the centroid of its face neighbours, and whether they
-        fill a half disc (see :data:`STRAIGHT_RIM_OFFSET`)."""
+        fill a half disc (see :data:`STRAIGHT_RIM_OFFSET`).
+        """
         p = self.params
         qi, pj = _pairs(cKDTree(face_points), queries, p.rim_radius_m)
         level = np.abs(face_points[pj, 2] - queries[qi, 2]) < p.rim_level_m
@@ -473,7 +479,9 @@ class GeometricGraspGenerator:
         )
         edge_top = np.full(m, -np.inf)
         np.maximum.at(edge_top, qi[edge], vert[edge])
-        beyond = contacts.points + (t_inf + p.edge_probe_m)[:, None] * d + np.maximum(edge_top, 0.0)[:, None] * up
+        beyond = (
+            contacts.points + (t_inf + p.edge_probe_m)[:, None] * d + np.maximum(edge_top, 0.0)[:, None] * up
+        )
         seen_past_edge = seen_through(frame, beyond, p.occlusion_margin_m)
         # A profile that is an arc (a cylinder lying down, a sphere) continues along its circle beyond
         # the horizon of the view: its far side at the contact's height is where the circle comes back

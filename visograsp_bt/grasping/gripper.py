@@ -140,7 +140,9 @@ class GripperModel:
         rise = np.where(need > 0.0, need / np.maximum(down, 1e-9), 0.0)
         return np.where(rise <= self.max_tcp_rise_m, rise, np.inf)
 
-    def finger_points(self, T_world_grasp: NDArray[np.float64], width_m: float, spacing_m: float = 0.006) -> NDArray[np.float64]:
+    def finger_points(
+        self, T_world_grasp: NDArray[np.float64], width_m: float, spacing_m: float = 0.006
+    ) -> NDArray[np.float64]:
         """Points filling the space both fingers sweep (world frame, m) when closing on ``width_m``.
 
         Each finger sweeps from the pre-shape (:meth:`opening_m`) in to the estimated contact at half

@@ -135,7 +135,11 @@ def select_pose(
 
 
 def fingers_enter(
-    pose: GraspPose, boxes: Sequence[OrientedBox], *, gripper: GripperModel = DEFAULT_GRIPPER, shrink_m: float = 0.0
+    pose: GraspPose,
+    boxes: Sequence[OrientedBox],
+    *,
+    gripper: GripperModel = DEFAULT_GRIPPER,
+    shrink_m: float = 0.0,
 ) -> bool:
     """Whether the fingers of ``pose`` enter any of ``boxes`` shrunk by ``shrink_m`` on every side."""
     if not boxes:

@@ -6,8 +6,9 @@ sense, and a real foundation-model backend; all are chosen by configuration.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol, Sequence, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,7 +27,11 @@ class ObjectDescription:
 
     def prompt(self) -> str:
         """Text prompt for the open-vocabulary detector, e.g. "red striped cup"."""
-        words = [self.color if self.color not in ("", "unknown") else "", self.pattern if self.pattern not in ("", "plain") else "", self.label]
+        words = [
+            self.color if self.color not in ("", "unknown") else "",
+            self.pattern if self.pattern not in ("", "plain") else "",
+            self.label,
+        ]
         return " ".join(w for w in words if w)
 
 
@@ -125,7 +130,9 @@ class VisionLanguageModel(Protocol):
 class Detector(Protocol):
     """Open-vocabulary 2D detector (Grounding DINO or a stand-in)."""
 
-    def detect(self, image: NDArray[np.uint8], descriptions: Sequence[ObjectDescription]) -> list[Detection2D]:
+    def detect(
+        self, image: NDArray[np.uint8], descriptions: Sequence[ObjectDescription]
+    ) -> list[Detection2D]:
         """Boxes for the described objects, at most one per description."""
         ...
 
