@@ -2,6 +2,8 @@
 
 Services (``setup`` kwargs): ``world`` (camera), ``amov3d`` (:class:`visograsp_bt.perception.amov3d.Amov3D`),
 ``vlm_blocking`` (bool: ask the VLM inline instead of on a worker thread; True for simulated backends).
+Every VLM question (the description inside the AMOV3D update included) runs off the tick thread unless
+``vlm_blocking``; a pre-empted leaf or the tree's shutdown cancels it.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from py_trees.common import Status
 from behaviours.background import BackgroundCall
 from behaviours.base import ErrorCode, Leaf, Port
 from visograsp_bt.core.types import RGBDFrame, SceneObject
-from visograsp_bt.perception.amov3d import Amov3D
+from visograsp_bt.perception.amov3d import Amov3D, PerceptionUpdate
 from visograsp_bt.perception.interfaces import OccluderAnswer, RemovalOrder
 
 VLM_LOG_SIZE = 50
@@ -66,7 +68,8 @@ class CaptureFrame(Leaf):
 class UpdateObjectList(Leaf):
     """AMOV3D on the latest frame: describe, detect, segment, lift and merge into O' (§IV-B). SUCCESS.
 
-    FAILURE (SERVICE_UNAVAILABLE) only when a backend raises; skipped detections are reported in
+    RUNNING while the update (the VLM's description) runs off the tick thread. FAILURE
+    (SERVICE_UNAVAILABLE) only when a backend raises; skipped detections are reported in
     ``perception`` with their reasons, and an empty result is a valid observation.
     Usage in YAML: ``- UpdateObjectList: {name: AMOV3D}``
     """
@@ -83,15 +86,25 @@ class UpdateObjectList(Leaf):
     }
 
     def setup(self, **kwargs: Any) -> None:
-        """Receive the ``amov3d`` pipeline."""
+        """Receive the ``amov3d`` pipeline and ``vlm_blocking``."""
         super().setup(**kwargs)
         self.amov3d: Amov3D = self.require(kwargs, "amov3d")
+        self.blocking = bool(kwargs.get("vlm_blocking", True))
+        self._call: BackgroundCall[PerceptionUpdate] | None = None
+
+    def initialise(self) -> None:
+        """Start the update on the latest frame."""
+        frame: RGBDFrame = self.read("frame")
+        target = self.read("target_label")
+        self._call = BackgroundCall(lambda: self.amov3d.update(frame, target), blocking=self.blocking)
 
     def update(self) -> Status:
-        """Run one AMOV3D update."""
-        frame: RGBDFrame = self.read("frame")
+        """Poll the update; publish O' when it is done."""
+        assert self._call is not None
+        if not self._call.done():
+            return self.running("perceiving (waiting for the VLM's description)")
         try:
-            result = self.amov3d.update(frame, self.read("target_label"))
+            result = self._call.result()
         except Exception as exc:  # noqa: BLE001 - any backend fault becomes an error port
             return self.fail(ErrorCode.SERVICE_UNAVAILABLE, f"perception failed: {type(exc).__name__}: {exc}")
         objects: list[SceneObject] = self.amov3d.objects.objects()
@@ -113,6 +126,22 @@ class UpdateObjectList(Leaf):
         return self.succeed(
             "target known, not in view" if result.target_id is not None else "target not found yet"
         )
+
+    def terminate(self, new_status: Status) -> None:
+        """Cancel an unfinished update when pre-empted."""
+        _cancel_if_preempted(self._call, new_status)
+        super().terminate(new_status)
+
+    def shutdown(self) -> None:
+        """Cancel an unfinished update (the run ends)."""
+        call = getattr(self, "_call", None)  # None also when setup never ran
+        if call is not None:
+            call.cancel()
+
+
+def _cancel_if_preempted(call: BackgroundCall[Any] | None, new_status: Status) -> None:
+    if new_status == Status.INVALID and call is not None:
+        call.cancel()
 
 
 class _AskVlm(Leaf):
@@ -154,10 +183,15 @@ class _AskVlm(Leaf):
         return self.answered(answer, self.now_s() - self._asked_s)
 
     def terminate(self, new_status: Status) -> None:
-        """Drop an unanswered question when pre-empted."""
-        if new_status == Status.INVALID and self._call is not None:
-            self._call.cancel()
+        """Cancel an unanswered question when pre-empted."""
+        _cancel_if_preempted(self._call, new_status)
         super().terminate(new_status)
+
+    def shutdown(self) -> None:
+        """Cancel an unanswered question (the run ends)."""
+        call = getattr(self, "_call", None)  # None also when setup never ran
+        if call is not None:
+            call.cancel()
 
 
 class FindOccluder(_AskVlm):

@@ -8,9 +8,9 @@ Backends per role (``PerceptionConfig``):
 * segmenter: ``simulated``, ``geometric``, ``transformers`` (SAM2 from a local directory).
 
 The ``http`` and ``transformers`` classes are imported only when chosen, so the default path never
-imports ``transformers``. The HTTP VLM falls back to, in this order of availability: the simulated VLM
-(a segmentation source was given), the geometric backend (some role is geometric), or the heuristic
-reasoner (reasoning only, no descriptions). Roles that are ``geometric`` share one instance, which sees
+imports ``transformers``. The HTTP VLM falls back to the geometric backend (some role is geometric) or
+else the heuristic reasoner (reasoning only, no descriptions), also in simulation: never to the simulated
+VLM, which reads the segmentation buffer. Roles that are ``geometric`` share one instance, which sees
 each frame once.
 """
 
@@ -138,11 +138,10 @@ def build_amov3d(
     elif config.vlm == "geometric":
         vlm = geometric  # type: ignore[assignment]
     else:
-        fallback: VisionLanguageModel
-        if segmentation_source is not None:
-            fallback = SimulatedVLM(segmentation_source, params=sim)
-        else:
-            fallback = geometric if geometric is not None else HeuristicReasoner(params=sim.reasoning)
+        # Never the simulated VLM: it reads the segmentation buffer, which a real robot does not have.
+        fallback: VisionLanguageModel = (
+            geometric if geometric is not None else HeuristicReasoner(params=sim.reasoning)
+        )
         vlm = _http_vlm(config, fallback)
 
     if config.detector == "simulated":

@@ -3,8 +3,10 @@
 Implements :class:`~visograsp_bt.perception.interfaces.VisionLanguageModel` (paper §IV-B): the image goes
 as a base64 PNG data URL, the answer is constrained by a JSON schema (``response_format``) and validated
 again here. Invalid answers are re-asked with the validation error in the conversation (bounded); when
-the server stays unusable the client answers from ``fallback`` (source ``"fallback: <why>"``) or raises a
-:class:`VLMError` subclass. It never lets a raw transport exception escape.
+the server stays unusable the client answers from ``fallback`` (source ``"fallback: <why>"``, and a
+warning in the log) or raises a :class:`VLMError` subclass. It never lets a raw transport exception escape.
+Each question has a deadline for the whole call (``call_deadline_s``: every HTTP attempt, retry, backoff
+and re-ask); a cancelled call (:mod:`visograsp_bt.core.cancel`) raises :class:`VLMCancelledError`.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import os
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import Any, TypeVar
 
 import numpy as np
@@ -60,6 +62,7 @@ from visograsp_bt.perception.vlm_prompts import (
 from visograsp_bt.perception.vlm_transport import (
     RetryPolicy,
     VLMAnswerError,
+    VLMCancelledError,
     VLMError,
     VLMModelNotFoundError,
     VLMRequestError,
@@ -72,6 +75,7 @@ __all__ = [
     "OpenAICompatibleVLM",
     "VLMAnswerError",
     "VLMCall",
+    "VLMCancelledError",
     "VLMError",
     "VLMModelNotFoundError",
     "VLMRequestError",
@@ -92,7 +96,9 @@ class HttpVLMConfig:
         model: the served model name (vLLM ``--served-model-name``, Ollama tag such as ``qwen2.5vl:7b``).
         api_key_env: name of the environment variable holding the API key (read once at construction,
             sent as ``Authorization: Bearer``, never logged). Unset or empty: no header.
-        timeout_s: socket timeout of one HTTP attempt.
+        timeout_s: socket timeout of one HTTP attempt (connect, and each read).
+        call_deadline_s: deadline of one whole question (all HTTP attempts, retries, backoff and
+            re-asks); past it the question fails (or goes to the fallback), however the server trickles.
         max_retries: retries of one request on connection errors, timeouts, HTTP 408/429/5xx.
         backoff_s: wait before the first retry, doubled before each further one.
         max_reasks: extra turns that send a rejected answer's validation error back to the model.
@@ -115,6 +121,7 @@ class HttpVLMConfig:
     model: str = "Qwen/Qwen2.5-VL-7B-Instruct"
     api_key_env: str = "VISOGRASP_VLM_API_KEY"
     timeout_s: float = 60.0
+    call_deadline_s: float = 120.0
     max_retries: int = 2
     backoff_s: float = 1.0
     max_reasks: int = 2
@@ -129,6 +136,7 @@ class HttpVLMConfig:
     target_match: float = 0.75
 
     def __post_init__(self) -> None:
+        _check_field_types(self)
         if not self.base_url.startswith(("http://", "https://")):
             raise UserInputError(
                 f"HttpVLMConfig.base_url {self.base_url!r}: must start with http:// or https://"
@@ -137,6 +145,7 @@ class HttpVLMConfig:
             raise UserInputError("HttpVLMConfig.model: must name the served model")
         positive = {
             "timeout_s": self.timeout_s,
+            "call_deadline_s": self.call_deadline_s,
             "max_tokens": self.max_tokens,
             "max_image_side_px": self.max_image_side_px,
             "max_objects": self.max_objects,
@@ -152,11 +161,31 @@ class HttpVLMConfig:
             "unavailable_cooldown_s": self.unavailable_cooldown_s,
         }
         for name, value in positive.items():
-            if not value > 0:
-                raise UserInputError(f"HttpVLMConfig.{name} = {value!r}: must be > 0")
+            if not 0 < value < float("inf"):
+                raise UserInputError(f"HttpVLMConfig.{name} = {value!r}: must be a finite number > 0")
         for name, value in non_negative.items():
-            if not value >= 0:
-                raise UserInputError(f"HttpVLMConfig.{name} = {value!r}: must be >= 0")
+            if not 0 <= value < float("inf"):
+                raise UserInputError(f"HttpVLMConfig.{name} = {value!r}: must be a finite number >= 0")
+
+
+_FIELD_TYPES: dict[str, tuple[type, ...]] = {
+    "str": (str,),
+    "float": (int, float),
+    "int": (int,),
+    "bool": (bool,),
+    "str | None": (str, type(None)),
+}
+
+
+def _check_field_types(config: HttpVLMConfig) -> None:
+    """Refuse a value of the wrong type (e.g. ``timeout_s: abc`` in a perception file) by name."""
+    for f in fields(config):
+        value = getattr(config, f.name)
+        allowed = _FIELD_TYPES[str(f.type)]
+        if isinstance(value, bool) and bool not in allowed or not isinstance(value, allowed):
+            raise UserInputError(
+                f"HttpVLMConfig.{f.name} = {value!r}: must be {f.type}, not {type(value).__name__}"
+            )
 
 
 @dataclass(frozen=True)
@@ -167,7 +196,7 @@ class VLMCall:
         question: "describe", "find_occluder" or "removal_order".
         started_unix_s: wall-clock start time.
         latency_s: total time including retries, re-asks and the fallback.
-        outcome: "ok", "fallback" or "error".
+        outcome: "ok", "fallback", "error" or "cancelled".
         source: "http:<model>", "fallback: <why>", or "none" (raised).
         http_attempts: HTTP requests sent (retries included).
         reasks: answers rejected and re-asked.
@@ -223,6 +252,10 @@ class OpenAICompatibleVLM:
     def __repr__(self) -> str:
         key = "set" if self._api_key else "unset"
         return f"OpenAICompatibleVLM(url={self._url!r}, model={self.config.model!r}, api_key={key})"
+
+    @property
+    def _fallback_name(self) -> str:
+        return type(self._fallback).__name__
 
     @property
     def calls(self) -> tuple[VLMCall, ...]:
@@ -319,7 +352,13 @@ class OpenAICompatibleVLM:
         tally = _Tally()
         try:
             self._check_cooldown()
-            result = self._converse(messages, schema, convert, tally)
+            deadline_s = time.monotonic() + self.config.call_deadline_s
+            result = self._converse(messages, schema, convert, tally, deadline_s)
+        except VLMCancelledError as error:
+            tally.http_attempts += error.attempts
+            tally.detail = str(error)
+            self._record(question, started_unix_s, start, "cancelled", "none", tally)
+            raise
         except VLMError as error:
             if isinstance(error, VLMUnavailableError) and error.attempts:
                 self._unavailable_until_s = time.monotonic() + self.config.unavailable_cooldown_s
@@ -329,7 +368,9 @@ class OpenAICompatibleVLM:
             if self._fallback is None:
                 self._record(question, started_unix_s, start, "error", "none", tally)
                 raise
-            LOG.warning("VLM %s failed, using the fallback: %s", question, error)
+            LOG.warning(
+                "VLM %s failed, answered by the fallback %s: %s", question, self._fallback_name, error
+            )
             result = on_fallback(self._fallback, str(error))
             self._record(question, started_unix_s, start, "fallback", f"fallback: {error}", tally)
             return result
@@ -350,6 +391,7 @@ class OpenAICompatibleVLM:
         schema: type[BaseModel],
         convert: Callable[[Any], T],
         tally: _Tally,
+        deadline_s: float,
     ) -> T:
         headers = {"Authorization": f"Bearer {self._api_key}"} if self._api_key else {}
         payload: dict[str, Any] = {
@@ -369,6 +411,7 @@ class OpenAICompatibleVLM:
                 headers,
                 model=self.config.model,
                 policy=self._policy,
+                deadline_s=deadline_s,
             )
             tally.http_attempts += reply.attempts
             try:
