@@ -3,6 +3,10 @@
 The YAML is composed with PyYAML's node API (``SafeLoader``), so every node, parameter and key keeps
 its start mark; includes and named subtrees are expanded here, with cycle detection. Parameters
 (``${name}``) are substituted later by the loader, once command-line overrides are known.
+
+Before composing, the event stream is checked: YAML aliases (``*name``, merge keys ``<<: *name``) are
+refused, since a few lines of them expand into billions of values (an "alias bomb") or into a value that
+contains itself, and nesting is bounded by :data:`MAX_NESTING` (PyYAML composes recursively).
 """
 
 from __future__ import annotations
@@ -24,6 +28,12 @@ NODE_FIELDS = ("name", "inputs", "outputs", "child", "children")
 
 INCLUDE_KEY = "include"
 SUBTREE_KEY = "subtree"
+
+MAX_NESTING = 100
+"""Deepest YAML nesting (mappings and lists inside each other) a tree file may have; a decorator takes 2."""
+
+MAX_INCLUDE_DEPTH = 16
+"""Longest chain of files including each other."""
 
 
 class TreeFileError(UserInputError):
@@ -140,13 +150,13 @@ class _FileParser:
         return Where(self.shown, node.start_mark.line + 1)
 
     def parse(self) -> TreeFile:
-        try:
-            text = self.path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise TreeFileError(f"cannot read tree file: {exc.strerror}", file=self.shown) from exc
+        if len(self.stack) > MAX_INCLUDE_DEPTH:
+            raise TreeFileError(f"includes nested deeper than {MAX_INCLUDE_DEPTH} files", file=self.shown)
+        text = _read_text(self.path, self.shown)
         self.tree.description = _header_comment(text)
-        self.loader = yaml.SafeLoader(text)
         try:
+            _check_events(text, self.shown)
+            self.loader = yaml.SafeLoader(text)
             top = self.loader.get_single_node()
         except yaml.YAMLError as exc:
             mark = getattr(exc, "problem_mark", None)
@@ -303,6 +313,46 @@ class _FileParser:
         else:
             raise where.error(f"{ref['file']} has no 'root:'; name one of its subtrees with 'subtree:'")
         return _renamed(found, ref.get("name"))
+
+
+def _read_text(path: Path, shown: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise TreeFileError(f"cannot read tree file: {exc.strerror}", file=shown) from exc
+    except UnicodeDecodeError as exc:
+        raise TreeFileError(
+            f"not a UTF-8 text file (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})", file=shown
+        ) from exc
+
+
+def _check_events(text: str, shown: Path) -> None:
+    """Refuse aliases and too deep nesting, from the parser's events (no recursion, nothing built).
+
+    Raises:
+        TreeFileError: an alias, or nesting deeper than :data:`MAX_NESTING`.
+        yaml.YAMLError: a syntax error (reported by the caller).
+    """
+    depth = 0
+    for event in yaml.parse(text, Loader=yaml.SafeLoader):
+        line = event.start_mark.line + 1
+        if isinstance(event, yaml.AliasEvent):
+            raise TreeFileError(
+                f"YAML alias '*{event.anchor}' is not allowed in tree files (aliases can expand without "
+                "bound or refer to themselves); write the value out, or share it as a ${parameter}",
+                file=shown,
+                line=line,
+            )
+        if isinstance(event, yaml.CollectionStartEvent):
+            depth += 1
+            if depth > MAX_NESTING:
+                raise TreeFileError(
+                    f"nested deeper than {MAX_NESTING} levels; split the tree into subtrees or files",
+                    file=shown,
+                    line=line,
+                )
+        elif isinstance(event, yaml.CollectionEndEvent):
+            depth -= 1
 
 
 def _check_keys(ref: dict[str, Any], allowed: tuple[str, ...], where: Where, what: str) -> None:
