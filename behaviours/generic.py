@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
 from py_trees.common import Status
 
 from behaviours.base import ErrorCode, Leaf, Port
+from visograsp_bt.executive.param_types import NON_NEGATIVE
 
 STATUS_BY_NAME: Mapping[str, Status] = {s.name: s for s in (Status.SUCCESS, Status.FAILURE, Status.RUNNING)}
 """Statuses a stub may return, by name as written in tree files."""
@@ -82,7 +83,7 @@ class WaitSimTime(Leaf):
     class Params:
         """Parameters of WaitSimTime."""
 
-        duration_s: float
+        duration_s: Annotated[float, NON_NEGATIVE]
         """How long to wait (s of run time)."""
 
     def __init__(self, name: str, params: Any = None, *, remap: Mapping[str, str] | None = None) -> None:

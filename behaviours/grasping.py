@@ -8,7 +8,7 @@ Services (``setup`` kwargs): ``world`` (arm, gripper), ``grasp_generator``
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 from py_trees.common import Status
@@ -18,6 +18,7 @@ from drivers.grasp_execution import GraspExecution, GraspExecutionParams, GraspO
 from drivers.protocols import MotionError
 from visograsp_bt.core.transforms import Mat4, rotation_angle_rad
 from visograsp_bt.core.types import GraspPose, GraspSet, RGBDFrame, SceneObject
+from visograsp_bt.executive.param_types import NON_NEGATIVE, UNIT_INTERVAL
 from visograsp_bt.grasping.criteria import ExecutionCriteria, should_execute
 from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
@@ -182,9 +183,9 @@ class GraspCriteriaMet(Leaf):
     class Params:
         """Parameters of GraspCriteriaMet."""
 
-        q_max: float = ExecutionCriteria.q_max
+        q_max: Annotated[float, UNIT_INTERVAL] = ExecutionCriteria.q_max
         """Quality threshold q_max (criterion i)."""
-        kappa_max: float = ExecutionCriteria.kappa_max
+        kappa_max: Annotated[float, NON_NEGATIVE] = ExecutionCriteria.kappa_max
         """Baseline-precision threshold kappa_max (criterion ii)."""
 
     def update(self) -> Status:

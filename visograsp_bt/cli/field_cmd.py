@@ -15,14 +15,20 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
+from visograsp_bt.cli.checks import check_output_file, seed_arg
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.planning.velocity_field import DEFAULT_RADIUS_M
 
 DEFAULT_SEED = 0
 """Trial seed (initial-view jitter, depth noise) when ``--seed`` is not given."""
+
+
+FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
+"""Formats ``field plot --out`` can write (by suffix)."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,14 +39,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     plot = sub.add_parser("plot", help="draw the field, occluders and trajectories (paper Fig. 3) into a PNG")
     plot.add_argument("--scene", required=True, help="bundled scene name or scene file path")
     plot.add_argument("--out", required=True, help="output PNG path")
-    plot.add_argument("--seed", type=int, default=DEFAULT_SEED, help="trial seed (settling)")
+    plot.add_argument("--seed", type=seed_arg, default=DEFAULT_SEED, help="trial seed (settling)")
     plot.add_argument(
         "--radius-m", type=float, default=None, help="R_s in metres (default 0.3, the public code's)"
     )
     plot.set_defaults(func=_plot)
     ev = sub.add_parser("eval", help="follow the field with the simulated arm; print the scores as JSON")
     ev.add_argument("--scene", required=True, help="bundled scene name or scene file path")
-    ev.add_argument("--seed", type=int, default=DEFAULT_SEED, help="trial seed (initial-view jitter, noise)")
+    ev.add_argument(
+        "--seed", type=seed_arg, default=DEFAULT_SEED, help="trial seed (initial-view jitter, noise)"
+    )
     ev.add_argument(
         "--boxes",
         choices=("perception", "ground_truth"),
@@ -66,6 +74,7 @@ def _radius(args: argparse.Namespace) -> float:
 
 def _plot(args: argparse.Namespace) -> int:
     try:
+        check_output_file("--out", Path(args.out), FIGURE_SUFFIXES)
         from drivers.pybullet.trial import SimTrial
         from visograsp_bt.cli.field_figure import FieldPanel, draw_field_figure
         from visograsp_bt.core.types import SceneObject

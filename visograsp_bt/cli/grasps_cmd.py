@@ -19,6 +19,7 @@ import numpy as np
 from drivers.grasp_execution import GraspExecution, GraspExecutionParams, GraspPhase
 from drivers.pybullet.scene_builder import INITIAL_VIEW_RADIUS_M, workspace_center
 from drivers.pybullet.trial import SimTrial
+from visograsp_bt.cli.checks import seed_arg
 from visograsp_bt.core.transforms import make_transform
 from visograsp_bt.core.types import OrientedBox, RGBDFrame, SceneObject, backproject_pixels
 from visograsp_bt.core.views import INITIAL_AZIMUTH_DEG, INITIAL_ELEVATION_DEG, view_on_sphere
@@ -100,7 +101,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "--views", type=int, nargs="+", default=[1, 3], help="numbers of fused views (default 1 3)"
     )
     ev.add_argument("--classes", nargs="+", default=list(CLASSES), help="classes to run (default all)")
-    ev.add_argument("--seed", type=int, default=0, help="first trial seed")
+    ev.add_argument("--seed", type=seed_arg, default=0, help="first trial seed")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.set_defaults(func=run_eval)
 

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from visograsp_bt.cli.checks import seed_arg
 from visograsp_bt.core.views import INITIAL_AZIMUTH_DEG, INITIAL_ELEVATION_DEG, view_on_sphere
 from visograsp_bt.errors import UserInputError
 
@@ -44,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--scene", required=True, help="bundled scene name (see `visograsp scenes`) or a scene file"
     )
     p.add_argument("--views", type=int, default=5, help="number of views along the fixed path (default 5)")
-    p.add_argument("--seed", type=int, default=0, help="trial seed (initial-view jitter, noise)")
+    p.add_argument("--seed", type=seed_arg, default=0, help="trial seed (initial-view jitter, noise)")
     p.add_argument(
         "--noise", action="store_true", help="camera depth noise plus flying pixels at object edges"
     )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -11,6 +12,13 @@ from pathlib import Path
 import yaml
 
 from visograsp_bt import REPO_ROOT
+from visograsp_bt.cli.checks import (
+    RUN_FILES,
+    check_run_folder,
+    make_run_folder,
+    positive_seconds_arg,
+    seed_arg,
+)
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.loader import parse_set_args
 from visograsp_bt.executive.sim_trial_run import DEFAULT_TREE, TrialOptions, run_trial
@@ -36,7 +44,8 @@ def add_trial_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--depth-noise", action="store_true", help="simulate depth-sensor noise")
     parser.add_argument(
-        "--max-sim-time", type=float, default=TrialOptions.max_sim_time_s, help="sim-time budget (s)"
+        "--max-sim-time", type=positive_seconds_arg, default=TrialOptions.max_sim_time_s,
+        help="sim-time budget (s)",
     )
 
 
@@ -49,8 +58,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     parser.add_argument(
         "--tree", type=Path, default=DEFAULT_TREE, help="tree file (default: trees/viso_grasp.yaml)"
     )
-    parser.add_argument("--seed", type=int, default=0, help="trial seed")
+    parser.add_argument("--seed", type=seed_arg, default=0, help="trial seed (>= 0)")
     parser.add_argument("--out", type=Path, help="output folder (default: a new folder under logs/)")
+    parser.add_argument("--overwrite", action="store_true", help="replace the finished run in --out")
     parser.add_argument("--no-record", action="store_true", help="skip the MCAP recording")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
     add_trial_arguments(parser)
@@ -88,8 +98,15 @@ def trial_options(
 
 
 def run_command(args: argparse.Namespace) -> int:
-    """Run the trial; exit 0 when the target was held, 1 when not, 2 on bad input."""
+    """Run the trial; exit 0 when the target was held, 1 when not, 2 on bad input.
+
+    Bad input found once the run folder exists (the tree, the perception backends) removes the folder
+    again when this command created it.
+    """
+    created = False
     try:
+        if args.out is not None:
+            check_run_folder("--out", args.out, overwrite=args.overwrite)
         scene, hidden = resolve_scene(args.scene)
         options = trial_options(
             args, tree=args.tree, seed=args.seed, progress=not args.quiet, record=not args.no_record
@@ -98,8 +115,13 @@ def run_command(args: argparse.Namespace) -> int:
             args.out
             or LOGS_DIR / f"{time.strftime('%Y%m%d-%H%M%S')}-{scene.name}-{args.tree.stem}-s{args.seed}"
         )
+        created = make_run_folder("--out", out)
+        for name in RUN_FILES:  # a replaced run's files must not survive next to the new ones
+            (out / name).unlink(missing_ok=True)
         result = run_trial(scene, options, out, hidden_target=hidden)
     except UserInputError as exc:
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
         print(f"visograsp: {exc}", file=sys.stderr)
         return 2
     summary = {

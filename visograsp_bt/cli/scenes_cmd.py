@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 from rich.console import Console
 from rich.table import Table
 
+from visograsp_bt.cli.checks import seed_arg
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.scenes.resolve import resolve_scene
 from visograsp_bt.scenes.schema import bundled_scene_names, load_scene
@@ -48,13 +49,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     show.add_argument(
         "--out", type=Path, required=True, help="directory for color.png, depth.png, segmentation.png"
     )
-    show.add_argument("--seed", type=int, default=0, help="trial seed (initial-view jitter)")
+    show.add_argument("--seed", type=seed_arg, default=0, help="trial seed (initial-view jitter)")
     show.add_argument("--width", type=int, default=SHOW_WIDTH_PX, help="image width (px)")
     show.add_argument("--height", type=int, default=SHOW_HEIGHT_PX, help="image height (px)")
     show.set_defaults(func=show_scene)
     gen = sub.add_parser("generate", help="write a random scene file (target: the least visible object)")
     gen.add_argument("kind", choices=["pile", "packed"], help="clutter type (VGN)")
-    gen.add_argument("--seed", type=int, default=0, help="random seed")
+    gen.add_argument("--seed", type=seed_arg, default=0, help="random seed")
     gen.add_argument("--objects", type=int, default=6, help="number of objects")
     gen.add_argument("--out", type=Path, required=True, help="scene file to write (YAML)")
     gen.set_defaults(func=generate_scene)

@@ -9,12 +9,16 @@ from pathlib import Path
 
 import py_trees
 
+from visograsp_bt.cli.checks import check_output_file
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.loader import ERROR_DEFAULTS, LoadedTree, load_tree, parse_set_args
 from visograsp_bt.executive.node_docs import describe_type
 from visograsp_bt.executive.registry import default_registry
 
 GRAPHVIZ = "dot"
+
+DOT_SUFFIXES = (".svg", ".png", ".pdf", ".dot")
+"""Formats ``tree show --dot`` writes (by suffix; ``.dot`` is the graphviz source)."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -51,6 +55,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
 def show_tree(args: argparse.Namespace) -> int:
     """Print the validated tree; exit code 2 on a bad file."""
     try:
+        if args.dot is not None:
+            check_output_file("--dot", args.dot, DOT_SUFFIXES)
         tree = load_tree(args.file, overrides=parse_set_args(args.overrides), provided_keys=args.provide)
     except UserInputError as exc:
         print(f"visograsp: {exc}", file=sys.stderr)
@@ -110,7 +116,6 @@ def _arrow(port: str, key: str) -> str:
 def write_dot(tree: LoadedTree, out: Path) -> str:
     """Render the tree with graphviz, or write the ``.dot`` source when ``dot`` is not installed."""
     graph = py_trees.display.dot_tree(tree.root)
-    out.parent.mkdir(parents=True, exist_ok=True)
     if shutil.which(GRAPHVIZ) is None:
         source = out.with_suffix(".dot")
         source.write_text(graph.to_string(), encoding="utf-8")

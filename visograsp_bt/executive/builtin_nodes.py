@@ -8,11 +8,12 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import py_trees
 from py_trees.behaviour import Behaviour
 
+from visograsp_bt.executive.param_types import POSITIVE
 from visograsp_bt.executive.sim_decorators import BlackboardGuard, RateLimit, SimTimeout
 
 ParallelPolicyName = Literal["success_on_all", "success_on_one", "success_on_selected"]
@@ -64,7 +65,7 @@ class RepeatParams:
 class TimeoutParams:
     """Parameters of Timeout."""
 
-    duration_s: float
+    duration_s: Annotated[float, POSITIVE]
     """Budget on the run's clock (s) for the child to finish."""
 
 
@@ -72,7 +73,7 @@ class TimeoutParams:
 class RateLimitParams:
     """Parameters of RateLimit."""
 
-    period_s: float
+    period_s: Annotated[float, POSITIVE]
     """Minimum run time between two starts of the child (s)."""
 
 

@@ -127,9 +127,10 @@ def load_tree(
     tree_file = parse_tree_file(path)
     registry = registry or default_registry()
     defaults = {k: v.value for k, v in tree_file.parameters.items()}
+    _check_no_references(tree_file)
     parameters = _apply_overrides(defaults, overrides or {}, tree_file)
     py_trees.blackboard.Blackboard.clear()
-    builder = _Builder(registry, parameters)
+    builder = _Builder(registry, parameters, overridden=overrides or {})
     assert tree_file.root is not None
     root = builder.build(tree_file.root, parent_path="")
     initial = {k: builder.substitute(v.value, v.where) for k, v in tree_file.blackboard.items()}
@@ -151,6 +152,15 @@ def load_tree(
     )
 
 
+def _check_no_references(tree: TreeFile) -> None:
+    """Parameter values are plain: a ``${...}`` in one would never be substituted."""
+    for name, value in tree.parameters.items():
+        if "${" in str(value.value):
+            raise value.where.error(
+                f"parameter '{name}' = {value.value!r}: a parameter's value cannot refer to parameters"
+            )
+
+
 def _apply_overrides(
     defaults: dict[str, Any], overrides: Mapping[str, str], tree: TreeFile
 ) -> dict[str, Any]:
@@ -159,6 +169,8 @@ def _apply_overrides(
         if name not in defaults:
             known = ", ".join(sorted(defaults)) or "none"
             raise UserInputError(f"--set {name}: {tree.path} has no parameter '{name}'; parameters: {known}")
+        if "${" in text:
+            raise UserInputError(f"--set {name}={text}: a value cannot refer to parameters")
         try:
             out[name] = parse_override(text, defaults[name])
         except ValueError as exc:
@@ -177,9 +189,12 @@ class _Read:
 class _Builder:
     """Builds behaviours from node definitions and collects leaf metadata and blackboard use."""
 
-    def __init__(self, registry: Registry, parameters: dict[str, Any]) -> None:
+    def __init__(
+        self, registry: Registry, parameters: dict[str, Any], overridden: Iterable[str] = ()
+    ) -> None:
         self.registry = registry
         self.parameters = parameters
+        self.overridden = set(overridden)
         self.leaves: list[LeafInfo] = []
         self.node_types: dict[str, str] = {}
         self.reads: list[_Read] = []
@@ -196,7 +211,10 @@ class _Builder:
         whole = PARAM_REF.fullmatch(value)
         if whole:
             return self._parameter(whole.group(1), where)
-        return PARAM_REF.sub(lambda m: str(self._parameter(m.group(1), where)), value)
+        text = PARAM_REF.sub(lambda m: str(self._parameter(m.group(1), where)), value)
+        if "${" in PARAM_REF.sub("", value):
+            raise where.error(f"{value!r}: '${{' starts no parameter reference; write ${{name}}")
+        return text
 
     def _parameter(self, name: str, where: Where) -> Any:
         if name not in self.parameters:
@@ -237,12 +255,14 @@ class _Builder:
             try:
                 values[fname] = coerce(value, hints[fname])
             except (TypeError, ValueError) as exc:
-                raise raw.where.error(f"{label}: parameter '{fname}' {exc}") from exc
+                ref = PARAM_REF.fullmatch(raw.value) if isinstance(raw.value, str) else None
+                origin = f" (from --set {ref.group(1)})" if ref and ref.group(1) in self.overridden else ""
+                raise raw.where.error(f"{label}: parameter '{fname}'{origin} {exc}") from exc
         return node_type.params(**values)
 
     def build(self, node: NodeDef, parent_path: str) -> Behaviour:
         node_type = self.node_type(node)
-        name = node.name or node.type
+        name = str(self.substitute(node.name, node.where)) if node.name else node.type
         path = f"{parent_path}{PATH_SEPARATOR}{name}" if parent_path else name
         self.node_types[path] = node.type
         label = f"{node.type} '{name}'"
@@ -335,4 +355,4 @@ def _check_reads(builder: _Builder, initial_keys: set[str]) -> None:
 
 
 def _type_hints(params: type) -> dict[str, Any]:
-    return typing.get_type_hints(params)
+    return typing.get_type_hints(params, include_extras=True)

@@ -36,7 +36,7 @@ def field_docs(cls: type) -> dict[str, str]:
 
 
 def _param_lines(params: type) -> list[str]:
-    hints = typing.get_type_hints(params)
+    hints = typing.get_type_hints(params, include_extras=True)
     docs = field_docs(params)
     lines = []
     for f in dataclasses.fields(params):

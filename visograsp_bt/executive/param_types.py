@@ -1,13 +1,17 @@
 """Type checks for parameter values from tree files and ``--set`` overrides.
 
-Supported declared types: ``bool``, ``int``, ``float`` (ints accepted), ``str``, ``Literal[...]``,
-``tuple[T, ...]``, ``tuple[A, B]``, ``list[T]``, ``T | None`` and ``Any``.
+Supported declared types: ``bool``, ``int``, ``float`` (ints accepted; never NaN; ``.inf`` is allowed,
+e.g. to switch a threshold off), ``str``, ``Literal[...]``, ``tuple[T, ...]``, ``tuple[A, B]``,
+``list[T]``, ``T | None``, ``Any`` and ``Annotated[float, Range(...)]`` (or int) for a bounded number,
+e.g. ``duration_s: Annotated[float, POSITIVE]``.
 """
 
 from __future__ import annotations
 
+import math
 import types
 import typing
+from dataclasses import dataclass
 from typing import Any
 
 import yaml
@@ -16,8 +20,46 @@ TRUE_WORDS = ("true", "yes", "on", "1")
 FALSE_WORDS = ("false", "no", "off", "0")
 
 
+@dataclass(frozen=True)
+class Range:
+    """Bounds of a numeric parameter, declared as ``Annotated[float, Range(...)]``.
+
+    Attributes:
+        low: smallest allowed value (None: unbounded).
+        high: largest allowed value (None: unbounded).
+        low_open: ``low`` itself is not allowed (e.g. a duration that must be > 0).
+
+    """
+
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+
+    def check(self, value: float) -> None:
+        """Raise TypeError "must be ..." when ``value`` is outside."""
+        too_low = self.low is not None and (value <= self.low if self.low_open else value < self.low)
+        too_high = self.high is not None and value > self.high
+        if too_low or too_high:
+            raise TypeError(f"must be {self}, got {value!r}")
+
+    def __str__(self) -> str:
+        if self.low is not None and self.high is not None:
+            return f"in {'(' if self.low_open else '['}{self.low:g}, {self.high:g}]"
+        if self.low is not None:
+            return f"{'>' if self.low_open else '>='} {self.low:g}"
+        return f"<= {self.high:g}" if self.high is not None else "any number"
+
+
+POSITIVE = Range(0.0, low_open=True)
+NON_NEGATIVE = Range(0.0)
+UNIT_INTERVAL = Range(0.0, 1.0)
+
+
 def type_label(tp: Any) -> str:
-    """Readable name of a declared type (``float``, ``tuple[str, ...]``)."""
+    """Readable name of a declared type (``float``, ``tuple[str, ...]``, ``float >= 0``)."""
+    if typing.get_origin(tp) is typing.Annotated:
+        base, *extras = typing.get_args(tp)
+        return " ".join([type_label(base), *(str(e) for e in extras if isinstance(e, Range))])
     if isinstance(tp, type) and not typing.get_args(tp):
         return tp.__name__
     return str(tp).replace("typing.", "")
@@ -36,6 +78,8 @@ def coerce(value: Any, tp: Any) -> Any:
     origin = typing.get_origin(tp)
     if tp is Any:
         return value
+    if origin is typing.Annotated:
+        return _coerce_annotated(value, tp)
     if origin in (typing.Union, types.UnionType):
         return _coerce_union(value, tp)
     if origin is typing.Literal:
@@ -45,8 +89,14 @@ def coerce(value: Any, tp: Any) -> Any:
         raise TypeError(f"must be one of {options}, got {_describe(value)}")
     if origin in (tuple, list):
         return _coerce_sequence(value, tp)
+    return _coerce_scalar(value, tp)
+
+
+def _coerce_scalar(value: Any, tp: Any) -> Any:
     if tp is float:
         if isinstance(value, int | float) and not isinstance(value, bool):
+            if math.isnan(value):
+                raise TypeError(f"must be a number, got {value!r}")
             return float(value)
     elif tp is int:
         if isinstance(value, int) and not isinstance(value, bool):
@@ -54,6 +104,15 @@ def coerce(value: Any, tp: Any) -> Any:
     elif isinstance(tp, type) and isinstance(value, tp):
         return value
     raise TypeError(f"must be {type_label(tp)}, got {_describe(value)}")
+
+
+def _coerce_annotated(value: Any, tp: Any) -> Any:
+    base, *extras = typing.get_args(tp)
+    value = coerce(value, base)
+    for extra in extras:
+        if isinstance(extra, Range):
+            extra.check(value)
+    return value
 
 
 def _coerce_union(value: Any, tp: Any) -> Any:
@@ -101,9 +160,12 @@ def parse_override(text: str, default: Any) -> Any:
             raise ValueError(f"expected an integer, got {text!r}") from None
     if isinstance(default, float):
         try:
-            return float(text)
+            number = float(text)
         except ValueError:
             raise ValueError(f"expected a number, got {text!r}") from None
+        if math.isnan(number):
+            raise ValueError(f"expected a number, got {text!r}")
+        return number
     if isinstance(default, str) or default is None:
         return text
     value = yaml.safe_load(text)

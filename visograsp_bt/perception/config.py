@@ -91,7 +91,16 @@ class PerceptionConfig:
             raise UserInputError(
                 f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}"
             )
-        return PerceptionConfig(**dict(data))
+        for key in sorted((known - {"http_vlm"}) & set(data)):
+            if not isinstance(data[key], str | None):
+                raise UserInputError(f"{where}: {key} must be a string, got {data[key]!r}")
+        try:
+            config = PerceptionConfig(**dict(data))
+            if "http_vlm" in data:
+                _http_vlm_config(config)  # its errors name the file now, not at the first question
+        except UserInputError as exc:
+            raise UserInputError(f"{where}: {exc}") from exc
+        return config
 
     def uses(self, backend: str) -> bool:
         """Whether any role uses ``backend``."""
@@ -106,13 +115,23 @@ def _simulated_source(source: SegmentationSource | None, role: str) -> Segmentat
     return source
 
 
+def _http_vlm_config(config: PerceptionConfig) -> Any:
+    """The validated ``HttpVLMConfig`` of ``config.http_vlm``."""
+    module = importlib.import_module("visograsp_bt.perception.vlm_http")
+    if not isinstance(config.http_vlm, Mapping):
+        raise UserInputError(f"http_vlm must be a mapping of settings, got {config.http_vlm!r}")
+    allowed = {f.name for f in fields(module.HttpVLMConfig)}
+    unknown = sorted(str(k) for k in set(config.http_vlm) - allowed)
+    if unknown:
+        raise UserInputError(
+            f"http_vlm has unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(allowed))}"
+        )
+    return module.HttpVLMConfig(**dict(config.http_vlm))
+
+
 def _http_vlm(config: PerceptionConfig, fallback: VisionLanguageModel) -> VisionLanguageModel:
     module = importlib.import_module("visograsp_bt.perception.vlm_http")
-    allowed = {f.name for f in fields(module.HttpVLMConfig)}
-    unknown = sorted(set(config.http_vlm) - allowed)
-    if unknown:
-        raise UserInputError(f"perception config: http_vlm has unknown key(s) {', '.join(unknown)}")
-    return module.OpenAICompatibleVLM(module.HttpVLMConfig(**dict(config.http_vlm)), fallback=fallback)
+    return module.OpenAICompatibleVLM(_http_vlm_config(config), fallback=fallback)
 
 
 def build_amov3d(
