@@ -149,3 +149,26 @@ def test_output_files_of_other_commands(tmp_path: Path, capsys: pytest.CaptureFi
     with pytest.raises(SystemExit) as exit_info:
         main(["field", "eval", "--scene", "paper-3-pringles", "--seed", "-5"])
     assert exit_info.value.code == 2
+
+
+def test_each_command_imports_only_its_module_and_no_simulator() -> None:
+    import subprocess
+    import sys
+
+    from visograsp_bt.cli import COMMAND_MODULE, COMMAND_MODULES, build_parser
+
+    parser = build_parser()
+    registered = next(a for a in parser._actions if a.dest == "command").choices  # type: ignore[attr-defined]
+    assert set(registered) == set(COMMAND_MODULE) and set(COMMAND_MODULE.values()) == set(COMMAND_MODULES)
+    code = (
+        "import sys; from visograsp_bt.cli import main; "
+        "main(['tree', 'show', 'trees/viso_grasp.yaml', '--provide', 'view_center', "
+        "'--provide', 'target_label']); "
+        "print('pybullet' in sys.modules, file=sys.stderr)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert "Tree 'viso_grasp'" in done.stdout and done.stderr.strip() == "False"  # no pybullet: no banner
+    quiet = subprocess.run(
+        [sys.executable, "-c", "import drivers.pybullet.world"], capture_output=True, text=True, timeout=120
+    )
+    assert quiet.stdout == "" and quiet.stderr == ""

@@ -323,7 +323,7 @@ def test_tree_types_documents_parameters_and_ports(capsys: pytest.CaptureFixture
     args = parser.parse_args(["tree", "types", "WaitSimTime", "ErrorCodesPresent"])
     assert args.func(args) == 0
     out = capsys.readouterr().out
-    assert "duration_s: float (required) -- How long to wait (s of run time)." in out
+    assert "duration_s: float >= 0 (required) -- How long to wait (s of run time)." in out
     assert "code: ErrorCode [key error_code]" in out and "error_msg: str" in out
     args = parser.parse_args(["tree", "types", "Wait"])
     assert args.func(args) == 2 and "did you mean" in capsys.readouterr().err

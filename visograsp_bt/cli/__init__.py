@@ -24,23 +24,40 @@ COMMAND_MODULES: tuple[str, ...] = (
 )
 """Sub-command modules, in the order ``visograsp --help`` lists them."""
 
+COMMAND_MODULE: dict[str, str] = {
+    "scenes": "visograsp_bt.cli.scenes_cmd",
+    "scene": "visograsp_bt.cli.scenes_cmd",
+    "tree": "visograsp_bt.cli.tree_cmd",
+    "logs": "visograsp_bt.cli.logs_cmd",
+    "vlm-check": "visograsp_bt.cli.vlm_cmd",
+    "field": "visograsp_bt.cli.field_cmd",
+    "grasps": "visograsp_bt.cli.grasps_cmd",
+    "perceive": "visograsp_bt.cli.perceive_cmd",
+    "run": "visograsp_bt.cli.run_cmd",
+    "bench": "visograsp_bt.cli.bench_cmd",
+}
+"""The module of each sub-command: a command imports only its own module (``tree show`` loads no
+simulator). A test checks it against what the modules register."""
+
 EXIT_USAGE = 2
 """Exit code for bad input (a malformed file, an unknown name): the error names the problem."""
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The top-level parser with every registered sub-command."""
+def build_parser(modules: Sequence[str] = COMMAND_MODULES) -> argparse.ArgumentParser:
+    """The top-level parser with the sub-commands of ``modules`` (all by default)."""
     parser = argparse.ArgumentParser(prog="visograsp", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in COMMAND_MODULES:
+    for name in modules:
         importlib.import_module(name).register(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``visograsp`` console script."""
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    command = argv[0] if argv else ""
+    parser = build_parser((COMMAND_MODULE[command],) if command in COMMAND_MODULE else COMMAND_MODULES)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
