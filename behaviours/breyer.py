@@ -29,6 +29,7 @@ from behaviours.base import ErrorCode, Leaf, Port
 from drivers.protocols import MotionError
 from visograsp_bt.core.transforms import Mat4, make_transform, rotation_angle_rad
 from visograsp_bt.core.types import GraspSet, OrientedBox, RGBDFrame, SceneObject
+from visograsp_bt.core.view_change import NEW_VIEW_DEG, NEW_VIEW_M, NewViewRule, ViewCounter
 from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
 from visograsp_bt.planning.information_gain import (
@@ -171,14 +172,15 @@ class IntegrateTsdf(Leaf):
         """Margin below the box (a little of the table) (m)."""
         margin_above_m: float = 0.10
         """Margin above the box (m)."""
-        new_view_m: float = 0.01
-        """A frame counts as a new view when the camera moved this far since the last counted one (m)."""
+        new_view_m: float = NEW_VIEW_M
+        """A frame counts as a new view when the camera moved this far since the last counted one (m)..."""
+        new_view_deg: float = NEW_VIEW_DEG
+        """... or turned this much (deg)."""
 
     def setup(self, **kwargs: Any) -> None:
         """Reset the view bookkeeping."""
         super().setup(**kwargs)
-        self._last_view: NDArray[np.float64] | None = None
-        self._views = 0
+        self._views = ViewCounter(NewViewRule(self.params.new_view_m, self.params.new_view_deg))
 
     def update(self) -> Status:
         """Integrate."""
@@ -195,13 +197,11 @@ class IntegrateTsdf(Leaf):
                 margin_above_m=self.params.margin_above_m,
                 params=params,
             )
-            self._last_view, self._views = None, 0
+            self._views.reset()
         volume.integrate(frame)
-        x = frame.T_world_camera[:3, 3]
-        if self._last_view is None or np.linalg.norm(x - self._last_view) > self.params.new_view_m:
-            self._last_view, self._views = x.copy(), self._views + 1
+        self._views.accept(frame.T_world_camera)
         self.write("tsdf", volume)
-        self.write("tsdf_views", self._views)
+        self.write("tsdf_views", self._views.count)
         return self.succeed("frame integrated")
 
     def _margins_low(self) -> NDArray[np.float64]:

@@ -10,14 +10,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Annotated, Any
 
-import numpy as np
 from py_trees.common import Status
 
 from behaviours.base import ErrorCode, Leaf, Port
 from drivers.grasp_execution import GraspExecution, GraspExecutionParams, GraspOutcome, GraspPhase
 from drivers.protocols import MotionError
-from visograsp_bt.core.transforms import Mat4, rotation_angle_rad
+from visograsp_bt.core.transforms import Mat4
 from visograsp_bt.core.types import GraspPose, GraspSet, RGBDFrame, SceneObject
+from visograsp_bt.core.view_change import NEW_VIEW_DEG, NEW_VIEW_M, NewViewRule, ViewCounter
 from visograsp_bt.executive.param_types import NON_NEGATIVE, UNIT_INTERVAL
 from visograsp_bt.grasping.criteria import ExecutionCriteria, should_execute
 from visograsp_bt.grasping.fusion import GraspBuffer
@@ -27,31 +27,13 @@ from visograsp_bt.perception.amov3d import Amov3D
 
 MAX_RANKED_GRASPS = 20
 """Fused grasps of the current target tried, best first, before SelectGrasp gives up (IK, bins)."""
-NEW_VIEW_M = 0.01
-"""A frame is a new view when the camera moved this far since the last one used (m)..."""
-NEW_VIEW_DEG = 3.0
-"""... or turned this much (deg)."""
 
 
-class _ViewGate:
+def _view_gate(new_view_m: float, new_view_deg: float) -> ViewCounter:
     """Tells new views from repeats: a frame from (almost) the camera pose of the last accepted one, with
-    no grasp attempt since (an attempt may change the scene), repeats that observation.
+    no grasp attempt since (the attempt number is the epoch: an attempt may change the scene), repeats it.
     """
-
-    def __init__(self, new_view_m: float, new_view_deg: float) -> None:
-        self.new_view_m, self.new_view_deg = new_view_m, new_view_deg
-        self._last: tuple[Mat4, int] | None = None
-
-    def accept(self, frame: RGBDFrame, attempt: int) -> bool:
-        """True (and remembered) for a new view, False for a repeat of the last accepted one."""
-        if self._last is not None:
-            T_last, attempt_last = self._last
-            moved = np.linalg.norm(frame.T_world_camera[:3, 3] - T_last[:3, 3]) > self.new_view_m
-            turned = np.degrees(rotation_angle_rad(T_last[:3, :3], frame.T_world_camera[:3, :3]))
-            if not moved and turned <= self.new_view_deg and attempt == attempt_last:
-                return False
-        self._last = (frame.T_world_camera, attempt)
-        return True
+    return ViewCounter(NewViewRule(moved_m=new_view_m, turned_deg=new_view_deg))
 
 
 def _attempt_number(leaf: Leaf) -> int:
@@ -85,13 +67,13 @@ class GenerateGrasps(Leaf):
         """Receive the ``grasp_generator``."""
         super().setup(**kwargs)
         self.generator: GraspGenerator = self.require(kwargs, "grasp_generator")
-        self._gate = _ViewGate(self.params.new_view_m, self.params.new_view_deg)
+        self._gate = _view_gate(self.params.new_view_m, self.params.new_view_deg)
         self._grasps: GraspSet | None = None
 
     def update(self) -> Status:
         """Generate on new views."""
         frame: RGBDFrame = self.read("frame")
-        new_view = self._gate.accept(frame, _attempt_number(self))
+        new_view = self._gate.accept(frame.T_world_camera, _attempt_number(self))
         if not new_view and self._grasps is not None:
             self.write("frame_grasps", self._grasps)
             return self.succeed("same view: grasps kept")
@@ -139,7 +121,7 @@ class FuseGrasps(Leaf):
         """Receive the ``grasp_buffer``."""
         super().setup(**kwargs)
         self.buffer: GraspBuffer = self.require(kwargs, "grasp_buffer")
-        self._gate = _ViewGate(self.params.new_view_m, self.params.new_view_deg)
+        self._gate = _view_gate(self.params.new_view_m, self.params.new_view_deg)
 
     def update(self) -> Status:
         """Fuse (new views only), carve, attribute, rank."""
@@ -149,7 +131,7 @@ class FuseGrasps(Leaf):
             self.buffer.prune(float("inf"))
             stats = self.buffer.update(self.read("frame_grasps"), frame.stamp_s)
             message = f"latest frame only: {stats.size} grasps"
-        elif self._gate.accept(frame, _attempt_number(self)):
+        elif self._gate.accept(frame.T_world_camera, _attempt_number(self)):
             self.buffer.carve_free_space(frame)
             stats = self.buffer.update(self.read("frame_grasps"), frame.stamp_s)
             message = f"fused a new view: {stats.size} grasps"

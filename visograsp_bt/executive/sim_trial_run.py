@@ -21,6 +21,7 @@ from drivers.pybullet.trial import SimTrial
 from drivers.pybullet.world import SimWorldConfig
 from visograsp_bt import REPO_ROOT
 from visograsp_bt.core.types import OrientedBox
+from visograsp_bt.core.view_change import ViewCounter
 from visograsp_bt.executive.loader import load_tree
 from visograsp_bt.executive.observers import Observer, TickInfo, TickLogger
 from visograsp_bt.executive.progress import ProgressPrinter
@@ -40,8 +41,6 @@ DEFAULT_TREE = REPO_ROOT / "trees" / "viso_grasp.yaml"
 PROVIDED_KEYS = ("target_label", "view_center")
 """Blackboard keys the trial writes before the first tick."""
 
-VIEW_CHANGE_M = 0.02
-"""A frame counts as a new view when the camera moved this far since the last counted view (m)."""
 
 
 @dataclass(frozen=True)
@@ -79,7 +78,7 @@ class _RunStats:
         self.vlm_calls = 0
         self.perception_updates = 0
         self.frame_tick_ms: list[float] = []
-        self._last_view: np.ndarray | None = None
+        self._views = ViewCounter()
         self.labels: dict[int, str] = {}
 
     def on_tick(self, info: TickInfo) -> None:
@@ -88,10 +87,8 @@ class _RunStats:
         frame = written.get("frame")
         if frame is not None:
             self.frame_tick_ms.append(info.wall_ms)
-            x = frame.T_world_camera[:3, 3]
-            if self._last_view is None or np.linalg.norm(x - self._last_view) > VIEW_CHANGE_M:
-                self.views += 1
-                self._last_view = x
+            self._views.accept(frame.T_world_camera)
+            self.views = self._views.count
         if "perception" in written:
             self.perception_updates += 1
         if "vlm_log" in written:
