@@ -49,20 +49,12 @@ class ErrorCode(enum.IntEnum):
     NONE = 0
     UNKNOWN = 1
     """A failure without a more specific reason."""
-    TIMEOUT = 2
-    """A budget on the run's clock ran out."""
-    DRIVER_FAULT = 3
-    """The world (arm, gripper, camera) refused or failed a command."""
-    MISSING_INPUT = 4
-    """A required blackboard input was never written."""
     INVALID_INPUT = 5
     """A blackboard input had an unusable value."""
     SERVICE_UNAVAILABLE = 6
     """A backend (VLM, detector) did not answer."""
     TARGET_NOT_FOUND = 100
     """The current target is not in the object list."""
-    TARGET_NOT_VISIBLE = 101
-    """The current target is not visible in the latest frame."""
     NO_GRASP = 110
     """No grasp candidate meets the criteria."""
     NO_IK = 111
@@ -71,8 +63,6 @@ class ErrorCode(enum.IntEnum):
     """The gripper closed on nothing or dropped the object."""
     MOTION_FAILED = 113
     """A motion ended with an error (collision, joint limit, trajectory)."""
-    FIELD_STAGNATED = 120
-    """The V-NBV field stagnated without meeting the execution criteria."""
     NO_OCCLUDER = 130
     """Occlusion reasoning found no plausible occluder."""
 

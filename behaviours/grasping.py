@@ -83,7 +83,7 @@ class GenerateGrasps(Leaf):
 
 
 class FuseGrasps(Leaf):
-    """RT-UMGF update (Eqs. 7-11): fuse this frame's grasps into the buffer, age out seen-through ones,
+    """RT-UMGF update (Eqs. 8-12): fuse this frame's grasps into the buffer, age out seen-through ones,
     attribute grasps to O' and publish each object's best (q*, kappa*). SUCCESS.
 
     Evidence comes from views: a frame taken from (almost) the same camera pose as the last fused one

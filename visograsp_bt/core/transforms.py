@@ -55,11 +55,6 @@ def apply(T_a_b: Mat4, p_b: ArrayLike) -> NDArray[np.float64]:
     return p @ T_a_b[:3, :3].T + T_a_b[:3, 3]
 
 
-def rotate(T_a_b: Mat4, v_b: ArrayLike) -> NDArray[np.float64]:
-    """Rotate direction vectors from frame ``b`` into frame ``a`` (no translation)."""
-    return np.asarray(v_b, dtype=float) @ T_a_b[:3, :3].T
-
-
 def from_pos_quat(position: ArrayLike, quat_xyzw: ArrayLike) -> Mat4:
     """Build ``T`` from a position and an ``(x, y, z, w)`` quaternion."""
     return make_transform(Rotation.from_quat(np.asarray(quat_xyzw, dtype=float)).as_matrix(), position)

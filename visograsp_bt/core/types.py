@@ -41,10 +41,6 @@ class CameraIntrinsics:
         """Orbbec Femto Mega-like colour intrinsics (about 69 x 55 deg field of view)."""
         return CameraIntrinsics(1280, 960, 920.0, 920.0, 640.0, 480.0).scaled(width, height)
 
-    def vertical_fov_deg(self) -> float:
-        """Vertical field of view in degrees."""
-        return float(np.degrees(2.0 * np.arctan2(self.height / 2.0, self.fy)))
-
     def pixels_of(
         self, p_camera: NDArray[np.float64]
     ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]:

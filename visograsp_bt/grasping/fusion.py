@@ -1,16 +1,16 @@
-"""RT-UMGF: the buffer of fused grasps and its per-frame update (paper §IV-D, Eqs. 7-11).
+"""RT-UMGF: the buffer of fused grasps and its per-frame update (paper §IV-D, Eqs. 8-12).
 
-Each frame's grasps are categorised against the buffer (Eqs. 7-9): a new grasp is *proximal* when the
+Each frame's grasps are categorised against the buffer (Eqs. 8-10): a new grasp is *proximal* when the
 nearest buffered contact lies within ``gamma_d`` AND that same buffered grasp's baseline is aligned
 with it; proximal grasps are cross-fused into their match, the others are self-fused among themselves
-and appended. Fusion (Eqs. 10-11): quality-weighted contacts, the conjugate vMF update of (mu, kappa)
-and summed approach bins.
+and appended. Fusion: quality-weighted contacts (the unnumbered sum of "Contact-grasp Fusion"), the
+conjugate vMF update of (mu, kappa) (Eq. 11) and summed approach bins (Eq. 12).
 
 Deliberate differences from the public code, each covered by ``tests/test_fusion.py``:
 
 * A far grasp is never dropped because its baseline resembles *some* buffered grasp: distance and
   angle are tested on the same nearest grasp.
-* mu is renormalised after every update (the paper's Eq. 10 quotient is not a unit vector).
+* mu is renormalised after every update (the paper's Eq. 11 quotient is not a unit vector).
 * A grasp is the unordered pair of contacts {c, c + w mu}. A new grasp is also compared in its flipped
   form (contact c + w mu, baseline -mu, bins re-indexed with :func:`flip_bins`), so the same grasp
   seen from its other contact fuses after sign alignment, while a baseline pointing the opposite way
@@ -20,7 +20,7 @@ Deliberate differences from the public code, each covered by ``tests/test_fusion
   [0, 1]); the evidence grows in ``kappa``, ``observations`` and ``views`` instead. q depends on the
   view (how much of the approach space it sees free), so a plain mean kept a grasp seen at 0.38-0.42
   from the first views and 0.58 from the next-best view under q_max = 0.5 (paper-3's can, seed 0).
-  The contact weights of Eq. (8) use the accumulated quality mass ``sum q``.
+  The quality-weighted contact sum uses the accumulated quality mass ``sum q``.
 
 Ageing: a buffered grasp is removed when a frame sees through its contact (observed free space, the
 object moved or was taken away), when its object is removed explicitly (:meth:`remove_object`) or when
@@ -61,7 +61,7 @@ class FusionParams:
     """Tuning of RT-UMGF.
 
     Attributes:
-        gamma_d_m: contact distance limit of the proximal test, Eq. (7) (public code: 0.01 m).
+        gamma_d_m: contact distance limit of the proximal test, Eq. (8) (public code: 0.01 m).
         min_cos: baseline alignment of the proximal test, cos(mu_i, mu_j) after sign alignment
             (public code: |cos| > 0.86, about 31 deg).
         cell_m: contact cell size of the self-fusion grid clustering (m).
@@ -205,11 +205,6 @@ class GraspBuffer:
         return self._n
 
     @property
-    def object_ids(self) -> NDArray[np.int64]:
-        """(N,) object of O' of every fused grasp (-1 = unattributed)."""
-        return self._object[: self._n].copy()
-
-    @property
     def observations(self) -> NDArray[np.int64]:
         """(N,) number of raw grasps fused into every buffered grasp."""
         return self._obs[: self._n].copy()
@@ -232,7 +227,7 @@ class GraspBuffer:
         )
 
     def update(self, new: GraspSet, stamp_s: float) -> FusionStats:
-        """Fuse one frame's grasps into the buffer (Eqs. 7-11).
+        """Fuse one frame's grasps into the buffer (Eqs. 8-12).
 
         Args:
             new: the frame's grasps (world frame), quality in [0, 1].
@@ -288,7 +283,7 @@ class GraspBuffer:
         return match, flipped
 
     def _cross_fuse(self, g: GraspSet, match: NDArray[np.int64], stamp_s: float) -> None:
-        """Fuse aligned new grasps into their buffered matches (Eqs. 8, 10, 11)."""
+        """Fuse aligned new grasps into their buffered matches (contact sum, Eqs. 11, 12)."""
         targets, inv = np.unique(match, return_inverse=True)
         m = len(targets)
         q_sum = _group_sum(inv, g.quality, m)

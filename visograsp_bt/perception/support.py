@@ -66,11 +66,6 @@ class _Bounds:
         return bool(np.all(self.lo_xy <= other.hi_xy) and np.all(other.lo_xy <= self.hi_xy))
 
 
-def xy_overlap(a: OrientedBox, b: OrientedBox) -> bool:
-    """Whether the xy footprints (axis-aligned bounds of the corners) of two boxes overlap."""
-    return _Bounds.of(a).overlaps_xy(_Bounds.of(b))
-
-
 def support_height(
     oid: int, boxes: Mapping[int, OrientedBox], labels: Mapping[int, str], params: SupportParams
 ) -> float | None:

@@ -247,7 +247,3 @@ class VelocityField:
         if self.num_points == 0:
             return 0.0
         return float(np.linalg.norm(self.velocity(x_world)) / self.num_points)
-
-    def is_stagnant(self, x_world: ArrayLike) -> bool:
-        """Whether x is a stagnation point: ``||ẋ|| / M < params.stagnation_speed``."""
-        return self.normalized_speed(x_world) < self.params.stagnation_speed
