@@ -9,8 +9,8 @@ reasons with the heuristic MoRE of :mod:`~visograsp_bt.perception.occlusion_reas
    on its inliers;
 3. keep points higher than ``min_height_m`` above it (and closer than ``max_range_m``);
 4. cluster them: voxel-downsample, Euclidean clustering of the voxel centres (connected components of
-   the ``cluster_radius_m`` neighbour graph, as PCL's Euclidean cluster extraction), each pixel takes
-   its voxel's cluster;
+   the ``cluster_radius_m`` neighbour graph, as PCL's Euclidean cluster extraction; open3d's DBSCAN with
+   one point per core), each pixel takes its voxel's cluster;
 5. name each cluster by the colour of its median pixel: the nearest entry of :data:`PALETTE_HSV` in HSV
    (hue is circular; low saturation maps to white/gray/black by value).
 
@@ -39,7 +39,6 @@ from visograsp_bt.perception.interfaces import (
     RemovalOrder,
 )
 from visograsp_bt.perception.labels import query_similarity
-from visograsp_bt.perception.lifting import euclidean_clusters
 from visograsp_bt.perception.occlusion_reasoning import ReasoningParams, find_occluder, removal_order
 
 PALETTE_HSV: dict[str, tuple[float, float, float]] = {
@@ -124,10 +123,32 @@ class Cluster:
     description: ObjectDescription
 
 
+def dbscan_clusters(points: NDArray[np.float64], radius_m: float) -> NDArray[np.int64]:
+    """Euclidean clustering of a whole frame's voxel centres: open3d's ``cluster_dbscan(min_points=1)``.
+
+    With ``min_points=1`` DBSCAN is the connected components of the radius graph, the same partition as
+    :func:`~visograsp_bt.perception.lifting.euclidean_clusters` (identical on all 12 frames of
+    ``python -m benchmarks.geometric``) at 11 ms CPU median against 24 ms for these frame-sized sets.
+    open3d is imported on first use.
+    """
+    if len(points) == 0:
+        return np.zeros(0, dtype=np.int64)
+    import open3d
+
+    cloud = open3d.geometry.PointCloud(open3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
+    return np.asarray(cloud.cluster_dbscan(eps=radius_m, min_points=1), dtype=np.int64)
+
+
 def fit_table_plane(
     points: NDArray[np.float64], *, params: GeometricParams
 ) -> tuple[NDArray[np.float64], float] | None:
-    """RANSAC plane ``n·p + d = 0`` with ``n`` near world +z (unit, pointing up), or None if none fits."""
+    """RANSAC plane ``n·p + d = 0`` with ``n`` near world +z (unit, pointing up), or None if none fits.
+
+    Kept rather than open3d's ``segment_plane``: ``python -m benchmarks.geometric`` (paper-3-pringles,
+    12 views, shared machine) found the same plane (0.000 deg, 0.001 mm apart) in 27 ms CPU median
+    against 45 ms, and ``segment_plane`` cannot require the normal to be near world z (a large box face
+    could win).
+    """
     if len(points) < 3:
         return None
     rng = np.random.default_rng(params.seed)
@@ -186,7 +207,7 @@ class GeometricPerception:
         keys = np.floor(pts / p.voxel_size_m).astype(np.int64)
         uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
         centres = (uniq + 0.5).astype(np.float64) * p.voxel_size_m
-        voxel_labels = euclidean_clusters(centres, p.cluster_radius_m)
+        voxel_labels = dbscan_clusters(centres, p.cluster_radius_m)
         labels = voxel_labels[inverse.ravel()]
         shape = frame.depth_m.shape
         found = []

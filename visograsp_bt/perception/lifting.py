@@ -168,6 +168,11 @@ def euclidean_clusters(points: NDArray[np.float64], radius_m: float) -> NDArray[
     of the largest group (within reach of their bounding box), and against each other; groups with a
     pair closer than ``radius_m`` are joined.
 
+    Kept for the object clouds of lifting rather than open3d's ``cluster_dbscan``: on those small sets
+    ``python -m benchmarks.geometric`` measured 1.1 ms CPU median against 5.9 ms (same partition for all
+    83 objects); on a whole frame open3d wins, so the geometric backend uses it
+    (:func:`~visograsp_bt.perception.geometric.dbscan_clusters`).
+
     Returns:
         (N,) cluster label per point, 0 .. n_clusters - 1.
 
