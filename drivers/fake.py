@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from drivers.protocols import MotionError, MotionState
+from drivers.protocols import DeviceFault, MotionError, MotionState
 from visograsp_bt.core.transforms import Mat4
 from visograsp_bt.core.types import CameraIntrinsics, JointState, RGBDFrame
 from visograsp_bt.core.views import view_on_sphere
@@ -17,10 +17,11 @@ FAKE_DEPTH_M = 0.4
 
 
 class FakeArm:
-    """Arm that reaches every target instantly and counts ``stop`` calls."""
+    """Arm that reaches every target instantly and counts ``stop`` calls; ``injected_fault`` is its fault."""
 
     def __init__(self) -> None:
         self.T_tcp_camera: Mat4 = np.eye(4)
+        self.injected_fault: DeviceFault | None = None
         self._tcp: Mat4 = np.eye(4)
         self.stops = 0
         self.commands: list[str] = []
@@ -55,6 +56,10 @@ class FakeArm:
     def stop(self) -> None:
         self.stops += 1
 
+    def fault(self) -> DeviceFault | None:
+        """Return ``injected_fault`` (None unless a test sets it)."""
+        return self.injected_fault
+
 
 class FakeGripper:
     """Gripper that opens and closes instantly; ``holds`` says what ``object_held`` reports."""
@@ -64,6 +69,7 @@ class FakeGripper:
     def __init__(self, holds: bool = False) -> None:
         self.holds = holds
         self._width = self.max_width_m
+        self.injected_fault: DeviceFault | None = None
 
     def open(self, width_m: float | None = None) -> None:
         self._width = self.max_width_m if width_m is None else width_m
@@ -80,6 +86,10 @@ class FakeGripper:
     def object_held(self) -> bool:
         return self.holds and self._width > 0.0
 
+    def fault(self) -> DeviceFault | None:
+        """Return ``injected_fault`` (None unless a test sets it)."""
+        return self.injected_fault
+
 
 class FakeCamera:
     """Camera returning a flat grey frame at a fixed depth from the initial view."""
@@ -89,6 +99,11 @@ class FakeCamera:
         self._size = image_size
         self.intrinsics = CameraIntrinsics.femto_mega(*image_size)
         self.seq = 0
+        self.injected_fault: DeviceFault | None = None
+
+    def fault(self) -> DeviceFault | None:
+        """Return ``injected_fault`` (None unless a test sets it)."""
+        return self.injected_fault
 
     def capture(self) -> RGBDFrame:
         w, h = self._size

@@ -35,6 +35,53 @@ class MotionError(enum.IntEnum):
     """The motion was pre-empted by :meth:`Arm.stop`."""
     TRAJECTORY = 6
     """The trajectory generator failed."""
+    EMERGENCY_STOP = 7
+    """The robot is in an emergency stop (hardware: the e-stop button or a safety input)."""
+    DRIVER_FAULT = 8
+    """A device fault (lost connection, a device error, a stalled camera): see :meth:`Arm.fault`."""
+    SPEED_LIMIT = 9
+    """A velocity command or motion speed exceeds the cell's speed or acceleration cap."""
+
+
+class FaultKind(enum.Enum):
+    """What kind of device fault a driver reports."""
+
+    PROTECTIVE_STOP = "protective_stop"
+    """The arm's controller stopped the motion (force or safety limit); needs an unlock."""
+    EMERGENCY_STOP = "emergency_stop"
+    """The emergency stop is pressed or a safety input tripped."""
+    CONNECTION_LOST = "connection_lost"
+    """The connection to the device dropped or could not be made."""
+    TIMEOUT = "timeout"
+    """The device did not answer in time."""
+    DEVICE_ERROR = "device_error"
+    """The device reports an error of its own (e.g. the gripper's FLT register)."""
+    STALLED = "stalled"
+    """The device delivers no fresh data (a camera whose latest frame is too old)."""
+
+
+@dataclass(frozen=True)
+class DeviceFault:
+    """A fault a hardware driver reports; the safety layer stops the arm on any of them.
+
+    Attributes:
+        device: which device ("arm", "gripper", "camera").
+        kind: what happened.
+        message: human-readable detail for logs and ``feedback_message``.
+
+    """
+
+    device: str
+    kind: FaultKind
+    message: str
+
+
+class DeviceFaultError(RuntimeError):
+    """Raised by a call that cannot return a value because its device is faulted (e.g. ``capture``)."""
+
+    def __init__(self, fault: DeviceFault) -> None:
+        super().__init__(f"{fault.device}: {fault.kind.value}: {fault.message}")
+        self.fault = fault
 
 
 @dataclass(frozen=True)
@@ -64,7 +111,16 @@ class Camera(Protocol):
         ...
 
     def capture(self) -> RGBDFrame:
-        """The latest aligned RGB-D frame with its camera pose in the world frame."""
+        """Return the latest aligned RGB-D frame with its camera pose in the world frame.
+
+        Raises:
+            DeviceFaultError: the camera is faulted (stalled, unplugged): see :meth:`fault`.
+
+        """
+        ...
+
+    def fault(self) -> DeviceFault | None:
+        """Return the camera's current fault, or None (simulation: always None)."""
         ...
 
 
@@ -113,6 +169,10 @@ class Arm(Protocol):
         """Stop any motion now (decelerating within the joint limits)."""
         ...
 
+    def fault(self) -> DeviceFault | None:
+        """Return the arm's current fault (protective stop, e-stop, lost connection), or None."""
+        ...
+
 
 @runtime_checkable
 class Gripper(Protocol):
@@ -141,6 +201,10 @@ class Gripper(Protocol):
 
     def object_held(self) -> bool:
         """Whether the fingers stopped on something (the 2F-85's object-detection status)."""
+        ...
+
+    def fault(self) -> DeviceFault | None:
+        """Return the gripper's current fault (device error, lost connection, timeout), or None."""
         ...
 
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as pb
 
+from drivers.protocols import DeviceFault
 from drivers.pybullet.depth_noise import DepthNoiseParams, apply_depth_noise
 from drivers.pybullet.rendering import Renderer, RenderSettings, render
 from visograsp_bt.core.transforms import Mat4, from_pos_quat
@@ -113,6 +114,10 @@ class SimCamera:
             ids, {i: dict(self._metadata[i]) for i in present}, seq=self._seq
         )
         return RGBDFrame(color, depth_m, self._intrinsics, T_world_camera, self._clock(), self._seq)
+
+    def fault(self) -> DeviceFault | None:
+        """Return None: the simulated camera never stalls."""
+        return None
 
     def last_segmentation(self) -> InstanceSegmentation:
         """Instance ids of registered scene objects in the frame just captured (simulated detector only)."""

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as pb
 
+from drivers.protocols import DeviceFault
 from drivers.pybullet.assets.ur10e_2f85 import FINGER_MAX_FORCE_N, FINGER_MAX_VELOCITY_MPS, MAX_OPENING_M
 
 
@@ -111,6 +112,10 @@ class SimGripper:
     def object_held(self) -> bool:
         """Closed fingers stopped before meeting: the 2F-85's object-detection status."""
         return self._closing and self._contact
+
+    def fault(self) -> DeviceFault | None:
+        """Return None: the simulated gripper never faults."""
+        return None
 
     def teleport(self, width_m: float) -> None:
         """Set the opening without simulating the motion and hold it open (trial setup only)."""

@@ -16,7 +16,7 @@ import numpy as np
 import pybullet as pb
 from numpy.typing import NDArray
 
-from drivers.protocols import MotionError, MotionState
+from drivers.protocols import DeviceFault, MotionError, MotionState
 from drivers.pybullet.assets.ur10e_2f85 import (
     ARM_MAX_EFFORT_NM,
     ARM_MAX_VELOCITY_RADPS,
@@ -247,6 +247,10 @@ class SimArm:
         )
         self._state = self._velocity_state(self._setpoint, dt_s=0.0)[1]
         return self._state
+
+    def fault(self) -> DeviceFault | None:
+        """Return None: the protective stop of the simulation is reported as ``MotionError.COLLISION``."""
+        return None
 
     def motion_state(self) -> MotionState:
         """Progress of the most recent command."""
