@@ -43,9 +43,8 @@ def test_example_cell_validates() -> None:
 
 def test_hand_eye_file_resolves_against_the_cell_folder(tmp_path: Path) -> None:
     T_flange_camera = make_transform(t=[0.03, -0.07, 0.05])
-    save_hand_eye(
-        tmp_path / "he.yaml", HandEyeCalibration(T_flange_camera, "park", 12, 0.5, 0.1, "2026-12-17T04:00:00Z")
-    )
+    calibration = HandEyeCalibration(T_flange_camera, "park", 12, 0.5, 0.1, "2026-12-17T04:00:00Z")
+    save_hand_eye(tmp_path / "he.yaml", calibration)
     loaded = load_cell(_write(tmp_path, hand_eye="he.yaml"))
     assert loaded.hand_eye_path() == tmp_path / "he.yaml"
     expected = invert(loaded.cell.robot.T_flange_tcp.matrix()) @ T_flange_camera
