@@ -57,7 +57,12 @@ def test_activation_is_reset_then_rising_edge_and_does_not_block(server: FakeUrc
     assert gripper.start_activation() is Activation.RESETTING
     assert time.monotonic() - t0 < 0.1
     seen = [gripper.poll_activation()]
-    _poll_until(lambda: seen.append(gripper.poll_activation()) or seen[-1] is Activation.ACTIVE)
+
+    def active() -> bool:
+        seen.append(gripper.poll_activation())
+        return seen[-1] is Activation.ACTIVE
+
+    _poll_until(active)
     assert Activation.ACTIVATING in seen
     assert time.monotonic() - t0 >= server.activation_s
     sets = [r for r in server.requests if r.startswith("SET")]
