@@ -105,7 +105,8 @@ def test_a_fault_stops_the_arm_first_and_refuses_motion(
     device: str, kind: FaultKind, error: MotionError
 ) -> None:
     safe, arm, gripper, camera = _safe()
-    sources: dict[str, FakeArm | FakeGripper | FakeCamera] = {"arm": arm, "gripper": gripper, "camera": camera}
+    sources: dict[str, FakeArm | FakeGripper | FakeCamera] = {"arm": arm, "gripper": gripper}
+    sources["camera"] = camera
     source = sources[device]
     assert safe.poll() is None and arm.stops == 0
     source.injected_fault = DeviceFault(device, kind, "injected")
