@@ -72,7 +72,9 @@ class SafetyLimits:
     lookahead_s: float = 0.1
 
     def outside_workspace(self, p_world: NDArray[np.float64]) -> bool:
-        """Whether a TCP position lies outside the workspace box."""
+        """Whether a TCP position lies outside the workspace box (a non-finite position does)."""
+        if not np.all(np.isfinite(p_world)):
+            return True
         return bool(np.any(p_world < self.workspace_min_world) or np.any(p_world > self.workspace_max_world))
 
     def outside_joint_limits(self, q: NDArray[np.float64]) -> list[int]:

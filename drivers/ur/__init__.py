@@ -1,0 +1,1 @@
+"""Universal Robots e-Series arm through ``ur-rtde`` (RTDEControlInterface / RTDEReceiveInterface)."""
