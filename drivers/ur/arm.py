@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from drivers.protocols import DeviceFault, FaultKind, MotionError, MotionState
-from drivers.ur.rtde_import import import_sdk
+from drivers.sdk_import import import_sdk
 from visograsp_bt.core.transforms import Mat4, invert, make_transform, rotation_angle_rad
 from visograsp_bt.core.types import JointState
 

@@ -1,4 +1,4 @@
-"""The optional ``ur-rtde`` import: core code never imports it; the UR driver asks for it here."""
+"""Optional vendor SDK imports: core code never imports them; each hardware driver asks for its SDK here."""
 
 from __future__ import annotations
 
