@@ -13,7 +13,8 @@ latched, and refuses every motion until :meth:`SafeArm.clear_fault` once no devi
 
 Dry run: every command is logged as it would be sent and none is sent; ``motion_state`` then reports
 the logged command as reached (message ``dry run``) so the tree goes on to show its next command while
-the arm stays where it is. ``stop`` is always forwarded (it cannot move the arm).
+the arm stays where it is. ``stop`` is always forwarded (it cannot move the arm). :class:`DryRunGripper`
+does the same for the gripper's ``open``/``close``.
 
 Acceleration caps are not checked here: the hardware driver ramps every motion with the cell's caps
 (``drivers.ur``), so a command cannot ask for more.
@@ -29,7 +30,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from drivers.protocols import Arm, DeviceFault, FaultKind, MotionError, MotionState
+from drivers.protocols import Arm, DeviceFault, FaultKind, Gripper, MotionError, MotionState
 from visograsp_bt.cell.schema import Cell
 from visograsp_bt.core.transforms import Mat4
 from visograsp_bt.core.types import JointState
@@ -324,3 +325,52 @@ def _deg(q: NDArray[np.float64]) -> list[float]:
 
 def _m(p: NDArray[np.float64]) -> list[float]:
     return [round(float(v), 4) for v in p]
+
+
+class DryRunGripper:
+    """A gripper in a dry run: ``open``/``close`` are logged and not sent; queries read the real gripper.
+
+    Satisfies :class:`drivers.protocols.Gripper`.
+
+    Args:
+        gripper: the real gripper (read only).
+        log: where the commands it would send are reported.
+
+    """
+
+    def __init__(self, gripper: Gripper, *, log: Callable[[str], None] = LOG.info) -> None:
+        self._gripper, self._log = gripper, log
+        self.commands: list[str] = []
+
+    @property
+    def max_width_m(self) -> float:
+        """Largest opening (m)."""
+        return self._gripper.max_width_m
+
+    def open(self, width_m: float | None = None) -> None:
+        """Log the opening it would command."""
+        self._record("gripper open " + ("fully" if width_m is None else f"width_m={width_m:.4f}"))
+
+    def close(self, force_n: float) -> None:
+        """Log the close it would command."""
+        self._record(f"gripper close force_n={force_n:.1f}")
+
+    def width_m(self) -> float:
+        """Return the real gripper's opening (m)."""
+        return self._gripper.width_m()
+
+    def is_moving(self) -> bool:
+        """Return False: nothing was sent, so nothing moves."""
+        return False
+
+    def object_held(self) -> bool:
+        """Return the real gripper's object signal."""
+        return self._gripper.object_held()
+
+    def fault(self) -> DeviceFault | None:
+        """Return the real gripper's fault."""
+        return self._gripper.fault()
+
+    def _record(self, description: str) -> None:
+        self.commands.append(description)
+        self._log(f"dry run: {description}")

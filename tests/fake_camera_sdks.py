@@ -25,7 +25,7 @@ class FakeDevice:
         self.wrong_depth_shape = False
 
     def next_frame(self, timeout_s: float) -> tuple[np.ndarray, np.ndarray, float] | None:
-        """Wait one frame period (or the timeout when stalled); return colour, depth units and a stamp (ms)."""
+        """Wait a frame period (the timeout when stalled); return colour, depth units, stamp (ms)."""
         if self.unplugged:
             raise RuntimeError("device disconnected")
         if self.stalled:

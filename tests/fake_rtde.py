@@ -3,7 +3,7 @@
 Same class and method names as the library (``RTDEControlInterface(host)``, ``moveJ(q, speed,
 acceleration, asynchronous)``, ``getAsyncOperationProgress()`` -1 before a move started and after it
 ended, >= 0 while it runs, ``speedL``, ``stopJ``/``stopL``/``speedStop``, ``getSafetyMode()``, ...),
-over a toy robot on a manual clock: its kinematics put the TCP at ``0.1 * q[:3] + (0, 0, 0.5)`` with
+over a toy robot on a manual clock: its kinematics put the TCP at ``0.1 * q[:3] + offset`` with
 the axis-angle ``0.1 * q[3:]``, so poses and joints convert exactly. ``drop()`` makes every call raise
 ``RuntimeError`` as the library does after a lost connection, until ``reconnect()``.
 """
@@ -20,16 +20,20 @@ START_LATENCY_S = 0.05
 SAFETY_NORMAL = 1
 
 
-def fk(q: list[float] | np.ndarray) -> list[float]:
+TOY_OFFSET = (0.0, 0.0, 0.5)
+"""Default base-frame TCP position at zero joints (m)."""
+
+
+def fk(q: list[float] | np.ndarray, offset: tuple[float, float, float] = TOY_OFFSET) -> list[float]:
     """Return the toy kinematics' TCP pose for ``q``."""
     q = np.asarray(q, dtype=float)
-    return [*(0.1 * q[:3] + np.array([0.0, 0.0, 0.5])), *(0.1 * q[3:])]
+    return [*(0.1 * q[:3] + np.asarray(offset)), *(0.1 * q[3:])]
 
 
-def ik(pose: list[float]) -> list[float]:
+def ik(pose: list[float], offset: tuple[float, float, float] = TOY_OFFSET) -> list[float]:
     """Return the joints of a toy pose."""
     p = np.asarray(pose, dtype=float)
-    return [*((p[:3] - np.array([0.0, 0.0, 0.5])) / 0.1), *(p[3:] / 0.1)]
+    return [*((p[:3] - np.asarray(offset)) / 0.1), *(p[3:] / 0.1)]
 
 
 class FakeRobot:
@@ -37,6 +41,7 @@ class FakeRobot:
 
     def __init__(self) -> None:
         self.t = 0.0
+        self.offset = TOY_OFFSET
         self.q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
         self.qd = np.zeros(6)
         self.safety_mode = SAFETY_NORMAL
@@ -109,7 +114,7 @@ class FakeControl:
 
     def moveL(self, pose: list[float], speed: float, acceleration: float, asynchronous: bool) -> bool:  # noqa: N802
         self.robot.record("moveL", pose, speed, acceleration, asynchronous)
-        return self.robot.start_move(ik(pose), speed / 0.1)
+        return self.robot.start_move(ik(pose, self.robot.offset), speed / 0.1)
 
     def speedL(self, xd: list[float], acceleration: float, time: float) -> bool:  # noqa: N802
         self.robot.record("speedL", xd, acceleration, time)
@@ -136,11 +141,11 @@ class FakeControl:
 
     def getInverseKinematics(self, pose: list[float], qnear: list[float]) -> list[float]:  # noqa: N802
         self.robot.record("getInverseKinematics", pose, qnear)
-        return ik(pose)
+        return ik(pose, self.robot.offset)
 
     def getForwardKinematics(self, q: list[float]) -> list[float]:  # noqa: N802
         self.robot.record("getForwardKinematics", q)
-        return fk(q)
+        return fk(q, self.robot.offset)
 
     def isConnected(self) -> bool:  # noqa: N802
         return not self.robot.dropped
@@ -152,6 +157,9 @@ class FakeControl:
     def reconnect(self) -> bool:
         self.robot.dropped = False
         return True
+
+    def disconnect(self) -> None:
+        self.robot.record("disconnect")
 
 
 class FakeReceive:
@@ -170,7 +178,7 @@ class FakeReceive:
 
     def getActualTCPPose(self) -> list[float]:  # noqa: N802
         self.robot.record("getActualTCPPose")
-        return fk(self.robot.q)
+        return fk(self.robot.q, self.robot.offset)
 
     def getSafetyMode(self) -> int:  # noqa: N802
         self.robot.record("getSafetyMode")
@@ -182,6 +190,9 @@ class FakeReceive:
     def reconnect(self) -> bool:
         self.robot.dropped = False
         return True
+
+    def disconnect(self) -> None:
+        self.robot.record("disconnect")
 
 
 def fake_modules(robot: FakeRobot) -> tuple[SimpleNamespace, SimpleNamespace]:

@@ -329,6 +329,10 @@ class RobotiqGripper:
             return False
         return self._get("STA") is not None
 
+    def close_connection(self) -> None:
+        """Close the URCap connection (the gripper keeps its state)."""
+        self._client.close()
+
     def _move(self, position: int, force: int, *, closing: bool) -> None:
         if self._fault is not None:
             return

@@ -327,6 +327,15 @@ class UrArm:
         self._set(MotionState(active=False, reached=False, message="reconnected"))
         return True
 
+    def close(self) -> None:
+        """Stop any motion and disconnect both interfaces (errors are ignored: the link may be gone)."""
+        self.stop()
+        for interface in (self._control, self._receive):
+            try:
+                interface.disconnect()
+            except LIBRARY_ERRORS:
+                pass
+
     def _end_state(self, move: _Move) -> MotionState:
         c = self._config
         if move.kind == "joints":
