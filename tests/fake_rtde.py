@@ -1,8 +1,8 @@
 """Fakes of ``ur-rtde``'s ``rtde_control`` and ``rtde_receive`` modules at the library boundary.
 
 Same class and method names as the library (``RTDEControlInterface(host)``, ``moveJ(q, speed,
-acceleration, asynchronous)``, ``getAsyncOperationProgress()`` -1 before a move started and after it
-ended, >= 0 while it runs, ``speedL``, ``stopJ``/``stopL``/``speedStop``, ``getSafetyMode()``, ...),
+acceleration, asynchronous)``, ``getAsyncOperationProgress()`` >= 0 while a move runs and, when none
+runs, a negative value that toggles between -1 and -2 from one move's end to the next, ``speedL``, ``stopJ``/``stopL``/``speedStop``, ``getSafetyMode()``, ...),
 over a toy robot on a manual clock: its kinematics put the TCP at ``0.1 * q[:3] + offset`` with
 the axis-angle ``0.1 * q[3:]``, so poses and joints convert exactly. ``drop()`` makes every call raise
 ``RuntimeError`` as the library does after a lost connection, until ``reconnect()``.
@@ -51,6 +51,8 @@ class FakeRobot:
         self.calls: list[tuple[str, tuple[object, ...]]] = []
         self._move: tuple[float, float, np.ndarray, np.ndarray] | None = None  # start, end, q0, q1
         self._twist: np.ndarray | None = None
+        self._idle_progress = -1
+        self.silently_drop_moves = False
 
     def advance(self, dt: float) -> None:
         """Move time forward by ``dt`` (s) in small steps."""
@@ -65,12 +67,12 @@ class FakeRobot:
                 if self.safety_mode == SAFETY_NORMAL:
                     self.q = q0 + s * (q1 - q0)
                 if self.t >= end:
-                    self._move = None
+                    self._end()
 
     def progress(self) -> int:
         """Return the async operation progress."""
         if self._move is None or self.t < self._move[0]:
-            return -1
+            return self._idle_progress
         return 0
 
     def start_move(self, q_target: list[float], speed: float) -> bool:
@@ -80,12 +82,20 @@ class FakeRobot:
         q1 = np.asarray(q_target, dtype=float)
         duration = max(float(np.max(np.abs(q1 - self.q))) / speed, 0.05)
         start = self.t + START_LATENCY_S
-        self._move, self._twist = (start, start + duration, self.q.copy(), q1), None
+        self._twist = None
+        if not self.silently_drop_moves:
+            self._move = (start, start + duration, self.q.copy(), q1)
         return True
 
     def halt(self) -> None:
         """Stop any motion where it is."""
-        self._move, self._twist = None, None
+        if self._move is not None:
+            self._end()
+        self._twist = None
+
+    def _end(self) -> None:
+        self._move = None
+        self._idle_progress = -2 if self._idle_progress == -1 else -1
 
     def record(self, name: str, *args: object) -> None:
         """Log a call; raise as the library does when the connection is gone."""

@@ -123,6 +123,27 @@ def test_stop_during_a_move_is_stopj_and_reports_stopped() -> None:
     assert arm.motion_state().error is MotionError.STOPPED
 
 
+def test_a_move_too_short_to_be_seen_running_ends_by_the_toggled_progress() -> None:
+    arm, robot = _arm()
+    assert robot.progress() == -1
+    arm.move_to_joints(np.array([0.01, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    robot.advance(0.5)  # started and ended between two polls
+    assert robot.progress() == -2
+    state = arm.motion_state()
+    assert not state.active and state.reached
+
+
+def test_a_move_that_never_starts_fails_after_the_start_timeout() -> None:
+    arm, robot = _arm()
+    robot.silently_drop_moves = True
+    arm.move_to_joints(np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    robot.advance(1.0)
+    assert arm.motion_state().active
+    robot.advance(1.5)
+    state = arm.motion_state()
+    assert state.error is MotionError.TRAJECTORY and "did not start" in state.message
+
+
 def test_rejected_move_is_a_trajectory_error() -> None:
     arm, robot = _arm()
     robot.reject_moves = True

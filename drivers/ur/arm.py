@@ -5,8 +5,10 @@ and ``RTDEReceiveInterface`` streams the robot state. Frames: the controller wor
 frame with poses as ``[x, y, z, rx, ry, rz]`` (metres, axis-angle); this adapter speaks the run's world
 (table) frame, ``T_world_base`` from the cell file. Motions are asynchronous: ``moveJ``/``moveL`` with
 ``asynchronous=True`` return at once and :meth:`UrArm.motion_state` follows
-``getAsyncOperationProgress()`` (>= 0 while a move runs, < 0 before it started and after it ended, so
-a move counts as ended only once it was seen running or ``start_grace_s`` passed); twists are
+``getAsyncOperationProgress()``: >= 0 while a move runs, < 0 when none runs, and the negative value
+toggles (-1, -2) from one operation's end to the next, so a move has ended once it was seen running or
+the negative value differs from the one read before it was sent (ur-rtde's documented way to see the
+end of a move too short to see running); one that shows neither within ``start_timeout_s`` failed. Twists are
 ``speedL`` in the base frame until the next command or ``speedStop``.
 
 Faults: ``getSafetyMode()`` (protective stop, safeguard stop, e-stop, violation, fault), a stopped
@@ -78,7 +80,7 @@ class UrArmConfig:
         reach_tolerance_rad: an ended joint move reached its target when every joint is this close.
         reach_tolerance_m: an ended linear move reached its target within this distance (m)...
         reach_tolerance_deg: ...and this rotation (deg).
-        start_grace_s: a move that never reported progress counts as ended after this (s).
+        start_timeout_s: a move that neither ran nor ended within this failed to start (s).
         ik_tolerance_m: an IK solution must put the TCP this close to the request (m).
 
     """
@@ -96,7 +98,7 @@ class UrArmConfig:
     reach_tolerance_rad: float = 0.002
     reach_tolerance_m: float = 0.002
     reach_tolerance_deg: float = 0.5
-    start_grace_s: float = 0.5
+    start_timeout_s: float = 2.0
     ik_tolerance_m: float = 0.001
 
 
@@ -106,6 +108,7 @@ class _Move:
     target_q: NDArray[np.float64] | None
     target_T_base: Mat4 | None
     started_s: float
+    progress_before: int = -1
     seen_running: bool = False
     stopped: bool = False
 
@@ -213,12 +216,13 @@ class UrArm:
         """Start an asynchronous ``moveJ`` at the configured joint speed and acceleration."""
         q = np.asarray(q_target, dtype=float)
         c = self._config
+        before = self._progress()
         accepted = self._call(
             lambda: self._control.moveJ(
                 [float(v) for v in q], c.joint_speed_radps, c.joint_acceleration_radps2, True
             )
         )
-        return self._started(accepted, _Move("joints", q, None, self._clock()), "moveJ")
+        return self._started(accepted, _Move("joints", q, None, self._clock(), before), "moveJ")
 
     def move_to_pose(self, T_world_tcp: Mat4, *, linear: bool = False) -> MotionState:
         """Start an asynchronous ``moveL`` (``linear``), else a ``moveJ`` to the IK solution near now."""
@@ -232,12 +236,13 @@ class UrArm:
             return self.move_to_joints(q)
         T_base = self._T_base_world @ np.asarray(T_world_tcp, dtype=float)
         c = self._config
+        before = self._progress()
         accepted = self._call(
             lambda: self._control.moveL(
                 matrix_to_pose(T_base), c.tcp_speed_mps, c.tcp_acceleration_mps2, True
             )
         )
-        return self._started(accepted, _Move("pose", None, T_base, self._clock()), "moveL")
+        return self._started(accepted, _Move("pose", None, T_base, self._clock(), before), "moveL")
 
     def command_velocity(
         self, v_world_mps: NDArray[np.float64], w_world_radps: NDArray[np.float64]
@@ -270,8 +275,12 @@ class UrArm:
         if progress >= 0:
             move.seen_running = True
             return self._state
-        if not move.seen_running and self._clock() - move.started_s < self._config.start_grace_s:
-            return self._state
+        if not move.seen_running and progress == move.progress_before:
+            if self._clock() - move.started_s <= self._config.start_timeout_s:
+                return self._state
+            self._move = None
+            message = f"the move did not start within {self._config.start_timeout_s} s"
+            return self._set(MotionState(False, False, MotionError.TRAJECTORY, message))
         self._move = None
         if move.stopped:
             return self._set(MotionState(False, False, MotionError.STOPPED, "stopped on request"))
@@ -367,6 +376,10 @@ class UrArm:
         self._move = move
         message = "following a twist" if move.kind == "twist" else f"{name} started"
         return self._set(MotionState(True, False, MotionError.NONE, message))
+
+    def _progress(self) -> int:
+        value = self._call(lambda: self._control.getAsyncOperationProgress())
+        return -1 if value is None else int(value)
 
     def _set(self, state: MotionState) -> MotionState:
         self._state = state
