@@ -210,3 +210,12 @@ def test_missing_sdk_names_the_package(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "rtde_control", None)
     with pytest.raises(DriverUnavailableError, match=r"ur-rtde .*\[robot\]"):
         import_sdk("rtde_control", "ur-rtde")
+
+
+def test_real_ur_rtde_reports_a_refused_connection_at_once() -> None:
+    """Only where the ``robot`` extra is installed: the real library fails fast on a closed port."""
+    pytest.importorskip("rtde_receive")
+    config = _config()
+    closed = UrArmConfig(**{**config.__dict__, "host": "127.0.0.1"})
+    with pytest.raises(RuntimeError, match="127.0.0.1"):
+        UrArm.connect(closed)
