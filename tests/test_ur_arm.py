@@ -10,8 +10,8 @@ from fake_rtde import FakeRobot, fake_modules, fk
 
 from drivers.protocols import Arm, FaultKind, MotionError
 from drivers.safety import SafeArm, SafetyLimits
-from drivers.ur.arm import UrArm, UrArmConfig, matrix_to_pose, pose_to_matrix
 from drivers.sdk_import import DriverUnavailableError, import_sdk
+from drivers.ur.arm import UrArm, UrArmConfig, matrix_to_pose, pose_to_matrix
 from visograsp_bt.core.transforms import make_transform, rpy_deg_to_matrix
 
 T_WORLD_BASE = make_transform(rpy_deg_to_matrix([0.0, 0.0, 180.0]), [-0.75, 0.0, 0.0])
