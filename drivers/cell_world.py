@@ -13,6 +13,8 @@ from __future__ import annotations
 import time
 from typing import Any
 
+import numpy as np
+
 from drivers.cameras.femto import FemtoMegaSource
 from drivers.cameras.realsense import RealSenseSource
 from drivers.cameras.streaming import RgbdSource, StreamingCamera
@@ -83,6 +85,7 @@ class CellWorld:
         loaded: LoadedCell,
         *,
         dry_run: bool = False,
+        require_hand_eye: bool = True,
         rtde_control: Any = None,
         rtde_receive: Any = None,
         camera_sdk: Any = None,
@@ -92,19 +95,21 @@ class CellWorld:
         Args:
             loaded: the validated cell file (its hand-eye file is required).
             dry_run: log arm and gripper commands instead of sending them.
+            require_hand_eye: refuse a cell without a hand-eye file; False (for the hand-eye
+                calibration itself) takes the identity, so ``camera.capture()`` poses are TCP poses then.
             rtde_control: the ``rtde_control`` module (tests pass a fake).
             rtde_receive: the ``rtde_receive`` module (tests pass a fake).
             camera_sdk: the camera SDK module (tests pass a fake).
 
         Raises:
-            UserInputError: the cell names no hand-eye file, or it is invalid.
+            UserInputError: the cell names no hand-eye file (``require_hand_eye``), or it is invalid.
             DriverUnavailableError: an SDK of the ``robot`` extra is missing.
             UrcapError: the gripper URCap does not answer.
             RuntimeError: the arm or camera does not answer, or the gripper is not activated.
 
         """
         cell = loaded.cell
-        T_tcp_camera = loaded.T_tcp_camera()
+        T_tcp_camera = loaded.T_tcp_camera() if require_hand_eye or cell.hand_eye is not None else np.eye(4)
         client = UrcapClient(cell.gripper_host, cell.gripper.port)
         client.connect()
         gripper = RobotiqGripper(client, robotiq_config(cell))

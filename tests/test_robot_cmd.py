@@ -23,6 +23,7 @@ from visograsp_bt.cell.hand_eye import HandEyeCalibration, save_hand_eye
 from visograsp_bt.cell.schema import load_cell
 from visograsp_bt.cli import main
 from visograsp_bt.core.transforms import make_transform
+from visograsp_bt.errors import UserInputError
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "cells" / "example.yaml"
 
@@ -158,6 +159,20 @@ def test_cell_world_dry_run_sends_no_motion(
     finally:
         world.close()
     assert ("stopJ", (loaded.cell.limits.max_joint_acceleration_radps2,)) in robot.calls
+
+
+def test_cell_world_without_hand_eye_only_when_asked(
+    tmp_path: Path, server: FakeUrcapServer, robot: FakeRobot, device: FakeDevice
+) -> None:
+    loaded = load_cell(_cell(tmp_path, server.port, hand_eye=False))
+    _activate(server)
+    with pytest.raises(UserInputError, match="'hand_eye' is not set"):
+        CellWorld.connect(loaded)
+    world = CellWorld.connect(loaded, require_hand_eye=False)
+    try:
+        assert np.allclose(world.camera.capture().T_world_camera, world.ur.tcp_pose())
+    finally:
+        world.close()
 
 
 def test_cell_world_gripper_fault_stops_the_arm(
