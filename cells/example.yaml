@@ -13,6 +13,7 @@ robot:
   payload:
     mass_kg: 1.3                   # 2F-85 + coupling + camera + bracket
     cog_m: [0.0, 0.0, 0.06]        # in the flange frame
+  watchdog_hz: 2.0                 # the arm stops if the PC stops polling it for 0.5 s (null: off)
 gripper:
   port: 63352                      # the Robotiq gripper URCap's socket on the controller (host: the robot's)
   speed: 128                       # SPE 0..255

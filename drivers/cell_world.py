@@ -44,6 +44,7 @@ def ur_config(cell: Cell, T_tcp_camera: Mat4) -> UrArmConfig:
         joint_acceleration_radps2=lim.max_joint_acceleration_radps2,
         tcp_speed_mps=lim.max_tcp_speed_mps,
         tcp_acceleration_mps2=lim.max_tcp_acceleration_mps2,
+        watchdog_hz=cell.robot.watchdog_hz,
     )
 
 

@@ -118,6 +118,14 @@ class FakeControl:
         self.robot.record("setPayload", mass, cog)
         return True
 
+    def setWatchdog(self, min_frequency: float) -> bool:  # noqa: N802
+        self.robot.record("setWatchdog", min_frequency)
+        return True
+
+    def kickWatchdog(self) -> bool:  # noqa: N802
+        self.robot.record("kickWatchdog")
+        return True
+
     def moveJ(self, q: list[float], speed: float, acceleration: float, asynchronous: bool) -> bool:  # noqa: N802
         self.robot.record("moveJ", q, speed, acceleration, asynchronous)
         return self.robot.start_move(q, speed)

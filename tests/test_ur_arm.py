@@ -59,6 +59,17 @@ def test_connect_sets_tcp_and_payload_and_is_an_arm() -> None:
     assert robot.calls[1][1] == (1.3, [0.0, 0.0, 0.06])
 
 
+def test_watchdog_is_set_at_connect_and_kicked_by_the_fault_poll() -> None:
+    robot = FakeRobot()
+    control, receive = fake_modules(robot)
+    config = UrArmConfig(**{**_config().__dict__, "watchdog_hz": 2.0})
+    arm = UrArm.connect(config, rtde_control=control, rtde_receive=receive, clock=lambda: robot.t)
+    assert ("setWatchdog", (2.0,)) in robot.calls
+    n = len(robot.calls)
+    assert arm.fault() is None
+    assert ("kickWatchdog", ()) in robot.calls[n:]
+
+
 def test_pose_conversion_round_trip_and_world_frame() -> None:
     T = make_transform(rpy_deg_to_matrix([10.0, -170.0, 35.0]), [0.1, -0.2, 0.3])
     assert np.allclose(pose_to_matrix(matrix_to_pose(T)), T)

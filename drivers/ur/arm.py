@@ -82,6 +82,9 @@ class UrArmConfig:
         reach_tolerance_deg: ...and this rotation (deg).
         start_timeout_s: a move that neither ran nor ended within this failed to start (s).
         ik_tolerance_m: an IK solution must put the TCP this close to the request (m).
+        watchdog_hz: when set, ur-rtde's watchdog shuts the control script down (the arm stops) unless
+            :meth:`UrArm.fault` is called at least this often: the executive's safety poll each tick kicks
+            it, so a PC process that hangs or dies mid-twist stops the arm.
 
     """
 
@@ -100,6 +103,7 @@ class UrArmConfig:
     reach_tolerance_deg: float = 0.5
     start_timeout_s: float = 2.0
     ik_tolerance_m: float = 0.001
+    watchdog_hz: float | None = None
 
 
 @dataclass
@@ -161,6 +165,8 @@ class UrArm:
         control = control_mod.RTDEControlInterface(config.host)
         control.setTcp(matrix_to_pose(config.T_flange_tcp))
         control.setPayload(float(config.payload_kg), [float(v) for v in config.payload_cog_m])
+        if config.watchdog_hz is not None:
+            control.setWatchdog(float(config.watchdog_hz))
         return cls(config, control=control, receive=receive, clock=clock)
 
     @property
@@ -307,6 +313,8 @@ class UrArm:
         """Return the latched connection fault, else the safety mode's fault or a stopped control script."""
         if self._fault is not None:
             return self._fault
+        if self._config.watchdog_hz is not None:
+            self._call(lambda: self._control.kickWatchdog())
         connected = self._call(lambda: self._receive.isConnected() and self._control.isConnected())
         if connected is False:
             self._latch(FaultKind.CONNECTION_LOST, f"RTDE connection to {self._config.host} lost")

@@ -74,6 +74,8 @@ class RobotSection(_Strict):
     host: Annotated[str, Field(strict=True, min_length=1)]
     T_flange_tcp: Pose
     payload: Payload
+    watchdog_hz: Annotated[float, Field(gt=0.0, le=500.0, allow_inf_nan=False)] | None = None
+    """ur-rtde's watchdog: the control script stops unless the executive polls the arm this often."""
 
     @field_validator("host")
     @classmethod
