@@ -1,11 +1,12 @@
 """Fakes of ``ur-rtde``'s ``rtde_control`` and ``rtde_receive`` modules at the library boundary.
 
 Same class and method names as the library (``RTDEControlInterface(host)``, ``moveJ(q, speed,
-acceleration, asynchronous)``, ``getAsyncOperationProgress()`` >= 0 while a move runs and, when none
-runs, a negative value that toggles between -1 and -2 from one move's end to the next, ``speedL``, ``stopJ``/``stopL``/``speedStop``, ``getSafetyMode()``, ...),
-over a toy robot on a manual clock: its kinematics put the TCP at ``0.1 * q[:3] + offset`` with
-the axis-angle ``0.1 * q[3:]``, so poses and joints convert exactly. ``drop()`` makes every call raise
-``RuntimeError`` as the library does after a lost connection, until ``reconnect()``.
+acceleration, asynchronous)``, ``speedL``, ``stopJ``/``stopL``/``speedStop``, ``getSafetyMode()``, ...);
+``getAsyncOperationProgress()`` is >= 0 while a move runs and, when none runs, a negative value that
+toggles between -1 and -2 from one move's end to the next. A toy robot on a manual clock stands behind
+them: its kinematics put the TCP at ``0.1 * q[:3] + offset`` with the axis-angle ``0.1 * q[3:]``, so
+poses and joints convert exactly. Setting ``dropped`` makes every call raise ``RuntimeError`` as the
+library does after a lost connection, until ``reconnect()``.
 """
 
 from __future__ import annotations
