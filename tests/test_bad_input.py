@@ -155,11 +155,12 @@ def test_each_command_imports_only_its_module_and_no_simulator() -> None:
     import subprocess
     import sys
 
-    from visograsp_bt.cli import COMMAND_MODULE, COMMAND_MODULES, build_parser
+    from visograsp_bt.cli import COMMAND_MODULES, build_parser, command_module
 
-    parser = build_parser()
-    registered = next(a for a in parser._actions if a.dest == "command").choices  # type: ignore[attr-defined]
-    assert set(registered) == set(COMMAND_MODULE) and set(COMMAND_MODULE.values()) == set(COMMAND_MODULES)
+    for module in COMMAND_MODULES:
+        parser = build_parser((module,))
+        registered = next(a for a in parser._actions if a.dest == "command").choices  # type: ignore[attr-defined]
+        assert {command_module(c) for c in registered} == {module}
     code = (
         "import sys; from visograsp_bt.cli import main; "
         "main(['tree', 'show', 'trees/viso_grasp.yaml', '--provide', 'view_center', "

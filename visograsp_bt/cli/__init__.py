@@ -26,20 +26,20 @@ COMMAND_MODULES: tuple[str, ...] = (
 )
 """Sub-command modules, in the order ``visograsp --help`` lists them."""
 
-COMMAND_MODULE: dict[str, str] = {
-    "scenes": "visograsp_bt.cli.scenes_cmd",
+COMMAND_ALIASES: dict[str, str] = {
     "scene": "visograsp_bt.cli.scenes_cmd",
-    "tree": "visograsp_bt.cli.tree_cmd",
-    "logs": "visograsp_bt.cli.logs_cmd",
     "vlm-check": "visograsp_bt.cli.vlm_cmd",
-    "field": "visograsp_bt.cli.field_cmd",
-    "grasps": "visograsp_bt.cli.grasps_cmd",
-    "perceive": "visograsp_bt.cli.perceive_cmd",
-    "run": "visograsp_bt.cli.run_cmd",
-    "bench": "visograsp_bt.cli.bench_cmd",
 }
-"""The module of each sub-command: a command imports only its own module (``tree show`` loads no
-simulator). A test checks it against what the modules register."""
+"""Sub-commands whose module is not ``visograsp_bt.cli.<command>_cmd``."""
+
+
+def command_module(command: str) -> str | None:
+    """The module that registers ``command`` (None when unknown): a command imports only its own module,
+    so ``tree show`` loads no simulator. A test checks this against what the modules register.
+    """
+    module = COMMAND_ALIASES.get(command, f"visograsp_bt.cli.{command.replace('-', '_')}_cmd")
+    return module if module in COMMAND_MODULES else None
+
 
 EXIT_USAGE = 2
 """Exit code for bad input (a malformed file, an unknown name): the error names the problem."""
@@ -58,8 +58,8 @@ def build_parser(modules: Sequence[str] = COMMAND_MODULES) -> argparse.ArgumentP
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``visograsp`` console script."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    command = argv[0] if argv else ""
-    parser = build_parser((COMMAND_MODULE[command],) if command in COMMAND_MODULE else COMMAND_MODULES)
+    module = command_module(argv[0]) if argv else None
+    parser = build_parser((module,) if module is not None else COMMAND_MODULES)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
