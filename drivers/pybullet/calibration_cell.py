@@ -14,9 +14,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from drivers.protocols import Arm, Gripper
+from drivers.protocols import Arm, Camera, Gripper
 from drivers.pybullet.charuco_board import BoardPlateSettings, add_charuco_board, board_on_table
 from drivers.pybullet.objects import ContactSettings, ShapeSettings, create_table
 from drivers.pybullet.rendering import RenderSettings, render
@@ -141,7 +142,7 @@ class SimCalibrationCell:
         self.truth = CalibrationTruth(T_tcp_camera=T_true)
         self.arm: Arm = self._sim.arm
         self.gripper: Gripper = self._sim.gripper
-        self.camera = TrueMountCamera(self._sim, T_true, settings=settings, rng=rng)
+        self.camera: Camera = TrueMountCamera(self._sim, T_true, settings=settings, rng=rng)
 
     def now_s(self) -> float:
         """Sim time (s)."""
@@ -150,6 +151,10 @@ class SimCalibrationCell:
     def step(self, dt_s: float) -> None:
         """Advance physics."""
         self._sim.step(dt_s)
+
+    def teleport_to_joints(self, q: NDArray[np.float64]) -> None:
+        """Put the arm at ``q`` at rest without simulating the motion (stands in for jogging it by hand)."""
+        self._sim.teleport_to_joints(q)
 
     def close(self) -> None:
         """Disconnect from PyBullet."""

@@ -79,6 +79,7 @@ def pose_diversity(T_base_tool: Sequence[Mat4], *, min_pair_angle_deg: float) ->
         a = np.asarray(axes)
         eigenvalues, eigenvectors = np.linalg.eigh(a.T @ a / len(a))
         spread, dominant = float(eigenvalues[1]), eigenvectors[:, 2]
+        dominant = dominant * np.sign(dominant[np.argmax(np.abs(dominant))]) + 0.0  # sign-free, no -0.0
     return PoseDiversity(
         poses=len(rotations),
         max_pair_angle_deg=float(max(angles, default=0.0)),

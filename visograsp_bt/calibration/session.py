@@ -261,3 +261,47 @@ def calibration_result(
         created=datetime.now(UTC).isoformat(timespec="seconds"),
     )
     return solution, calibration
+
+
+@dataclass(frozen=True)
+class CalibrationRun:
+    """The outcome of one calibration.
+
+    Attributes:
+        solution: every method's answer.
+        calibration: what goes into the transform file.
+        collection: the samples and the skipped views.
+
+    """
+
+    solution: HandEyeSolution
+    calibration: HandEyeCalibration
+    collection: Collection
+
+
+def run_calibration(
+    world: World,
+    rig: CalibrationRig,
+    *,
+    poses: int | None,
+    seed: int,
+    settings: SessionSettings,
+    log: Log,
+    ask: Callable[[str], str] | None = None,
+) -> CalibrationRun:
+    """Collect samples (``poses`` planned views, or manual ones through ``ask`` if None) and solve.
+
+    Raises:
+        UserInputError: the board is not in view at the start, or the poses are degenerate
+            (:class:`~visograsp_bt.calibration.diversity.DegeneratePoseSetError`).
+        CalibrationAborted: the arm faulted; it has been stopped.
+
+    """
+    if poses is None:
+        if ask is None:
+            raise ValueError("manual calibration needs a prompt function")
+        collection = collect_manual(world, rig, ask, settings=settings, log=log)
+    else:
+        collection = collect_planned(world, rig, poses, seed=seed, settings=settings, log=log)
+    solution, calibration = calibration_result(collection.samples, rig, settings=settings)
+    return CalibrationRun(solution, calibration, collection)

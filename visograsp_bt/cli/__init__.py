@@ -21,6 +21,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "visograsp_bt.cli.perceive_cmd",
     "visograsp_bt.cli.run_cmd",
     "visograsp_bt.cli.bench_cmd",
+    "visograsp_bt.cli.calibrate_cmd",
 )
 """Sub-command modules, in the order ``visograsp --help`` lists them."""
 
