@@ -1,4 +1,4 @@
-"""Hand-eye calibration error in simulation versus image noise and number of poses (prints JSON lines and a table).
+"""Hand-eye calibration error in simulation versus image noise and pose count (JSON lines and a table).
 
 Run: ``.venv/bin/python -m benchmarks.hand_eye_accuracy [--seeds N]``. Each cell of the grid runs
 ``visograsp calibrate hand-eye --sim --poses P --noise SIGMA --seed S`` for seeds ``0..N-1`` (each seed
@@ -87,12 +87,13 @@ def main_benchmark() -> None:
             trans = [r["translation_error_mm"] for r in runs]
             rows.append(
                 f"| {noise:g} | {poses} | {np.median(rot):.3f} / {max(rot):.3f} | "
-                f"{np.median(trans):.2f} / {max(trans):.2f} | {np.median([r['residual_mm'] for r in runs]):.2f} |"
+                f"{np.median(trans):.2f} / {max(trans):.2f} | "
+                f"{np.median([r['residual_mm'] for r in runs]):.2f} |"
             )
     print(f"\ncommit {commit}, {args.seeds} seeds per row, 640x480, board 7x5 x 40 mm")
     print(
-        "| noise (grey levels) | poses | rotation error deg (median / max) | translation error mm (median / max) "
-        "| residual mm (median) |"
+        "| noise (grey levels) | poses | rotation error deg (median / max) "
+        "| translation error mm (median / max) | residual mm (median) |"
     )
     print("|---|---|---|---|---|")
     print("\n".join(rows))

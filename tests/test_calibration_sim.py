@@ -9,11 +9,13 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from drivers.protocols import Arm, MotionError, MotionState
 from drivers.pybullet.calibration_cell import SimCalibrationCell, SimCalibrationSettings
 from drivers.pybullet.charuco_board import board_on_table
 from drivers.pybullet.kinematics import T_FLANGE_TCP
@@ -22,6 +24,7 @@ from visograsp_bt.calibration.board_pose import opencv_camera_matrix
 from visograsp_bt.calibration.charuco import CharucoBoardDetector, CharucoBoardSpec
 from visograsp_bt.calibration.diversity import DegeneratePoseSetError
 from visograsp_bt.calibration.session import (
+    CalibrationAborted,
     CalibrationRig,
     SessionSettings,
     locate_board,
@@ -149,3 +152,37 @@ def test_rendered_views_rolled_about_the_optical_axis_only_are_refused() -> None
             )
     finally:
         cell.close()
+
+
+class _ArmThatFaults:
+    """The simulated arm, except that every motion ends in a protective stop."""
+
+    def __init__(self, arm: Arm) -> None:
+        self._arm = arm
+        self.stops = 0
+        self.T_tcp_camera = arm.T_tcp_camera
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._arm, name)
+
+    def motion_state(self) -> MotionState:
+        return MotionState(
+            active=False, reached=False, error=MotionError.COLLISION, message="protective stop"
+        )
+
+    def stop(self) -> None:
+        self.stops += 1
+        self._arm.stop()
+
+
+def test_a_protective_stop_stops_the_arm_and_aborts() -> None:
+    """A fault during a move stops the arm and aborts the calibration with the driver's message."""
+    cell = SimCalibrationCell(SimCalibrationSettings(), seed=4)
+    arm = _ArmThatFaults(cell.arm)
+    cell.arm = cast(Arm, arm)
+    try:
+        with pytest.raises(CalibrationAborted, match="COLLISION: protective stop"):
+            run_calibration(cell, RIG, poses=5, seed=0, settings=SessionSettings(), log=lambda _: None)
+    finally:
+        cell.close()
+    assert arm.stops == 1

@@ -114,6 +114,18 @@ class TrueMountCamera:
         )
 
 
+@dataclass(frozen=True)
+class CalibrationTruth:
+    """What only the checker may read.
+
+    Attributes:
+        T_tcp_camera: the camera's true mount on the TCP.
+
+    """
+
+    T_tcp_camera: Mat4
+
+
 class SimCalibrationCell:
     """The simulated world with the board and the true-mount camera.
 
@@ -159,15 +171,3 @@ class SimCalibrationCell:
     def close(self) -> None:
         """Disconnect from PyBullet."""
         self._sim.close()
-
-
-@dataclass(frozen=True)
-class CalibrationTruth:
-    """What only the checker may read.
-
-    Attributes:
-        T_tcp_camera: the camera's true mount on the TCP.
-
-    """
-
-    T_tcp_camera: Mat4

@@ -191,19 +191,17 @@ def collect_planned(
         log(f"only {len(targets)} of {count} planned views are reachable")
     collection = Collection()
     for i, T_base_tcp in enumerate(targets, start=1):
-        reason = _move(world, world.arm.move_to_pose(T_base_tcp), settings)
-        if reason is None:
-            sample = observe(world, detector, settings.pose)
-            reason = sample if isinstance(sample, str) else None
-            if not isinstance(sample, str):
-                collection.samples.append(sample)
-                log(
-                    f"view {i}/{len(targets)}: {sample.corners} corners, "
-                    f"reprojection {sample.reprojection_rms_px:.2f} px"
-                )
-        if reason is not None:
-            collection.skipped.append(f"view {i}: {reason}")
-            log(f"view {i}/{len(targets)}: skipped ({reason})")
+        refused = _move(world, world.arm.move_to_pose(T_base_tcp), settings)
+        sample = observe(world, detector, settings.pose) if refused is None else refused
+        if isinstance(sample, str):
+            collection.skipped.append(f"view {i}: {sample}")
+            log(f"view {i}/{len(targets)}: skipped ({sample})")
+        else:
+            collection.samples.append(sample)
+            log(
+                f"view {i}/{len(targets)}: {sample.corners} corners, "
+                f"reprojection {sample.reprojection_rms_px:.2f} px"
+            )
     if _move(world, world.arm.move_to_joints(q_start), settings) is not None:
         log("could not return to the start pose")
     return collection
