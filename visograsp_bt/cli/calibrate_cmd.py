@@ -45,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     he = sub.add_parser(
         "hand-eye",
         help="eye-in-hand calibration of the wrist camera with a ChArUco board",
-        description=__doc__.splitlines()[0] if __doc__ else None,
+        description="Eye-in-hand calibration of the wrist camera with a ChArUco board.",
     )
     where = he.add_mutually_exclusive_group(required=True)
     where.add_argument("--sim", action="store_true", help="in simulation, checked against the true mount")
@@ -60,7 +60,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     he.add_argument(
         "--noise", type=float, default=0.0, metavar="SIGMA", help="--sim: image noise (grey levels)"
     )
-    he.add_argument("--seed", type=int, default=0, help="--sim: true-mount error and noise; plan shift")
+    he.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seed of the view plan (--sim: also of the true-mount error and the noise)",
+    )
     he.add_argument("--out", type=Path, default=None, help="transform file to write (--sim: optional)")
     he.add_argument("--overwrite", action="store_true", help="replace an existing transform file")
     he.add_argument("--board", default="7x5", metavar="XxY", help="board squares along x and y (default 7x5)")
