@@ -97,7 +97,8 @@ class CellWorld:
             loaded: the validated cell file (its hand-eye file is required).
             dry_run: log arm and gripper commands instead of sending them.
             require_hand_eye: refuse a cell without a hand-eye file; False (for the hand-eye
-                calibration itself) takes the identity, so ``camera.capture()`` poses are TCP poses then.
+                calibration itself) takes the identity when the cell names none or the named file does
+                not exist yet, so ``camera.capture()`` poses are TCP poses then.
             rtde_control: the ``rtde_control`` module (tests pass a fake).
             rtde_receive: the ``rtde_receive`` module (tests pass a fake).
             camera_sdk: the camera SDK module (tests pass a fake).
@@ -110,7 +111,9 @@ class CellWorld:
 
         """
         cell = loaded.cell
-        T_tcp_camera = loaded.T_tcp_camera() if require_hand_eye or cell.hand_eye is not None else np.eye(4)
+        hand_eye = loaded.hand_eye_path()
+        calibrated = require_hand_eye or (hand_eye is not None and hand_eye.exists())
+        T_tcp_camera = loaded.T_tcp_camera() if calibrated else np.eye(4)
         client = UrcapClient(cell.gripper_host, cell.gripper.port)
         client.connect()
         gripper = RobotiqGripper(client, robotiq_config(cell))

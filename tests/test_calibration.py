@@ -123,7 +123,7 @@ def test_board_spec_refuses_bad_layouts() -> None:
         (["--sim", "--board", "7by5"], "--board: expected squares as XxY"),
         (["--sim", "--square-mm", "0"], "--square-mm: must be a positive"),
         (["--cell", "cells/none.yaml", "--noise", "2"], "--noise: only for --sim"),
-        (["--cell", "cells/none.yaml"], "--cell needs the cell file loader"),
+        (["--cell", "cells/none.yaml"], "cells/none.yaml: no such cell file"),
     ],
 )
 def test_bad_arguments_exit_2_with_a_message(

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from drivers.protocols import Arm, Camera, Gripper
+from drivers.protocols import Arm, Camera, DeviceFault, Gripper
 from drivers.pybullet.charuco_board import BoardPlateSettings, add_charuco_board, board_on_table
 from drivers.pybullet.objects import ContactSettings, ShapeSettings, create_table
 from drivers.pybullet.rendering import RenderSettings, render
@@ -92,6 +92,10 @@ class TrueMountCamera:
     def intrinsics(self) -> CameraIntrinsics:
         """Pinhole model of the images (exact: the simulated lens has no distortion)."""
         return self._intrinsics
+
+    def fault(self) -> DeviceFault | None:
+        """Return None: the simulated camera never stalls."""
+        return None
 
     def capture(self) -> RGBDFrame:
         """Render, box-average, add noise; the reported pose uses the nominal mount."""

@@ -38,13 +38,14 @@ class CalibrationRig:
 
     Attributes:
         board: the printed board's layout.
-        T_tcp_camera_nominal: the camera mount from the drawings (aims the planned views only).
+        T_tcp_camera_nominal: the camera mount from the drawings or an earlier calibration; it only aims
+            the planned views (None: manual sampling only).
         T_flange_tcp: the TCP in the flange frame (the file stores ``T_flange_camera``).
 
     """
 
     board: CharucoBoardSpec
-    T_tcp_camera_nominal: Mat4
+    T_tcp_camera_nominal: Mat4 | None
     T_flange_tcp: Mat4
 
 
@@ -137,30 +138,40 @@ def _move(world: World, start: MotionState, settings: SessionSettings) -> str | 
     raise CalibrationAborted(f"motion failed ({state.error.name}: {state.message}); arm stopped")
 
 
+def _nominal_mount(rig: CalibrationRig) -> Mat4:
+    if rig.T_tcp_camera_nominal is None:
+        raise UserInputError(
+            "planned views need the camera mount roughly (from the drawings); or sample manually"
+        )
+    return rig.T_tcp_camera_nominal
+
+
 def locate_board(
     world: World, rig: CalibrationRig, detector: CharucoBoardDetector, settings: SessionSettings
 ) -> Mat4:
     """Board pose in the base frame from the current view through the nominal mount (for aiming views).
 
     Raises:
-        UserInputError: the board is not seen well enough from here.
+        UserInputError: the board is not seen well enough from here, or the rig has no nominal mount.
 
     """
+    T_tcp_camera = _nominal_mount(rig)
     sample = observe(world, detector, settings.pose)
     if isinstance(sample, str):
         raise UserInputError(
             f"the camera does not see the board from the start pose ({sample}); "
             "move the arm so that the whole board is in view, 0.3-0.6 m away"
         )
-    return sample.T_base_tool @ rig.T_tcp_camera_nominal @ sample.T_camera_board
+    return sample.T_base_tool @ T_tcp_camera @ sample.T_camera_board
 
 
 def plan_reachable_views(
     world: World, rig: CalibrationRig, T_base_board: Mat4, count: int, *, seed: int, settings: SessionSettings
 ) -> list[Mat4]:
     """TCP poses of ``count`` well-spread views the arm can reach (fewer if the plans run out)."""
-    T_camera_tcp = invert(rig.T_tcp_camera_nominal)
-    reference = (world.arm.tcp_pose() @ rig.T_tcp_camera_nominal)[:3, 3] - T_base_board[:3, 3]
+    T_tcp_camera = _nominal_mount(rig)
+    T_camera_tcp = invert(T_tcp_camera)
+    reference = (world.arm.tcp_pose() @ T_tcp_camera)[:3, 3] - T_base_board[:3, 3]
     reachable: list[Mat4] = []
     for factor in settings.candidate_factors:
         views = plan_board_views(

@@ -27,7 +27,8 @@ from visograsp_bt.calibration.session import (
     run_calibration,
 )
 from visograsp_bt.cell.hand_eye import save_hand_eye
-from visograsp_bt.core.transforms import Mat4, invert, rotation_angle_rad
+from visograsp_bt.cell.schema import LoadedCell, load_cell
+from visograsp_bt.core.transforms import Mat4, invert, make_transform, rotation_angle_rad, rpy_deg_to_matrix
 from visograsp_bt.errors import UserInputError
 
 DEFAULT_POSES = 12
@@ -68,6 +69,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     he.add_argument("--out", type=Path, default=None, help="transform file to write (--sim: optional)")
     he.add_argument("--overwrite", action="store_true", help="replace an existing transform file")
+    he.add_argument(
+        "--mount-xyz-mm",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        help="--cell: camera optical centre in the TCP frame from the drawings (aims the views; "
+        "default: the cell's current hand-eye file)",
+    )
+    he.add_argument(
+        "--mount-rpy-deg",
+        type=float,
+        nargs=3,
+        default=(0.0, 0.0, 0.0),
+        metavar=("R", "P", "Y"),
+        help="--cell: camera optical frame orientation in the TCP frame from the drawings (deg)",
+    )
     he.add_argument("--board", default="7x5", metavar="XxY", help="board squares along x and y (default 7x5)")
     he.add_argument("--square-mm", type=float, default=40.0, help="square side as printed (mm)")
     he.add_argument("--marker-mm", type=float, default=30.0, help="marker side as printed (mm)")
@@ -107,6 +124,8 @@ def _board(args: argparse.Namespace) -> CharucoBoardSpec:
 def _poses(args: argparse.Namespace) -> int | None:
     if not args.sim and args.noise != 0.0:
         raise UserInputError("--noise: only for --sim (a real camera brings its own)")
+    if args.sim and args.mount_xyz_mm is not None:
+        raise UserInputError("--mount-xyz-mm: only for --cell (the simulator has the drawings)")
     if not np.isfinite(args.noise) or args.noise < 0.0:
         raise UserInputError(f"--noise: must be a non-negative number of grey levels, got {args.noise}")
     if args.manual:
@@ -193,8 +212,58 @@ def _sim(args: argparse.Namespace, board: CharucoBoardSpec, poses: int | None) -
     return 0
 
 
-def _robot(args: argparse.Namespace, board: CharucoBoardSpec, poses: int | None) -> int:
+def _ask(prompt: str) -> str:
+    try:
+        return input(prompt)
+    except EOFError:
+        return "q"
+
+
+def _nominal_mount(args: argparse.Namespace, loaded: LoadedCell, poses: int | None) -> Mat4 | None:
+    """Return the mount that aims the planned views: the drawings (flags), else the current calibration."""
+    if args.mount_xyz_mm is not None:
+        values = [*args.mount_xyz_mm, *args.mount_rpy_deg]
+        if not np.all(np.isfinite(values)):
+            raise UserInputError("--mount-xyz-mm/--mount-rpy-deg: must be finite numbers")
+        return make_transform(rpy_deg_to_matrix(args.mount_rpy_deg), np.asarray(args.mount_xyz_mm) / 1000.0)
+    current = loaded.hand_eye_path()
+    if current is not None and current.exists():
+        return loaded.T_tcp_camera()
+    if poses is None:
+        return None
     raise UserInputError(
-        f"{args.cell}: --cell needs the cell file loader (visograsp_bt/cell, issue #15), which is not on "
-        "this branch yet; the procedure itself runs on any drivers.protocols World (see --sim)"
+        "planned views need the camera mount roughly: pass --mount-xyz-mm X Y Z [--mount-rpy-deg R P Y] "
+        "(the camera's optical frame in the TCP frame, from the drawings), or sample with --manual"
     )
+
+
+def _robot(args: argparse.Namespace, board: CharucoBoardSpec, poses: int | None) -> int:
+    from drivers.cell_world import CellWorld
+    from drivers.robotiq.urcap import UrcapError
+
+    loaded = load_cell(args.cell)
+    out = args.out if args.out is not None else loaded.hand_eye_path()
+    if out is None:
+        raise UserInputError(
+            f"{args.cell}: field 'hand_eye' is not set: pass --out FILE for the transform file "
+            "(then name it in the cell file's hand_eye)"
+        )
+    if out.exists() and not args.overwrite:
+        raise UserInputError(f"{out}: exists; pass --overwrite to replace the hand-eye calibration")
+    rig = CalibrationRig(board, _nominal_mount(args, loaded, poses), loaded.cell.robot.T_flange_tcp.matrix())
+    try:
+        world = CellWorld.connect(loaded, require_hand_eye=False)
+    except (UrcapError, RuntimeError, OSError) as exc:  # DriverUnavailableError is a RuntimeError
+        print(f"visograsp: cannot connect to the cell of {args.cell}: {exc}", file=sys.stderr)
+        return EXIT_FAULT
+    try:
+        run = run_calibration(
+            world, rig, poses=poses, seed=args.seed, settings=SessionSettings(), log=_progress, ask=_ask
+        )
+    finally:
+        world.close()
+    save_hand_eye(out, run.calibration, overwrite=args.overwrite)
+    result = _report(run)
+    result["out"] = str(out)
+    print(json.dumps(result))
+    return 0
