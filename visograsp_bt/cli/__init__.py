@@ -23,6 +23,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "visograsp_bt.cli.bench_cmd",
     "visograsp_bt.cli.robot_cmd",
     "visograsp_bt.cli.gripper_cmd",
+    "visograsp_bt.cli.calibrate_cmd",
 )
 """Sub-command modules, in the order ``visograsp --help`` lists them."""
 
