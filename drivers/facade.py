@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from drivers.protocols import Arm, Camera, Gripper, MotionState, World
+from drivers.protocols import Arm, Camera, DeviceFault, Gripper, MotionState, World
 from visograsp_bt.core.transforms import Mat4
 from visograsp_bt.core.types import CameraIntrinsics, JointState, RGBDFrame
 
@@ -68,6 +68,10 @@ class ArmView:
         """Stop any motion now."""
         self._arm.stop()
 
+    def fault(self) -> DeviceFault | None:
+        """Return the arm's current fault, or None."""
+        return self._arm.fault()
+
 
 class GripperView:
     """The members of :class:`drivers.protocols.Gripper`, delegated."""
@@ -102,6 +106,10 @@ class GripperView:
         """Whether the fingers stopped on something."""
         return self._gripper.object_held()
 
+    def fault(self) -> DeviceFault | None:
+        """Return the gripper's current fault, or None."""
+        return self._gripper.fault()
+
 
 class CameraView:
     """The members of :class:`drivers.protocols.Camera`, delegated."""
@@ -119,6 +127,10 @@ class CameraView:
     def capture(self) -> RGBDFrame:
         """Return the latest aligned RGB-D frame with its camera pose."""
         return self._camera.capture()
+
+    def fault(self) -> DeviceFault | None:
+        """Return the camera's current fault, or None."""
+        return self._camera.fault()
 
 
 class WorldView:

@@ -25,6 +25,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from drivers.protocols import DeviceFault, FaultKind
 from drivers.pybullet.camera import SimCamera
 from drivers.pybullet.world import SimWorld
 from visograsp_bt.core.types import CameraIntrinsics, InstanceSegmentation, RGBDFrame
@@ -123,8 +124,10 @@ class LatestFrameCamera:
     exists; its ``seq`` tells). Frames are stamped with the wall clock of the run when rendered.
     """
 
-    def __init__(self, camera: SimCamera, now_s: Callable[[], float]) -> None:
-        self._camera, self._now_s = camera, now_s
+    def __init__(
+        self, camera: SimCamera, now_s: Callable[[], float], fault: Callable[[], BaseException | None]
+    ) -> None:
+        self._camera, self._now_s, self._fault = camera, now_s, fault
         self._latest: tuple[RGBDFrame, InstanceSegmentation] | None = None
         self._handed: InstanceSegmentation | None = None
         self._guard = threading.Lock()
@@ -155,6 +158,13 @@ class LatestFrameCamera:
             frame, self._handed = self._latest
             self.taken = True
         return frame
+
+    def fault(self) -> DeviceFault | None:
+        """Return ``STALLED`` once the physics thread stopped rendering (it failed), else None."""
+        error = self._fault()
+        if error is None:
+            return None
+        return DeviceFault("camera", FaultKind.STALLED, f"the simulator thread failed: {error}")
 
     def last_segmentation(self) -> InstanceSegmentation:
         """Instance ids of the frame :meth:`capture` returned last (simulated detector only)."""
@@ -190,7 +200,7 @@ class RealtimeSimWorld:
         self._fault: BaseException | None = None
         self.arm = Serialised(world.arm, self.lock, lambda: self._fault)
         self.gripper = Serialised(world.gripper, self.lock, lambda: self._fault)
-        self.camera = LatestFrameCamera(world.camera, now_s)
+        self.camera = LatestFrameCamera(world.camera, now_s, lambda: self._fault)
         self._hooks: list[Callable[[], None]] = []
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None

@@ -27,8 +27,10 @@ from drivers.pybullet.assets.ur10e_2f85 import (
 )
 from drivers.pybullet.camera import SimCamera, SimCameraConfig
 from drivers.pybullet.gripper import SimGripper, SimGripperConfig
+from drivers.pybullet.kinematics import JOINT_LOWER_RAD, JOINT_UPPER_RAD
 from drivers.pybullet.robot import HOME_JOINTS_RAD, SimArm, SimArmConfig
 from drivers.pybullet.scene_builder import WORKSPACE_CENTER_HEIGHT_M
+from drivers.safety import SafetyLimits
 from visograsp_bt.core.transforms import Mat4, invert, make_transform, rpy_deg_to_matrix
 
 PHYSICS_RATE_HZ = 240.0
@@ -65,6 +67,19 @@ class SimWorldConfig:
     gripper: SimGripperConfig = field(default_factory=SimGripperConfig)
     camera: SimCameraConfig = field(default_factory=SimCameraConfig)
     workspace_center_world: tuple[float, float, float] = (0.0, 0.0, WORKSPACE_CENTER_HEIGHT_M)
+
+    def safety_limits(self) -> SafetyLimits:
+        """Return the safety layer's limits of the simulated cell (workspace box, joints, twist caps)."""
+        a = self.arm
+        return SafetyLimits(
+            workspace_min_world=np.asarray(a.workspace_min_world, dtype=float),
+            workspace_max_world=np.asarray(a.workspace_max_world, dtype=float),
+            joint_min_rad=np.asarray(JOINT_LOWER_RAD, dtype=float),
+            joint_max_rad=np.asarray(JOINT_UPPER_RAD, dtype=float),
+            max_tcp_speed_mps=a.twist.max_linear_speed_mps,
+            max_tcp_angular_speed_radps=a.twist.max_angular_speed_radps,
+            lookahead_s=a.twist.lookahead_s,
+        )
 
 
 class SimWorld:

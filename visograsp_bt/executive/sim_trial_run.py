@@ -15,21 +15,22 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from drivers.dry_run import DryRunWorld
-from drivers.protocols import World
+from drivers.protocols import Arm, Camera, Gripper, World
 from drivers.pybullet.camera import SimCameraConfig
 from drivers.pybullet.realtime import RealtimeSimWorld
 from drivers.pybullet.trial import SimTrial
 from drivers.pybullet.world import SimWorldConfig
+from drivers.safety import DryRunGripper, SafeArm, SafetyLimits
 from visograsp_bt import REPO_ROOT
 from visograsp_bt.core.types import OrientedBox
+from visograsp_bt.core.view_change import ViewCounter
 from visograsp_bt.executive.clock import Clock, SimClock, WallClock
 from visograsp_bt.executive.loader import LoadedTree, load_tree
 from visograsp_bt.executive.observers import Observer, TickInfo, TickLogger
@@ -50,8 +51,6 @@ DEFAULT_TREE = REPO_ROOT / "trees" / "viso_grasp.yaml"
 PROVIDED_KEYS = ("target_label", "view_center")
 """Blackboard keys the trial writes before the first tick."""
 
-VIEW_CHANGE_M = 0.02
-"""A frame counts as a new view when the camera moved this far since the last counted view (m)."""
 
 
 @dataclass(frozen=True)
@@ -94,6 +93,38 @@ CLOCKS = ("sim", "wall")
 """Values of ``TrialOptions.clock``."""
 
 
+class DryRunWorld:
+    """``--dry-run``: the safety layer's dry run in front of the arm and the gripper of ``world``.
+
+    Every motion and gripper command is checked and logged (``log``) and none is sent
+    (:class:`drivers.safety.SafeArm`, :class:`drivers.safety.DryRunGripper`); state, camera and clock
+    pass through.
+
+    Args:
+        world: the world.
+        limits: the safety layer's limits (in simulation: :meth:`SimWorldConfig.safety_limits`).
+        log: receives one line per command.
+    """
+
+    def __init__(self, world: World, limits: SafetyLimits, log: Callable[[str], None]) -> None:
+        self._world = world
+        self.arm: Arm = SafeArm(world.arm, limits, dry_run=True, log=log)
+        self.gripper: Gripper = DryRunGripper(world.gripper, log=log)
+        self.camera: Camera = world.camera
+
+    def now_s(self) -> float:
+        """Return the world's clock."""
+        return self._world.now_s()
+
+    def step(self, dt_s: float) -> None:
+        """Advance the world (nothing is commanded)."""
+        self._world.step(dt_s)
+
+    def close(self) -> None:
+        """Close the world."""
+        self._world.close()
+
+
 class _RunStats:
     """Observer counting views and VLM questions, and naming the current target for progress lines."""
 
@@ -102,7 +133,7 @@ class _RunStats:
         self.vlm_calls = 0
         self.perception_updates = 0
         self.frame_tick_ms: list[float] = []
-        self._last_view: np.ndarray | None = None
+        self._views = ViewCounter()
         self.labels: dict[int, str] = {}
 
     def on_tick(self, info: TickInfo) -> None:
@@ -111,10 +142,8 @@ class _RunStats:
         frame = written.get("frame")
         if frame is not None:
             self.frame_tick_ms.append(info.wall_ms)
-            x = frame.T_world_camera[:3, 3]
-            if self._last_view is None or np.linalg.norm(x - self._last_view) > VIEW_CHANGE_M:
-                self.views += 1
-                self._last_view = x
+            self._views.accept(frame.T_world_camera)
+            self.views = self._views.count
         if "perception" in written:
             self.perception_updates += 1
         if "vlm_log" in written:
@@ -136,11 +165,10 @@ class _ProgressWithLabels(ProgressPrinter):
     def on_tick(self, info: TickInfo) -> None:
         """Print when the branch, the current target or the attempt changes."""
         current = info.blackboard.get("current_target_id")
-        label = self.stats.labels.get(current, current) if isinstance(current, int) else current
         attempt = info.blackboard.get("grasp_attempt") or {}
         view = {
             **dict(info.blackboard),
-            "current_target_id": label,
+            "current_target_id": current if current is None else self.stats.labels.get(current, current),
             "grasp_attempt": attempt.get("number", 0),
         }
         super().on_tick(TickInfo(**{**info.__dict__, "blackboard": view}))
@@ -150,7 +178,9 @@ PRIVILEGED_NEIGHBOUR_M = 0.15
 """Breyer's baseline is given the boxes of the objects this close to the target's box (gap, m)."""
 
 
-def privileged_target_boxes(trial: SimTrial, *, radius_m: float = PRIVILEGED_NEIGHBOUR_M) -> dict[str, OrientedBox]:
+def privileged_target_boxes(
+    trial: SimTrial, *, radius_m: float = PRIVILEGED_NEIGHBOUR_M
+) -> dict[str, OrientedBox]:
     """PRIVILEGED INPUT of Breyer's baseline only (hand-annotated in the paper): the referee's true boxes
     of the target and of the objects whose axis-aligned boxes lie within ``radius_m`` of the target's.
     """
@@ -205,7 +235,9 @@ def build_services(trial: SimTrial, options: TrialOptions, camera: Any = None) -
     }
 
 
-def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidden_target: bool = False) -> RunResult:
+def run_trial(
+    scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidden_target: bool = False
+) -> RunResult:
     """Run one trial and write its files to ``out_dir`` (nothing written when None).
 
     Args:
@@ -251,7 +283,9 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
         privileged = privileged_services(trial, tree)
         driven: World = world  # type: ignore[assignment]
         if options.dry_run:
-            driven = DryRunWorld(driven, lambda line: print(line, file=sys.stderr, flush=True))
+            driven = DryRunWorld(
+                driven, world_config.safety_limits(), lambda line: print(line, file=sys.stderr, flush=True)
+            )
         if realtime is not None:
             realtime.start()
         outcome = run_tree(
@@ -289,7 +323,9 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
         )
         result.wall_time_s = time.perf_counter() - t0
         if outcome.reason is EndReason.EXCEPTION:
-            result.events.append({"t_s": outcome.sim_time_s, "kind": "exception", "traceback": outcome.traceback})
+            result.events.append(
+                {"t_s": outcome.sim_time_s, "kind": "exception", "traceback": outcome.traceback}
+            )
     finally:
         if realtime is not None:
             realtime.close()
