@@ -41,17 +41,9 @@ def test_dry_run_logs_every_motion_command_and_sends_none() -> None:
     assert fake.arm.stops == 1
 
 
-def test_run_needs_a_scene_or_a_cell(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["run", "--cell", "cells/example.yaml"]) == 2
-    err = capsys.readouterr().err
-    assert "--cell cells/example.yaml" in err and "not available yet" in err and "Traceback" not in err
-    assert main(["run"]) == 2
-    assert "needs --scene" in capsys.readouterr().err
-
-
 def test_real_time_factor_is_checked(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["run", "--scene", "paper-8-ball-in-cup", "--real-time-factor", "0.5"]) == 2
-    assert "--clock wall only" in capsys.readouterr().err
+    assert "--clock wall in simulation only" in capsys.readouterr().err
     for bad in ("0", "1.5", "nan", "-0.2"):
         args = ["run", "--scene", "paper-8-ball-in-cup", "--clock", "wall", "--real-time-factor", bad]
         assert main(args) == 2

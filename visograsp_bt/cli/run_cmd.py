@@ -1,7 +1,8 @@
 """``visograsp run --scene SCENE [--tree FILE] [--seed N] [--out DIR] [--set k=v ...]``: one trial.
 
 ``--clock sim|wall`` picks who moves time (docs/clocks.md); ``--dry-run`` prints the motion commands
-instead of sending them; ``--cell FILE`` (the robot) is refused until the hardware drivers land.
+instead of sending them; ``--cell FILE --target LABEL`` runs the tree on the robot cell of a cell file
+(:mod:`visograsp_bt.executive.cell_run`).
 """
 
 from __future__ import annotations
@@ -16,7 +17,9 @@ from pathlib import Path
 
 import yaml
 
+from drivers.robotiq.urcap import UrcapError
 from visograsp_bt import REPO_ROOT
+from visograsp_bt.cell.schema import load_cell
 from visograsp_bt.cli.checks import (
     RUN_FILES,
     check_run_folder,
@@ -26,6 +29,7 @@ from visograsp_bt.cli.checks import (
 )
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.loader import parse_set_args
+from visograsp_bt.executive.result import RunResult
 from visograsp_bt.executive.sim_trial_run import CLOCKS, DEFAULT_TREE, TrialOptions, run_trial
 from visograsp_bt.perception.config import PerceptionConfig
 from visograsp_bt.scenes.resolve import resolve_scene
@@ -61,12 +65,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "--scene", help="bundled name, scene file, or random-pile:SEED / random-packed:SEED"
     )
     parser.add_argument(
-        "--cell", type=Path, metavar="FILE", help="run on the robot cell in FILE (not available yet)"
+        "--cell", type=Path, metavar="FILE", help="run on the robot cell of this cell file (with --target)"
     )
+    parser.add_argument("--target", metavar="LABEL", help="with --cell: the object to fetch, e.g. 'red cup'")
     parser.add_argument(
-        "--clock", choices=CLOCKS, default="sim",
-        help="sim: physics stepped between ticks (default); wall: 10 Hz of the wall clock, the world moving "
-        "in real time (--max-sim-time is then wall seconds)",
+        "--clock", choices=CLOCKS,
+        help="sim: physics stepped between ticks (default in simulation); wall: 10 Hz of the wall clock, the "
+        "world moving in real time (always on a cell; --max-sim-time is then wall seconds)",
     )
     parser.add_argument(
         "--real-time-factor", type=float, default=1.0, metavar="F",
@@ -120,13 +125,35 @@ def trial_options(
 
 
 def real_time_factor(args: argparse.Namespace) -> float:
-    """Check ``--real-time-factor``: in (0, 1], and only with ``--clock wall``."""
+    """Check ``--real-time-factor``: in (0, 1], and only with ``--clock wall`` in simulation."""
     rate = float(args.real_time_factor)
     if not 0.0 < rate <= 1.0:  # also refuses nan
         raise UserInputError(f"--real-time-factor {args.real_time_factor}: must lie in (0, 1]")
-    if rate != 1.0 and args.clock != "wall":
-        raise UserInputError("--real-time-factor applies to --clock wall only")
+    if rate != 1.0 and (args.clock != "wall" or args.cell is not None):
+        raise UserInputError("--real-time-factor applies to --clock wall in simulation only")
     return rate
+
+
+def check_sources(args: argparse.Namespace) -> None:
+    """Exactly one of ``--scene`` and ``--cell``; ``--target`` with a cell only; a cell's clock is wall."""
+    if (args.scene is None) == (args.cell is None):
+        raise UserInputError("run needs either --scene SCENE (simulation) or --cell FILE (robot)")
+    if args.cell is None and args.target is not None:
+        raise UserInputError("--target applies to --cell only: a scene names its own target")
+    if args.cell is not None and not args.target:
+        raise UserInputError(f"--cell {args.cell}: name the object to fetch with --target LABEL")
+    if args.cell is not None and args.clock == "sim":
+        raise UserInputError("--clock sim applies to simulation only: a robot runs on the wall clock")
+
+
+def run_on_cell_command(args: argparse.Namespace, options: TrialOptions, out: Path) -> RunResult:
+    """Connect the cell of ``--cell`` and run the tree on it (``visograsp run --cell FILE --target L``)."""
+    from drivers.cell_world import CellWorld
+    from visograsp_bt.executive.cell_run import CellRunOptions, run_on_cell
+
+    loaded = load_cell(args.cell)
+    cell_options = CellRunOptions(target=args.target, trial=options, dry_run=args.dry_run)
+    return run_on_cell(loaded, cell_options, out, connect=CellWorld.connect)
 
 
 def run_command(args: argparse.Namespace) -> int:
@@ -137,30 +164,33 @@ def run_command(args: argparse.Namespace) -> int:
     """
     created = False
     try:
-        if args.cell is not None:
-            raise UserInputError(
-                f"--cell {args.cell}: running the tree on the robot is not available yet; use "
-                "`visograsp robot check --cell FILE` for the devices, --scene S [--clock wall] in simulation"
-            )
-        if args.scene is None:
-            raise UserInputError("run needs --scene SCENE (simulation) or --cell FILE (robot)")
+        check_sources(args)
         if args.out is not None:
             check_run_folder("--out", args.out, overwrite=args.overwrite)
-        scene, hidden = resolve_scene(args.scene)
         options = trial_options(
             args, tree=args.tree, seed=args.seed, progress=not args.quiet, record=not args.no_record
         )
         options = dataclasses.replace(
-            options, clock=args.clock, dry_run=args.dry_run, clock_rate=real_time_factor(args)
+            options, clock=args.clock or "sim", dry_run=args.dry_run, clock_rate=real_time_factor(args)
         )
-        out = (
-            args.out
-            or LOGS_DIR / f"{time.strftime('%Y%m%d-%H%M%S')}-{scene.name}-{args.tree.stem}-s{args.seed}"
-        )
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        if args.cell is not None:
+            out = args.out or LOGS_DIR / f"{stamp}-cell-{args.cell.stem}-{args.tree.stem}"
+        else:
+            scene, hidden = resolve_scene(args.scene)
+            out = args.out or LOGS_DIR / f"{stamp}-{scene.name}-{args.tree.stem}-s{args.seed}"
         created = make_run_folder("--out", out)
         for name in RUN_FILES:  # a replaced run's files must not survive next to the new ones
             (out / name).unlink(missing_ok=True)
-        result = run_trial(scene, options, out, hidden_target=hidden)
+        if args.cell is not None:
+            result = run_on_cell_command(args, options, out)
+        else:
+            result = run_trial(scene, options, out, hidden_target=hidden)
+    except (RuntimeError, OSError, UrcapError) as exc:  # a device that does not answer (the cell only)
+        if args.cell is None:
+            raise
+        print(f"visograsp: the cell did not connect or start: {exc}", file=sys.stderr)
+        return 1
     except UserInputError as exc:
         if created:
             shutil.rmtree(out, ignore_errors=True)

@@ -124,6 +124,7 @@ def run_tree(
     initial_blackboard: Mapping[str, Any] | None = None,
     services: Mapping[str, Any] | None = None,
     privileged_services: Mapping[str, Any] | None = None,
+    before_tick: Callable[[], object] | None = None,
 ) -> RunOutcome:
     """Run a tree until it finishes, the stop condition holds, or time runs out.
 
@@ -141,6 +142,8 @@ def run_tree(
             :class:`drivers.facade.WorldView` and ``clock`` are always passed).
         privileged_services: simulation ground truth given only to the nodes that declare its name in
             their ``PRIVILEGED`` class attribute (Breyer's baseline); every other node never sees it.
+        before_tick: called before every tick (on the robot: the safety layer's device poll, so a
+            fault stops the arm first and the leaves see it in the same tick).
 
     Returns:
         The outcome; exceptions and Ctrl-C are reported in it, not raised.
@@ -163,7 +166,7 @@ def run_tree(
         common = {**(services or {}), "world": device_view(world), "clock": clock}
         _setup_nodes(root, common, privileged_services)
         types = tree.node_types if isinstance(tree, LoadedTree) else {}
-        _loop(bt, types, world, clock, period_s, stop_when, observers, max_sim_time_s, outcome)
+        _loop(bt, types, world, clock, period_s, stop_when, observers, max_sim_time_s, outcome, before_tick)
     except KeyboardInterrupt:
         outcome.reason, outcome.detail = EndReason.INTERRUPTED, "KeyboardInterrupt"
     except Exception as exc:  # noqa: BLE001 - any failure must end the run cleanly and be reported
@@ -186,6 +189,7 @@ def _loop(
     observers: Sequence[Observer],
     max_sim_time_s: float,
     outcome: RunOutcome,
+    before_tick: Callable[[], object] | None = None,
 ) -> None:
     nodes = tuple(index_nodes(bt.root, types))
     previous = {n.path: Status.INVALID for n in nodes}
@@ -195,6 +199,8 @@ def _loop(
         if outcome.sim_time_s >= max_sim_time_s - 1e-9:
             outcome.reason, outcome.detail = EndReason.MAX_SIM_TIME, f"{max_sim_time_s:g} s"
             return
+        if before_tick is not None:
+            before_tick()
         t0 = time.perf_counter()
         bt.tick()
         wall_ms = (time.perf_counter() - t0) * 1e3
