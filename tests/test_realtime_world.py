@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from drivers.facade import device_view
-from drivers.protocols import World
+from drivers.protocols import DeviceFaultError, FaultKind, World
 from drivers.pybullet.realtime import RealtimeSimWorld
 from drivers.pybullet.trial import SimTrial
 from visograsp_bt.executive.clock import WallClock
@@ -92,6 +92,10 @@ def test_a_fault_of_the_physics_thread_reaches_every_device_call() -> None:
             time.sleep(0.01)
         with pytest.raises(RuntimeError, match="simulator thread failed"):
             world.arm.joint_state()
+        fault = world.camera.fault()
+        assert fault is not None and fault.kind is FaultKind.STALLED
+        with pytest.raises(DeviceFaultError):
+            world.camera.capture()
     finally:
         world.close()
 

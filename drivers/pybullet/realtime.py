@@ -25,7 +25,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from drivers.protocols import DeviceFault, FaultKind
+from drivers.protocols import DeviceFault, DeviceFaultError, FaultKind
 from drivers.pybullet.camera import SimCamera
 from drivers.pybullet.world import SimWorld
 from visograsp_bt.core.types import CameraIntrinsics, InstanceSegmentation, RGBDFrame
@@ -151,7 +151,15 @@ class LatestFrameCamera:
             self.rendered_at_s = sim_time_s
 
     def capture(self) -> RGBDFrame:
-        """Return the latest frame the driver holds (never renders, never waits)."""
+        """Return the latest frame the driver holds (never renders, never waits).
+
+        Raises:
+            DeviceFaultError: the physics thread failed (no frame will come any more).
+
+        """
+        fault = self.fault()
+        if fault is not None:
+            raise DeviceFaultError(fault)
         with self._guard:
             if self._latest is None:
                 raise RuntimeError("the camera has delivered no frame yet (start the world first)")
