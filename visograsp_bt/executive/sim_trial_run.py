@@ -9,7 +9,7 @@ the tick log, the MCAP recording and the experimenter (:class:`TrialReferee`) at
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -160,7 +160,14 @@ def build_services(trial: SimTrial, options: TrialOptions) -> dict[str, Any]:
     }
 
 
-def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidden_target: bool = False) -> RunResult:
+def run_trial(
+    scene: Scene,
+    options: TrialOptions,
+    out_dir: Path | None,
+    *,
+    hidden_target: bool = False,
+    observers: Sequence[Observer] = (),
+) -> RunResult:
     """Run one trial and write its files to ``out_dir`` (nothing written when None).
 
     Args:
@@ -168,6 +175,7 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
         options: tree, seed, backends and budgets.
         out_dir: where ``result.json``, ``ticks.jsonl`` and ``run.mcap`` go.
         hidden_target: choose the target after settling (generated random scenes).
+        observers: more observers to attach after the trial's own (e.g. a benchmark's timer).
 
     Returns:
         The run's result (also written as ``out_dir/result.json``).
@@ -184,20 +192,20 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
         world = RefereedWorld(trial.world, trial.referee)
         supervisor = TrialReferee(world, trial.referee)
         stats = _RunStats()
-        observers: list[Observer] = [stats, supervisor]
+        attached: list[Observer] = [stats, supervisor, *observers]
         if out_dir is not None:
-            observers.append(TickLogger(out_dir, tree.name))
+            attached.append(TickLogger(out_dir, tree.name))
             if options.record:
-                observers.append(McapRecorder(out_dir))
+                attached.append(McapRecorder(out_dir))
         if options.progress:
-            observers.append(_ProgressWithLabels(stats))
+            attached.append(_ProgressWithLabels(stats))
         services = build_services(trial, options)
         center = trial.T_world_camera_initial[:3, 3] + 0.5 * trial.T_world_camera_initial[:3, 2]
         outcome = run_tree(
             tree,
             world,  # type: ignore[arg-type]
             stop_when=supervisor.stop_condition,
-            observers=observers,
+            observers=attached,
             max_sim_time_s=options.max_sim_time_s,
             initial_blackboard={"target_label": scene.target, "view_center": center},
             services=services,

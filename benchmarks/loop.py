@@ -1,0 +1,134 @@
+"""The perception-and-grasp loop's speed on whole trials: frame-tick percentiles and real-time factor.
+
+Run from the repository root: ``.venv/bin/python -m benchmarks.loop [--sim-time S] [--scenes A,B]``.
+Each scene runs ``trees/viso_grasp.yaml`` for ``--sim-time`` seconds of sim time (no recording, no tick
+log), exactly as ``visograsp run`` would. Prints one JSON line per scene, then one summary line with:
+
+- ``frame_tick_p50_ms`` / ``frame_tick_p99_ms``: percentiles over all scenes of the wall time of the ticks
+  that captured and processed a frame (render, AMOV3D, grasp generation, fusion, decisions);
+- ``render_ms``: the median bare render (``SimCamera.capture``) of each scene at the same resolution, in
+  the same process, so the figures can be read with and without the simulated camera's cost;
+- ``rtf_paper`` / ``rtf_20``: real-time factor (sim seconds per wall second of the whole loop: tree,
+  observers and physics), the minimum over the paper scenes and over the 20-object scenes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from benchmarks.timing import median_ms
+from drivers.pybullet.trial import SimTrial
+from visograsp_bt.executive.observers import TickInfo
+from visograsp_bt.executive.sim_trial_run import TrialOptions, run_trial
+from visograsp_bt.scenes.resolve import resolve_scene
+
+PAPER_SCENES = (
+    "paper-1-red-cup",
+    "paper-2-jello-box",
+    "paper-3-pringles",
+    "paper-4-baseball",
+    "paper-5-green-pear",
+    "paper-6-purple-cup",
+    "paper-7-peach-in-cup",
+    "paper-8-ball-in-cup",
+)
+SCENES_20 = ("random-pile:0:20", "random-packed:0:20")
+RENDER_REPEATS = 10
+
+
+@dataclass
+class _LoopTimer:
+    """Observer: wall time of every frame tick, and the loop's wall time from the first tick to the last."""
+
+    frame_wall_ms: list[float] = field(default_factory=list)
+    first_s: float | None = None
+    last_s: float = 0.0
+    last_sim_s: float = 0.0
+
+    def on_tick(self, info: TickInfo) -> None:
+        """Record the tick."""
+        now = time.perf_counter()
+        if self.first_s is None:
+            self.first_s = now
+        if "frame" in info.written:
+            self.frame_wall_ms.append(info.wall_ms)
+        self.last_s, self.last_sim_s = now, info.sim_time_s
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def real_time_factor(self) -> float:
+        """Sim seconds per wall second from the first tick to the last."""
+        wall = self.last_s - (self.first_s or self.last_s)
+        return self.last_sim_s / wall if wall > 0 else 0.0
+
+
+def bare_render_ms(scene_name: str) -> float:
+    """Median wall time of one wrist-camera capture of the settled scene at the initial view."""
+    scene, hidden = resolve_scene(scene_name)
+    trial = SimTrial.create(scene, seed=0, hidden_target=hidden)
+    try:
+        return median_ms(trial.world.camera.capture, RENDER_REPEATS)
+    finally:
+        trial.world.close()
+
+
+def run_scene(scene_name: str, sim_time_s: float) -> tuple[dict[str, object], _LoopTimer]:
+    """One trial of viso_grasp on ``scene_name`` for ``sim_time_s``; its figures and the raw timer."""
+    scene, hidden = resolve_scene(scene_name)
+    timer = _LoopTimer()
+    options = TrialOptions(max_sim_time_s=sim_time_s, progress=False, record=False)
+    result = run_trial(scene, options, None, hidden_target=hidden, observers=[timer])
+    ms = np.asarray(timer.frame_wall_ms)
+    row: dict[str, object] = {
+        "scene": scene_name,
+        "objects": len(scene.objects),
+        "frame_ticks": int(ms.size),
+        "frame_tick_p50_ms": round(float(np.percentile(ms, 50)), 1) if ms.size else None,
+        "frame_tick_p99_ms": round(float(np.percentile(ms, 99)), 1) if ms.size else None,
+        "render_ms": bare_render_ms(scene_name),
+        "rtf": round(timer.real_time_factor(), 2),
+        "sim_time_s": result.sim_time_s,
+        "held": result.final_success,
+    }
+    return row, timer
+
+
+def main() -> None:
+    """Run the scenes and print one JSON line each, then the summary line."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sim-time", type=float, default=15.0, help="sim seconds per scene (default 15)")
+    parser.add_argument("--scenes", default=",".join(PAPER_SCENES + SCENES_20), help="comma-separated scenes")
+    args = parser.parse_args()
+    names = [n for n in args.scenes.split(",") if n]
+    rows: list[dict[str, object]] = []
+    wall: list[float] = []
+    for name in names:
+        row, timer = run_scene(name, args.sim_time)
+        print(json.dumps(row), flush=True)
+        rows.append(row)
+        wall += timer.frame_wall_ms
+
+    def min_rtf(group: tuple[str, ...]) -> float | None:
+        values = [float(r["rtf"]) for r in rows if r["scene"] in group]  # type: ignore[arg-type]
+        return min(values) if values else None
+
+    summary = {
+        "frame_tick_p50_ms": round(float(np.percentile(wall, 50)), 1) if wall else None,
+        "frame_tick_p99_ms": round(float(np.percentile(wall, 99)), 1) if wall else None,
+        "render_ms": round(float(np.median([float(r["render_ms"]) for r in rows])), 1),  # type: ignore[arg-type]
+        "rtf_paper": min_rtf(PAPER_SCENES),
+        "rtf_20": min_rtf(SCENES_20),
+        "scenes": names,
+        "sim_time_s": args.sim_time,
+    }
+    print(json.dumps(summary), flush=True)
+
+
+if __name__ == "__main__":
+    main()
