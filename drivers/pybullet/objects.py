@@ -353,6 +353,9 @@ def create_object(client_id: int, spec: ObjectSpec, *, contact: ContactSettings,
         spinningFriction=contact.spinning_friction,
         rollingFriction=contact.rolling_friction,
         restitution=contact.restitution,
+        # A body at rest for 2 s sleeps until something touches it: a settled scene then costs almost no
+        # solver time, and resting contacts stop creeping (benchmarks.loop, docs/performance.md).
+        activationState=pb.ACTIVATION_STATE_ENABLE_SLEEPING,
         physicsClientId=client_id,
     )
     apply_pattern(client_id, body, spec.pattern, spec.rgb)

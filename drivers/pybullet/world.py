@@ -34,11 +34,7 @@ PHYSICS_RATE_HZ = 240.0
 """Physics steps per simulated second."""
 GRAVITY_MPS2 = 9.81
 SOLVER_ITERATIONS = 150
-"""Constraint solver iterations per physics step, at most (grasps need more than PyBullet's default 50)."""
-SOLVER_RESIDUAL_THRESHOLD = 1e-4
-"""The solver stops iterating once the constraint residual is below this (PyBullet's default: 1e-7).
-Resting contacts converge in a few iterations, so a settled paper scene steps 4-8x faster
-(``python -m benchmarks.loop``) while grasps still get up to SOLVER_ITERATIONS (``benchmarks.lift``)."""
+"""Constraint solver iterations per physics step (grasps need more than PyBullet's default 50)."""
 
 
 @dataclass(frozen=True)
@@ -87,7 +83,6 @@ class SimWorld:
         pb.setPhysicsEngineParameter(
             fixedTimeStep=self.physics_dt_s,
             numSolverIterations=SOLVER_ITERATIONS,
-            solverResidualThreshold=SOLVER_RESIDUAL_THRESHOLD,
             deterministicOverlappingPairs=1,
             physicsClientId=self.client_id,
         )

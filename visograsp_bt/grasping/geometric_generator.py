@@ -290,7 +290,7 @@ class GeometricGraspGenerator:
         if len(c) == 0:
             return GraspSet.empty(p.num_bins)
         obstacles = search.points[voxel_subsample(search.points, p.collision_cell_m)]
-        scores = self._approach_scores(c, mu, width, obstacles, cKDTree(obstacles))
+        scores = self._approach_scores(c, mu, width, obstacles)
         g = p.gripper
         clearance = np.minimum(1.0, scores.sum(axis=1) / p.min_free_bins)
         # The safety extra of inferred widths is not the object's: judge the stroke on the measured width.
@@ -591,7 +591,6 @@ class GeometricGraspGenerator:
         mu: NDArray[np.float64],
         width: NDArray[np.float64],
         points: NDArray[np.float64],
-        tree: cKDTree,
     ) -> NDArray[np.float64]:
         """(N, K) 1 for approach bins where the gripper boxes touch neither cloud nor table, else 0.
 
@@ -608,20 +607,26 @@ class GeometricGraspGenerator:
         s = np.cross(mu, r)
         theta = 2.0 * np.pi * np.arange(K) / K
         cos_t, sin_t = np.cos(theta).astype(np.float32), np.sin(theta).astype(np.float32)
-        qi, pj = _pairs(tree, center, g.reach_m() + abs(g.tcp_depth_m) + e)
-        rel = points[pj] - center[qi]
-        x = np.abs(np.einsum("ij,ij->i", rel, mu[qi]))
-        ru = np.einsum("ij,ij->i", rel, r[qi])
-        rs = np.einsum("ij,ij->i", rel, s[qi])
-        ho = half_open[qi]
+        # Every (point, grasp) coordinate in the grasp's frame at once: three (P, N) products beat a
+        # radius search plus per-pair gathers, as most points near a grasp lie outside its closing slab.
+        rel_x = points @ mu.T - np.einsum("ij,ij->i", center, mu)
+        rel_u = points @ r.T - np.einsum("ij,ij->i", center, r)
+        rel_s = points @ s.T - np.einsum("ij,ij->i", center, s)
+        x_all = np.abs(rel_x)
+        ho_all = half_open[None, :]
         cam_c, cam_h = g.camera_center_m, g.camera_half_extents_m
+        reach = g.reach_m() + abs(g.tcp_depth_m) + e
+        radial = np.hypot(rel_u, rel_s)
         # Between the fingers only the palm and the camera, which lie behind the palm face, can be hit.
-        behind_face = np.hypot(ru, rs) >= -(g.palm_face_m + g.tcp_depth_m)
+        behind_face = radial >= -(g.palm_face_m + g.tcp_depth_m)
         near = (
-            x <= np.maximum(ho + g.finger_thickness_m, max(g.palm_half_x_m, abs(cam_c[0]) + cam_h[0])) + e
-        ) & ((x >= ho) | behind_face)
-        qi, x, ho = qi[near], x[near, None], ho[near, None]
-        ru, rs = ru[near, None].astype(np.float32), rs[near, None].astype(np.float32)
+            (x_all <= np.maximum(ho_all + g.finger_thickness_m, max(g.palm_half_x_m, abs(cam_c[0]) + cam_h[0])) + e)
+            & ((x_all >= ho_all) | behind_face)
+            & (x_all * x_all + radial * radial <= reach * reach)
+        )
+        pj, qi = np.nonzero(near)
+        x, ho = x_all[pj, qi][:, None], half_open[qi][:, None]
+        ru, rs = rel_u[pj, qi][:, None].astype(np.float32), rel_s[pj, qi][:, None].astype(np.float32)
         z = ru * cos_t + rs * sin_t - np.float32(g.tcp_depth_m)
         y = ru * sin_t - rs * cos_t
         slab = (x >= ho) & (x <= ho + g.finger_thickness_m + e)
