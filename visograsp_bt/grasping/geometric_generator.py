@@ -619,8 +619,9 @@ class GeometricGraspGenerator:
         radial = np.hypot(rel_u, rel_s)
         # Between the fingers only the palm and the camera, which lie behind the palm face, can be hit.
         behind_face = radial >= -(g.palm_face_m + g.tcp_depth_m)
+        x_max = max(g.palm_half_x_m, abs(cam_c[0]) + cam_h[0])
         near = (
-            (x_all <= np.maximum(ho_all + g.finger_thickness_m, max(g.palm_half_x_m, abs(cam_c[0]) + cam_h[0])) + e)
+            (x_all <= np.maximum(ho_all + g.finger_thickness_m, x_max) + e)
             & ((x_all >= ho_all) | behind_face)
             & (x_all * x_all + radial * radial <= reach * reach)
         )
