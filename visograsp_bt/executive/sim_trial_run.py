@@ -21,6 +21,7 @@ from drivers.pybullet.trial import SimTrial
 from drivers.pybullet.world import SimWorldConfig
 from visograsp_bt import REPO_ROOT
 from visograsp_bt.core.types import OrientedBox
+from visograsp_bt.core.view_change import ViewCounter
 from visograsp_bt.executive.loader import load_tree
 from visograsp_bt.executive.observers import Observer, TickInfo, TickLogger
 from visograsp_bt.executive.progress import ProgressPrinter
@@ -40,8 +41,6 @@ DEFAULT_TREE = REPO_ROOT / "trees" / "viso_grasp.yaml"
 PROVIDED_KEYS = ("target_label", "view_center")
 """Blackboard keys the trial writes before the first tick."""
 
-VIEW_CHANGE_M = 0.02
-"""A frame counts as a new view when the camera moved this far since the last counted view (m)."""
 
 
 @dataclass(frozen=True)
@@ -79,7 +78,7 @@ class _RunStats:
         self.vlm_calls = 0
         self.perception_updates = 0
         self.frame_tick_ms: list[float] = []
-        self._last_view: np.ndarray | None = None
+        self._views = ViewCounter()
         self.labels: dict[int, str] = {}
 
     def on_tick(self, info: TickInfo) -> None:
@@ -88,10 +87,8 @@ class _RunStats:
         frame = written.get("frame")
         if frame is not None:
             self.frame_tick_ms.append(info.wall_ms)
-            x = frame.T_world_camera[:3, 3]
-            if self._last_view is None or np.linalg.norm(x - self._last_view) > VIEW_CHANGE_M:
-                self.views += 1
-                self._last_view = x
+            self._views.accept(frame.T_world_camera)
+            self.views = self._views.count
         if "perception" in written:
             self.perception_updates += 1
         if "vlm_log" in written:
@@ -116,7 +113,7 @@ class _ProgressWithLabels(ProgressPrinter):
         attempt = info.blackboard.get("grasp_attempt") or {}
         view = {
             **dict(info.blackboard),
-            "current_target_id": self.stats.labels.get(current, current),
+            "current_target_id": current if current is None else self.stats.labels.get(current, current),
             "grasp_attempt": attempt.get("number", 0),
         }
         super().on_tick(TickInfo(**{**info.__dict__, "blackboard": view}))
@@ -126,9 +123,12 @@ PRIVILEGED_NEIGHBOUR_M = 0.15
 """Breyer's baseline is given the boxes of the objects this close to the target's box (gap, m)."""
 
 
-def privileged_target_boxes(trial: SimTrial, *, radius_m: float = PRIVILEGED_NEIGHBOUR_M) -> dict[str, OrientedBox]:
+def privileged_target_boxes(
+    trial: SimTrial, *, radius_m: float = PRIVILEGED_NEIGHBOUR_M
+) -> dict[str, OrientedBox]:
     """PRIVILEGED INPUT of Breyer's baseline only (hand-annotated in the paper): the referee's true boxes
-    of the target and of the objects whose axis-aligned boxes lie within ``radius_m`` of the target's."""
+    of the target and of the objects whose axis-aligned boxes lie within ``radius_m`` of the target's.
+    """
     boxes = trial.referee.ground_truth_boxes()
     if trial.scene.target not in boxes:
         return {}
@@ -234,7 +234,9 @@ def run_trial(
         )
         result.wall_time_s = time.perf_counter() - t0
         if outcome.reason is EndReason.EXCEPTION:
-            result.events.append({"t_s": outcome.sim_time_s, "kind": "exception", "traceback": outcome.traceback})
+            result.events.append(
+                {"t_s": outcome.sim_time_s, "kind": "exception", "traceback": outcome.traceback}
+            )
     finally:
         trial.world.close()
     if out_dir is not None:
