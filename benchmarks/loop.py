@@ -9,7 +9,11 @@ log), exactly as ``visograsp run`` would. Prints one JSON line per scene, then o
 - ``render_ms``: the median bare render (``SimCamera.capture``) of each scene at the same resolution, in
   the same process, so the figures can be read with and without the simulated camera's cost;
 - ``rtf_paper`` / ``rtf_20``: real-time factor (sim seconds per wall second of the whole loop: tree,
-  observers and physics), the minimum over the paper scenes and over the 20-object scenes.
+  observers and physics), the minimum over the paper scenes and over the 20-object scenes;
+- ``parts_cpu_ms``: median process CPU time of each part of a frame tick (render, AMOV3D, grasp
+  generation, RT-UMGF fusion) on ``PART_VIEWS`` views of ``PART_SCENE`` around its initial view. CPU
+  time hardly depends on what else the machine runs, so these compare across runs on a shared machine
+  where the wall-time figures do not.
 """
 
 from __future__ import annotations
@@ -23,8 +27,9 @@ import numpy as np
 
 from benchmarks.timing import median_ms
 from drivers.pybullet.trial import SimTrial
+from visograsp_bt.core.views import view_on_sphere
 from visograsp_bt.executive.observers import TickInfo
-from visograsp_bt.executive.sim_trial_run import TrialOptions, run_trial
+from visograsp_bt.executive.sim_trial_run import TrialOptions, build_services, run_trial
 from visograsp_bt.scenes.resolve import resolve_scene
 
 PAPER_SCENES = (
@@ -39,6 +44,9 @@ PAPER_SCENES = (
 )
 SCENES_20 = ("random-pile:0:20", "random-packed:0:20")
 RENDER_REPEATS = 10
+PART_SCENE = "paper-3-pringles"
+PART_VIEWS = 8
+PART_REPEATS = 3
 
 
 @dataclass
@@ -74,6 +82,42 @@ def bare_render_ms(scene_name: str) -> float:
     trial = SimTrial.create(scene, seed=0, hidden_target=hidden)
     try:
         return median_ms(trial.world.camera.capture, RENDER_REPEATS)
+    finally:
+        trial.world.close()
+
+
+def parts_cpu_ms(scene_name: str = PART_SCENE) -> dict[str, float]:
+    """Median CPU ms of render, AMOV3D, generation and fusion per frame, on views around the initial one."""
+    scene, hidden = resolve_scene(scene_name)
+    trial = SimTrial.create(scene, seed=0, hidden_target=hidden)
+    try:
+        services = build_services(trial, TrialOptions())
+        world = trial.world
+        T0 = trial.T_world_camera_initial
+        center = T0[:3, 3] + 0.5 * T0[:3, 2]
+        cpu: dict[str, list[float]] = {"render": [], "amov3d": [], "generate": [], "fuse": []}
+        frames = []
+        for azimuth in np.linspace(150.0, 210.0, PART_VIEWS):
+            T_world_camera = view_on_sphere(center, 0.45, 50.0, float(azimuth))
+            q = world.arm.solve_ik(world.camera_pose_to_tcp(T_world_camera))
+            if q is None:
+                continue
+            world.teleport_to_joints(q)
+            t0 = time.process_time()
+            frames.append(world.camera.capture())
+            cpu["render"].append(time.process_time() - t0)
+        for frame in frames * PART_REPEATS:
+            t0 = time.process_time()
+            services["amov3d"].update(frame, scene.target)
+            t1 = time.process_time()
+            grasps = services["grasp_generator"].generate(frame)
+            t2 = time.process_time()
+            services["grasp_buffer"].update(grasps, frame.stamp_s)
+            t3 = time.process_time()
+            cpu["amov3d"].append(t1 - t0)
+            cpu["generate"].append(t2 - t1)
+            cpu["fuse"].append(t3 - t2)
+        return {part: round(1e3 * float(np.median(v)), 1) for part, v in cpu.items()}
     finally:
         trial.world.close()
 
@@ -124,6 +168,7 @@ def main() -> None:
         "render_ms": round(float(np.median([float(r["render_ms"]) for r in rows])), 1),  # type: ignore[arg-type]
         "rtf_paper": min_rtf(PAPER_SCENES),
         "rtf_20": min_rtf(SCENES_20),
+        "parts_cpu_ms": parts_cpu_ms(),
         "scenes": names,
         "sim_time_s": args.sim_time,
     }
