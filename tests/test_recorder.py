@@ -53,10 +53,10 @@ def fake_blackboard(i: int, world: FakeWorld, rng: np.random.Generator) -> dict[
     return written
 
 
-def record(directory: Path, frame_period_s: float = 0.0) -> None:
+def record(directory: Path, image_period_s: float = 0.0) -> None:
     world = FakeWorld(start_s=START_S)
     rng = np.random.default_rng(0)
-    recorder = McapRecorder(directory, RecorderParams(frame_period_s=frame_period_s))
+    recorder = McapRecorder(directory, RecorderParams(image_period_s=image_period_s, cloud_period_s=0.0))
     for i in range(TICKS):
         written = fake_blackboard(i, world, rng)
         info = TickInfo(i + 1, world.now_s(), 1.0, Status.RUNNING, "Root", (), {}, (), written, written)
@@ -82,6 +82,7 @@ def test_recording_reads_back_with_sim_log_times(tmp_path: Path) -> None:
         "/camera/depth": TICKS,
         "/camera/calibration": 1,
         "/camera/points": TICKS,
+        "/camera/annotations": TICKS,
         "/tf": TICKS,
         "/grasps": TICKS,
         "/grasps/stats": TICKS,
@@ -89,6 +90,7 @@ def test_recording_reads_back_with_sim_log_times(tmp_path: Path) -> None:
         "/vnbv/camera_path": 3,
         "/vnbv/field": 3,
         "/vlm": 2,
+        "/log": 3,  # the branch "Root" once, two VLM questions
         "/tree/state": TICKS,
         "/bt/scalars": TICKS,
     }
@@ -141,7 +143,7 @@ def test_json_channels_hold_tree_state_and_vlm(tmp_path: Path) -> None:
 
 
 def test_frame_period_thins_images_but_not_transforms(tmp_path: Path) -> None:
-    record(tmp_path, frame_period_s=0.25)
+    record(tmp_path, image_period_s=0.25)
     with (tmp_path / "run.mcap").open("rb") as f:
         times: dict[str, list[int]] = {}
         for _, channel, message in make_reader(f).iter_messages(topics=["/camera/color", "/tf"]):

@@ -82,6 +82,10 @@ class SimCamera:
         self._segmentation = InstanceSegmentation(
             np.full((config.height_px, config.width_px), NO_INSTANCE, dtype=np.int32), {}, seq=0
         )
+        seed_seq = rng.bit_generator.seed_seq
+        assert isinstance(seed_seq, np.random.SeedSequence)
+        self._peek_rng = np.random.default_rng(seed_seq.spawn(1)[0])
+        """A stream of its own for :meth:`peek`'s depth noise: spawning it draws nothing from ``rng``."""
 
     @property
     def intrinsics(self) -> CameraIntrinsics:
@@ -112,6 +116,19 @@ class SimCamera:
         self._segmentation = InstanceSegmentation(
             ids, {i: dict(self._metadata[i]) for i in present}, seq=self._seq
         )
+        return RGBDFrame(color, depth_m, self._intrinsics, T_world_camera, self._clock(), self._seq)
+
+    def peek(self) -> RGBDFrame:
+        """Render the current view for an observer (the recording) without changing what the tree sees.
+
+        A real camera streams and reading its latest frame changes nothing; rendering here would, so
+        this neither counts the frame (``seq`` is that of the latest :meth:`capture`), nor replaces the
+        segmentation buffer, nor draws depth noise from the world's random stream.
+        """
+        T_world_camera = self.pose()
+        color, depth_m, _ = render(self._client, T_world_camera, self._intrinsics, self._settings)
+        if self._config.depth_noise:
+            depth_m = apply_depth_noise(depth_m, self._peek_rng, params=self._config.noise)
         return RGBDFrame(color, depth_m, self._intrinsics, T_world_camera, self._clock(), self._seq)
 
     def last_segmentation(self) -> InstanceSegmentation:

@@ -108,6 +108,11 @@ class SimGripper:
         """Whether the opening changed by ``still_travel_m`` or more within the last ``still_substeps`` steps."""
         return not self._still
 
+    def force_n(self) -> float:
+        """Mean force of the two finger motors now (N): the 2F-85 reports its motor current instead."""
+        states = pb.getJointStates(self._body, self._fingers, physicsClientId=self._client)
+        return float(np.mean([abs(s[3]) for s in states]))
+
     def object_held(self) -> bool:
         """Closed fingers stopped before meeting: the 2F-85's object-detection status."""
         return self._closing and self._contact

@@ -1,11 +1,12 @@
 """Conversions from the shared value types (``visograsp_bt.core``) to Foxglove messages.
 
-Frames: ``world`` (the table frame), ``camera`` (optical), ``tcp``. Pure functions, no I/O.
+Frames: ``world`` (the table frame), the camera's optical frame (``camera_optical`` unless the robot's
+model names it otherwise), ``tcp`` and the robot's links. Pure functions, no I/O.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import cv2
 import numpy as np
@@ -15,17 +16,26 @@ from foxglove.messages import (
     Color,
     CompressedImage,
     CubePrimitive,
+    CylinderPrimitive,
     FrameTransform,
+    ImageAnnotations,
     LinePrimitive,
     LinePrimitiveLineType,
+    Log,
+    LogLevel,
     PackedElementField,
     PackedElementFieldNumericType,
+    Point2,
     Point3,
     PointCloud,
+    PointsAnnotation,
+    PointsAnnotationType,
     Pose,
     Quaternion,
     RawImage,
     SceneEntity,
+    SpherePrimitive,
+    TextAnnotation,
     TextPrimitive,
     Timestamp,
     Vector3,
@@ -34,10 +44,19 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from visograsp_bt.core.transforms import Mat4
-from visograsp_bt.core.types import GraspSet, RGBDFrame, SceneObject, approach_directions, backproject_pixels
+from visograsp_bt.core.types import (
+    GraspSet,
+    OrientedBox,
+    RGBDFrame,
+    SceneObject,
+    approach_directions,
+    backproject_pixels,
+)
+from visograsp_bt.executive.robot_model import RobotModel
 
 WORLD_FRAME = "world"
-CAMERA_FRAME = "camera"
+CAMERA_FRAME = "camera_optical"
+"""Default optical frame id (the URDF link name of the simulated robot's camera)."""
 TCP_FRAME = "tcp"
 
 CLOUD_STRIDE_PX = 4
@@ -61,6 +80,8 @@ TARGET_RGBA = (1.0, 0.8, 0.0, 0.5)
 FIELD_RGBA = (0.6, 0.2, 0.9, 0.9)
 PATH_RGBA = (1.0, 0.4, 0.0, 1.0)
 TEXT_RGBA = (1.0, 1.0, 1.0, 1.0)
+TRUTH_RGBA = (0.1, 0.9, 0.3, 0.25)
+TRUTH_TARGET_RGBA = (0.1, 0.9, 0.3, 0.5)
 
 
 def timestamp(t_s: float) -> Timestamp:
@@ -133,7 +154,7 @@ def transform(T_parent_child: Mat4, parent: str, child: str, t_s: float) -> Fram
     )
 
 
-def jpeg_image(frame: RGBDFrame, quality: int) -> CompressedImage:
+def jpeg_image(frame: RGBDFrame, quality: int, frame_id: str = CAMERA_FRAME) -> CompressedImage:
     """The frame's RGB image as JPEG."""
     ok, data = cv2.imencode(
         ".jpg", cv2.cvtColor(frame.color, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality]
@@ -141,17 +162,17 @@ def jpeg_image(frame: RGBDFrame, quality: int) -> CompressedImage:
     if not ok:
         raise ValueError("JPEG encoding of the colour image failed")
     return CompressedImage(
-        timestamp=timestamp(frame.stamp_s), frame_id=CAMERA_FRAME, data=data.tobytes(), format="jpeg"
+        timestamp=timestamp(frame.stamp_s), frame_id=frame_id, data=data.tobytes(), format="jpeg"
     )
 
 
-def depth_image(frame: RGBDFrame) -> RawImage:
+def depth_image(frame: RGBDFrame, frame_id: str = CAMERA_FRAME) -> RawImage:
     """The frame's depth image in metres (32FC1)."""
     h, w = frame.depth_m.shape
     data = np.ascontiguousarray(frame.depth_m, dtype=np.float32).tobytes()
     return RawImage(
         timestamp=timestamp(frame.stamp_s),
-        frame_id=CAMERA_FRAME,
+        frame_id=frame_id,
         width=w,
         height=h,
         encoding="32FC1",
@@ -160,12 +181,12 @@ def depth_image(frame: RGBDFrame) -> RawImage:
     )
 
 
-def calibration(frame: RGBDFrame) -> CameraCalibration:
+def calibration(frame: RGBDFrame, frame_id: str = CAMERA_FRAME) -> CameraCalibration:
     """Pinhole calibration of the frame (no distortion)."""
     k = frame.intrinsics
     return CameraCalibration(
         timestamp=timestamp(frame.stamp_s),
-        frame_id=CAMERA_FRAME,
+        frame_id=frame_id,
         width=k.width,
         height=k.height,
         distortion_model="plumb_bob",
@@ -204,40 +225,55 @@ def point_cloud(frame: RGBDFrame, stride_px: int = CLOUD_STRIDE_PX) -> PointClou
     )
 
 
+def box_entity(entity_id: str, box: OrientedBox, rgba: Sequence[float], text: str, t_s: float) -> SceneEntity:
+    """An oriented box with a floating label."""
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = box.R_world_box, box.center_world
+    top = np.array([box.center_world[0], box.center_world[1], box.max_z + TEXT_LIFT_M])
+    e = box.extent_m
+    return SceneEntity(
+        timestamp=timestamp(t_s),
+        frame_id=WORLD_FRAME,
+        id=entity_id,
+        cubes=[
+            CubePrimitive(
+                pose=pose(T), size=Vector3(x=float(e[0]), y=float(e[1]), z=float(e[2])), color=_color(rgba)
+            )
+        ],
+        texts=[
+            TextPrimitive(
+                pose=position_pose(top),
+                billboard=True,
+                font_size=TEXT_SIZE_M,
+                color=_color(TEXT_RGBA),
+                text=text,
+            )
+        ],
+    )
+
+
 def object_entities(objects: Sequence[SceneObject], target_id: int | None, t_s: float) -> list[SceneEntity]:
     """One entity per object of O': its oriented box and a label (the current target highlighted)."""
-    entities = []
-    for obj in objects:
-        box = obj.box
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = box.R_world_box, box.center_world
-        top = np.array([box.center_world[0], box.center_world[1], box.max_z + TEXT_LIFT_M])
-        rgba = TARGET_RGBA if obj.object_id == target_id else OBJECT_RGBA
-        e = box.extent_m
-        entities.append(
-            SceneEntity(
-                timestamp=timestamp(t_s),
-                frame_id=WORLD_FRAME,
-                id=f"object/{obj.object_id}",
-                cubes=[
-                    CubePrimitive(
-                        pose=pose(T),
-                        size=Vector3(x=float(e[0]), y=float(e[1]), z=float(e[2])),
-                        color=_color(rgba),
-                    )
-                ],
-                texts=[
-                    TextPrimitive(
-                        pose=position_pose(top),
-                        billboard=True,
-                        font_size=TEXT_SIZE_M,
-                        color=_color(TEXT_RGBA),
-                        text=f"{obj.object_id}: {obj.label} ({obj.n_views} views)",
-                    )
-                ],
-            )
+    return [
+        box_entity(
+            f"object/{obj.object_id}",
+            obj.box,
+            TARGET_RGBA if obj.object_id == target_id else OBJECT_RGBA,
+            f"{obj.object_id}: {obj.label} ({obj.n_views} views)",
+            t_s,
         )
-    return entities
+        for obj in objects
+    ]
+
+
+def truth_entities(boxes: Mapping[str, OrientedBox], target: str, t_s: float) -> list[SceneEntity]:
+    """The simulation's true boxes (referee), labelled "truth: LABEL", the target highlighted."""
+    return [
+        box_entity(
+            f"sim/{label}", box, TRUTH_TARGET_RGBA if label == target else TRUTH_RGBA, f"truth: {label}", t_s
+        )
+        for label, box in boxes.items()
+    ]
 
 
 def grasp_entity(grasps: GraspSet, t_s: float, max_arrows: int) -> SceneEntity:
@@ -298,3 +334,104 @@ def path_entity(points: NDArray[np.float64], t_s: float) -> SceneEntity:
         color=_color(PATH_RGBA),
     )
     return SceneEntity(timestamp=timestamp(t_s), frame_id=WORLD_FRAME, id="camera_path", lines=[line])
+
+
+BOX_EDGES = ((0, 1), (1, 3), (3, 2), (2, 0), (4, 5), (5, 7), (7, 6), (6, 4), (0, 4), (1, 5), (2, 6), (3, 7))
+"""Corner pairs of a box's 12 edges (corners indexed by the bits x, y, z of their sign)."""
+
+ANNOTATION_LINE_PX = 2.0
+ANNOTATION_FONT_PX = 12.0
+
+
+def _box_corners(obj: SceneObject) -> NDArray[np.float64]:
+    box = obj.box
+    signs = np.array([[(i >> 2) & 1, (i >> 1) & 1, i & 1] for i in range(8)], dtype=float) * 2 - 1
+    return box.center_world + (signs * box.extent_m / 2) @ box.R_world_box.T
+
+
+def image_annotations(
+    frame: RGBDFrame, objects: Sequence[SceneObject], target_id: int | None
+) -> ImageAnnotations:
+    """O' boxes projected into the frame (Eq. 2's pinhole model): 12 edges and a label per object.
+
+    Objects with a corner behind the camera are left out (their projection would wrap around).
+    """
+    k = frame.intrinsics
+    T_camera_world = np.linalg.inv(frame.T_world_camera)
+    stamp = timestamp(frame.stamp_s)
+    lines, texts = [], []
+    for obj in objects:
+        corners = _box_corners(obj) @ T_camera_world[:3, :3].T + T_camera_world[:3, 3]
+        if np.any(corners[:, 2] <= 1e-3):
+            continue
+        uv = np.column_stack(
+            [k.fx * corners[:, 0] / corners[:, 2] + k.cx, k.fy * corners[:, 1] / corners[:, 2] + k.cy]
+        )
+        rgba = TARGET_RGBA if obj.object_id == target_id else OBJECT_RGBA
+        color = _color((rgba[0], rgba[1], rgba[2], 1.0))
+        points = [Point2(x=float(uv[i, 0]), y=float(uv[i, 1])) for edge in BOX_EDGES for i in edge]
+        lines.append(
+            PointsAnnotation(
+                timestamp=stamp,
+                type=PointsAnnotationType.LineList,
+                points=points,
+                outline_color=color,
+                thickness=ANNOTATION_LINE_PX,
+            )
+        )
+        top = int(np.argmin(uv[:, 1]))
+        texts.append(
+            TextAnnotation(
+                timestamp=stamp,
+                position=Point2(x=float(uv[top, 0]), y=float(uv[top, 1])),
+                text=f"{obj.object_id}: {obj.label}",
+                font_size=ANNOTATION_FONT_PX,
+                text_color=color,
+                background_color=_color((0.0, 0.0, 0.0, 0.5)),
+            )
+        )
+    return ImageAnnotations(points=lines, texts=texts)
+
+
+def robot_entities(model: RobotModel, t_s: float) -> list[SceneEntity]:
+    """The model's primitive visuals, one entity per link, locked to the link's TF frame."""
+    cubes: dict[str, list[CubePrimitive]] = {}
+    cylinders: dict[str, list[CylinderPrimitive]] = {}
+    spheres: dict[str, list[SpherePrimitive]] = {}
+    for v in model.visuals:
+        size = Vector3(x=v.size_m[0], y=v.size_m[1], z=v.size_m[2])
+        p, color = pose(v.T_link_visual), _color(v.rgba)
+        if v.kind == "box":
+            cubes.setdefault(v.link, []).append(CubePrimitive(pose=p, size=size, color=color))
+        elif v.kind == "cylinder":
+            cylinders.setdefault(v.link, []).append(
+                CylinderPrimitive(pose=p, size=size, bottom_scale=1.0, top_scale=1.0, color=color)
+            )
+        else:
+            spheres.setdefault(v.link, []).append(SpherePrimitive(pose=p, size=size, color=color))
+    links = dict.fromkeys(v.link for v in model.visuals)
+    return [
+        SceneEntity(
+            timestamp=timestamp(t_s),
+            frame_id=link,
+            id=f"robot/{link}",
+            frame_locked=True,
+            cubes=cubes.get(link, []),
+            cylinders=cylinders.get(link, []),
+            spheres=spheres.get(link, []),
+        )
+        for link in links
+    ]
+
+
+LOG_LEVELS = {
+    "debug": LogLevel.Debug,
+    "info": LogLevel.Info,
+    "warning": LogLevel.Warning,
+    "error": LogLevel.Error,
+}
+
+
+def log_message(t_s: float, level: str, name: str, message: str) -> Log:
+    """A foxglove.Log line (level: debug, info, warning or error)."""
+    return Log(timestamp=timestamp(t_s), level=LOG_LEVELS[level], message=message, name=name)

@@ -24,9 +24,10 @@ from visograsp_bt.core.types import OrientedBox
 from visograsp_bt.executive.loader import load_tree
 from visograsp_bt.executive.observers import Observer, TickInfo, TickLogger
 from visograsp_bt.executive.progress import ProgressPrinter
-from visograsp_bt.executive.recorder import McapRecorder
+from visograsp_bt.executive.recorder import LiveOptions
 from visograsp_bt.executive.result import RunResult
 from visograsp_bt.executive.runner import EndReason, run_tree
+from visograsp_bt.executive.sim_recording import execution_thresholds, trial_recorders
 from visograsp_bt.executive.trial_referee import RefereedWorld, TrialReferee
 from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
@@ -58,6 +59,7 @@ class TrialOptions:
         max_sim_time_s: sim-time budget of the trial (s).
         progress: print progress lines to stderr.
         record: write ``run.mcap``.
+        live: also serve the recording's channels live (foxglove-sdk WebSocket server).
     """
 
     tree: Path = DEFAULT_TREE
@@ -69,6 +71,7 @@ class TrialOptions:
     max_sim_time_s: float = 240.0
     progress: bool = True
     record: bool = True
+    live: LiveOptions | None = None
 
 
 class _RunStats:
@@ -187,8 +190,15 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
         observers: list[Observer] = [stats, supervisor]
         if out_dir is not None:
             observers.append(TickLogger(out_dir, tree.name))
-            if options.record:
-                observers.append(McapRecorder(out_dir))
+        if (out_dir is not None and options.record) or options.live is not None:
+            observers += trial_recorders(
+                trial.world,
+                trial.referee,
+                supervisor,
+                out_dir if options.record else None,
+                thresholds=execution_thresholds(tree.parameters),
+                live=options.live,
+            )
         if options.progress:
             observers.append(_ProgressWithLabels(stats))
         services = build_services(trial, options)
