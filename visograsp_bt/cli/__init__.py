@@ -27,6 +27,9 @@ COMMAND_MODULES: tuple[str, ...] = (
 EXIT_USAGE = 2
 """Exit code for bad input (a malformed file, an unknown name): the error names the problem."""
 
+EXIT_INTERRUPTED = 130
+"""Exit code after Ctrl-C (128 + SIGINT); ``visograsp run`` exits 143 (128 + SIGTERM) after SIGTERM."""
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every registered sub-command."""
@@ -40,13 +43,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``visograsp`` console script."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
+    try:  # Ctrl-C while the sub-commands are imported (seconds: torch, open3d) gives a message too
+        parser = build_parser()
+        args = parser.parse_args(argv)
         return int(args.func(args))
     except KeyboardInterrupt:
         print("visograsp: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -1,4 +1,8 @@
-"""``visograsp logs show DIR [--tick N]`` and ``visograsp logs summary FILE.mcap``."""
+"""``visograsp logs show DIR [--tick N]``, ``logs summary FILE.mcap`` and ``logs recover IN OUT``.
+
+All three read what a killed run leaves (no ``result.json``, a cut last line in ``ticks.jsonl``, a
+``run.mcap`` without footer) and say so.
+"""
 
 from __future__ import annotations
 
@@ -7,8 +11,9 @@ import sys
 from pathlib import Path
 
 from visograsp_bt.errors import UserInputError
-from visograsp_bt.executive.mcap_summary import summarise_mcap
+from visograsp_bt.executive.mcap_summary import recover_mcap, summarise_mcap
 from visograsp_bt.executive.observers import TICKS_FILE, ReplayedTick, replay_ticks
+from visograsp_bt.executive.recorder import MCAP_FILE
 from visograsp_bt.executive.result import RESULT_FILE, RunResult
 
 STATUS_MARK = {"SUCCESS": "✔", "FAILURE": "✕", "RUNNING": "*", "INVALID": "-"}
@@ -18,7 +23,7 @@ INDENT = "    "
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    """Add ``logs show`` and ``logs summary``."""
+    """Add ``logs show``, ``logs summary`` and ``logs recover``."""
     parser = subparsers.add_parser("logs", help="read run logs and recordings")
     sub = parser.add_subparsers(dest="logs_command", metavar="ACTION")
     sub.required = True
@@ -29,6 +34,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     summary = sub.add_parser("summary", help="topics, message counts and time range of an MCAP file")
     summary.add_argument("file", type=Path, help="run.mcap")
     summary.set_defaults(func=summary_mcap)
+    recover = sub.add_parser(
+        "recover", help="rewrite a recording that was not closed (killed run) with its summary and index"
+    )
+    recover.add_argument("input", type=Path, help="run.mcap without footer")
+    recover.add_argument("output", type=Path, help="new MCAP file")
+    recover.add_argument("--overwrite", action="store_true", help="replace OUTPUT if it exists")
+    recover.set_defaults(func=recover_command)
 
 
 def show_logs(args: argparse.Namespace) -> int:
@@ -60,9 +72,24 @@ def format_run(directory: Path, tick: int | None) -> str:
             f"  events: {len(r.events)}",
         ]
     else:
-        lines.append(f"Run {directory}: no {RESULT_FILE}")
-    lines += ["", format_tick(replay_ticks(directory / TICKS_FILE, tick))]
+        lines.append(f"Run {directory}: no {RESULT_FILE} (the run did not finish: killed, or still running)")
+    if (directory / MCAP_FILE).is_file():
+        lines.append(f"  {format_recording(directory / MCAP_FILE)}")
+    state = replay_ticks(directory / TICKS_FILE, tick)
+    if state.cut_line:
+        lines.append(f"  {TICKS_FILE}: the last line was cut short (killed while writing) and is skipped")
+    lines += ["", format_tick(state)]
     return "\n".join(lines)
+
+
+def format_recording(path: Path) -> str:
+    """One line on a run's recording (more when it was not closed)."""
+    try:
+        r = summarise_mcap(path)
+    except UserInputError as exc:
+        return f"{path.name}: {exc}"
+    line = f"{path.name}: {r.message_count} messages, t = {r.start_s:.1f} .. {r.end_s:.1f} s"
+    return line if r.complete else f"{line}\n  {r.note}"
 
 
 def format_tick(state: ReplayedTick) -> str:
@@ -100,4 +127,21 @@ def summary_mcap(args: argparse.Namespace) -> int:
     width = max((len(t.topic) for t in summary.topics), default=0)
     for t in summary.topics:
         print(f"  {t.topic:<{width}}  {t.count:6d}  {t.schema} ({t.encoding})")
+    if not summary.complete:
+        print(f"visograsp: {summary.note}", file=sys.stderr)
+    return 0
+
+
+def recover_command(args: argparse.Namespace) -> int:
+    """Rewrite a footer-less recording; exit code 2 on an unreadable input or an existing output."""
+    try:
+        summary = recover_mcap(args.input, args.output, overwrite=args.overwrite)
+    except UserInputError as exc:
+        print(f"visograsp: {exc}", file=sys.stderr)
+        return 2
+    state = "was complete" if summary.complete else "had no footer"
+    print(
+        f"{args.output}: {summary.message_count} messages on {len(summary.topics)} topics, "
+        f"t = {summary.start_s:.3f} .. {summary.end_s:.3f} s, with summary and index ({args.input} {state})"
+    )
     return 0

@@ -1,4 +1,4 @@
-"""``visograsp run --scene SCENE [--tree FILE] [--seed N] [--out DIR] [--set k=v ...]``: one trial."""
+"""``visograsp run --scene SCENE [--tree FILE] [--seed N] [--out DIR] [--set k=v ...] [--live [PORT]]``."""
 
 from __future__ import annotations
 
@@ -11,8 +11,11 @@ from pathlib import Path
 import yaml
 
 from visograsp_bt import REPO_ROOT
+from visograsp_bt.cli.interrupt import SignalState, stop_on_signals
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.loader import parse_set_args
+from visograsp_bt.executive.recorder import LiveOptions
+from visograsp_bt.executive.runner import EndReason
 from visograsp_bt.executive.sim_trial_run import DEFAULT_TREE, TrialOptions, run_trial
 from visograsp_bt.perception.config import PerceptionConfig
 from visograsp_bt.scenes.resolve import resolve_scene
@@ -45,8 +48,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     parser.add_argument("--out", type=Path, help="output folder (default: a new folder under logs/)")
     parser.add_argument("--no-record", action="store_true", help="skip the MCAP recording")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    parser.add_argument(
+        "--live", nargs="?", const=str(LiveOptions.port), type=live_options, metavar="[HOST:]PORT",
+        help=f"serve the recording live to Foxglove (default {LiveOptions.host}:{LiveOptions.port})",
+    )
     add_trial_arguments(parser)
     parser.set_defaults(func=run_command)
+
+
+def live_options(text: str) -> LiveOptions:
+    """``PORT`` or ``HOST:PORT`` of ``--live``."""
+    host, _, port = text.rpartition(":")
+    try:
+        number = int(port)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected PORT or HOST:PORT, got '{text}'") from None
+    if not 0 <= number <= 65535:
+        raise argparse.ArgumentTypeError(f"port {number} outside 0..65535")
+    return LiveOptions(host=host or LiveOptions.host, port=number)
 
 
 def perception_config(path: Path | None) -> PerceptionConfig:
@@ -74,11 +93,21 @@ def trial_options(args: argparse.Namespace, *, tree: Path, seed: int, progress: 
         max_sim_time_s=args.max_sim_time,
         progress=progress,
         record=record,
+        live=getattr(args, "live", None),
     )
 
 
 def run_command(args: argparse.Namespace) -> int:
-    """Run the trial; exit 0 when the target was held, 1 when not, 2 on bad input."""
+    """Run the trial; exit 0 when the target was held, 1 when not, 2 on bad input, 130/143 when interrupted.
+
+    SIGTERM is handled like Ctrl-C (see :mod:`visograsp_bt.cli.interrupt`): the arm is stopped and
+    ``result.json``, ``ticks.jsonl`` and ``run.mcap`` are written and closed.
+    """
+    with stop_on_signals() as stop:
+        return _run(args, stop)
+
+
+def _run(args: argparse.Namespace, stop: SignalState) -> int:
     try:
         scene, hidden = resolve_scene(args.scene)
         options = trial_options(args, tree=args.tree, seed=args.seed, progress=not args.quiet, record=not args.no_record)
@@ -87,6 +116,9 @@ def run_command(args: argparse.Namespace) -> int:
     except UserInputError as exc:
         print(f"visograsp: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"visograsp: {stop.name} before the run started; nothing ran", file=sys.stderr)
+        return stop.exit_code
     summary = {
         k: getattr(result, k)
         for k in ("scene", "target", "final_success", "grasp_attempts", "grasp_successes", "abort_reason",
@@ -94,4 +126,7 @@ def run_command(args: argparse.Namespace) -> int:
     }
     print(json.dumps(summary, default=str))
     print(f"run folder: {out}", file=sys.stderr)
+    if result.end_reason == EndReason.INTERRUPTED.value:
+        print(f"visograsp: stopped by {stop.name}; the arm was stopped and the logs closed", file=sys.stderr)
+        return stop.exit_code
     return 0 if result.final_success else 1

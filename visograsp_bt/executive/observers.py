@@ -194,6 +194,7 @@ class TickLogger:
             "written": {k: summarise(v) for k, v in info.written.items()},
         }
         self._file.write(json.dumps(line) + "\n")
+        self._file.flush()  # a killed run keeps every tick it logged
 
     def close(self) -> None:
         """Flush and close the file (idempotent)."""
@@ -236,6 +237,7 @@ class ReplayedTick:
         statuses: path -> status name after that tick.
         feedback: path -> feedback message at the node's latest change.
         last_tick: the last tick in the log.
+        cut_line: the file's last line was cut short (a killed run) and was skipped.
     """
 
     tick: int
@@ -244,6 +246,7 @@ class ReplayedTick:
     statuses: dict[str, str]
     feedback: dict[str, str]
     last_tick: int
+    cut_line: bool = False
 
 
 def replay_ticks(path: Path | str, tick: int | None = None) -> ReplayedTick:
@@ -254,13 +257,20 @@ def replay_ticks(path: Path | str, tick: int | None = None) -> ReplayedTick:
     """
     p = Path(path)
     try:
-        lines = p.read_text(encoding="utf-8").splitlines()
+        lines = p.read_text(encoding="utf-8", errors="replace").splitlines()
     except OSError as exc:
         raise UserInputError(f"{p}: cannot read ({exc.strerror})") from exc
-    try:
-        records = [json.loads(line) for line in lines if line.strip()]
-    except json.JSONDecodeError as exc:
-        raise UserInputError(f"{p}: not a tick log ({exc.msg})") from exc
+    lines = [line for line in lines if line.strip()]
+    cut = False
+    records = []
+    for number, text in enumerate(lines, start=1):
+        try:
+            records.append(json.loads(text))
+        except json.JSONDecodeError as exc:
+            if number == len(lines) and number > 1:  # a killed run: its last line half written
+                cut = True
+                break
+            raise UserInputError(f"{p}:{number}: not a tick log ({exc.msg})") from exc
     if not records or "header" not in records[0]:
         raise UserInputError(f"{p}: no header line; not written by TickLogger?")
     nodes = records[0]["header"]["nodes"]
@@ -280,4 +290,4 @@ def replay_ticks(path: Path | str, tick: int | None = None) -> ReplayedTick:
             feedback[change["path"]] = change["feedback"]
         if line["tick"] == wanted:
             break
-    return ReplayedTick(wanted, line, nodes, statuses, feedback, last)
+    return ReplayedTick(wanted, line, nodes, statuses, feedback, last, cut)

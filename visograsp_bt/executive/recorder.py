@@ -66,6 +66,7 @@ from py_trees.common import Status
 from drivers.protocols import Arm, Gripper, MotionError
 from visograsp_bt.core.transforms import Mat4
 from visograsp_bt.core.types import CameraIntrinsics, GraspSet, RGBDFrame
+from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive import foxglove_convert as fc
 from visograsp_bt.executive.observers import TickInfo, summarise
 from visograsp_bt.executive.robot_model import RobotModel
@@ -212,7 +213,7 @@ class McapRecorder:
         live: serve the channels over a foxglove-sdk WebSocket server as well.
 
     Raises:
-        OSError: the live port cannot be bound, or the file cannot be created.
+        UserInputError: the live port cannot be bound.
 
     """
 
@@ -242,9 +243,9 @@ class McapRecorder:
                 self._server = foxglove.start_server(
                     name="visograsp", host=live.host, port=live.port, context=ctx
                 )
-            except Exception as exc:
+            except Exception as exc:  # noqa: BLE001 - foxglove raises its own error types
                 self.close()
-                raise OSError(f"live view: cannot serve on {live.host}:{live.port} ({exc})") from exc
+                raise UserInputError(f"--live: cannot serve on {live.host}:{live.port} ({exc})") from exc
         self._open = True
         self._color = CompressedImageChannel("/camera/color", context=ctx)
         self._depth = RawImageChannel("/camera/depth", context=ctx)

@@ -54,7 +54,7 @@ class EndReason(enum.Enum):
     FAILURE = "root failed"
     STOP_CONDITION = "stop condition"
     MAX_SIM_TIME = "max sim time reached"
-    INTERRUPTED = "interrupted (Ctrl-C)"
+    INTERRUPTED = "interrupted (Ctrl-C or SIGTERM)"
     EXCEPTION = "exception"
 
 
@@ -141,8 +141,8 @@ def run_tree(
         bt.setup(world=world, clock=clock, **(services or {}))
         types = tree.node_types if isinstance(tree, LoadedTree) else {}
         _loop(bt, types, world, clock, period_s, stop_when, observers, max_sim_time_s, outcome)
-    except KeyboardInterrupt:
-        outcome.reason, outcome.detail = EndReason.INTERRUPTED, "KeyboardInterrupt"
+    except KeyboardInterrupt as exc:  # also SIGTERM, see visograsp_bt.cli.interrupt
+        outcome.reason, outcome.detail = EndReason.INTERRUPTED, str(exc) or "KeyboardInterrupt"
     except Exception as exc:  # noqa: BLE001 - any failure must end the run cleanly and be reported
         outcome.reason, outcome.detail = EndReason.EXCEPTION, f"{type(exc).__name__}: {exc}"
         outcome.traceback = traceback.format_exc()
