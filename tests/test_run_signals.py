@@ -32,8 +32,11 @@ def start_run(out: Path) -> subprocess.Popen[str]:
     command = "import sys; from visograsp_bt.cli import main; sys.exit(main())"
     argv = ["run", "--scene", "paper-1-red-cup", "--max-sim-time", "120", "--out", str(out), "--quiet"]
     return subprocess.Popen(
-        [sys.executable, "-c", command, *argv], env=env, text=True,
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        [sys.executable, "-c", command, *argv],
+        env=env,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
     )
 
 
@@ -42,7 +45,9 @@ def wait_for_ticks(process: subprocess.Popen[str], ticks_file: Path, ticks: int)
     deadline = time.monotonic() + START_TIMEOUT_S
     while time.monotonic() < deadline:
         if process.poll() is not None:
-            pytest.fail(f"the run ended early ({process.returncode}): {process.stderr.read() if process.stderr else ''}")
+            pytest.fail(
+                f"the run ended early ({process.returncode}): {process.stderr.read() if process.stderr else ''}"
+            )
         if ticks_file.is_file() and len(ticks_file.read_text(errors="replace").splitlines()) > ticks:
             return
         time.sleep(0.1)

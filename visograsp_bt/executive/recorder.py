@@ -43,6 +43,8 @@ from __future__ import annotations
 
 import enum
 import json
+import logging
+import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -86,6 +88,11 @@ JSON_TOPICS: Mapping[str, str] = {
     "/robot/gripper": "visograsp.GripperState",
 }
 """JSON channels and their schema names."""
+
+LOG = logging.getLogger(__name__)
+
+LIVE_STOP_WAIT_S = 2.0
+"""How long closing waits for the live server to stop (s)."""
 
 SIM_PREFIX = "/sim/"
 """Topics of the simulation's ground truth (the referee's, never perception's) start with this."""
@@ -180,6 +187,9 @@ class LiveOptions:
     host: str = "127.0.0.1"
     port: int = 8765
     """0 picks a free port (see :attr:`McapRecorder.live_port`)."""
+    backlog_messages: int = 64
+    """Messages queued per client; a client that reads slower loses the oldest (the tick never waits).
+    foxglove-sdk's default of 1024 would hold up to about 300 MB of images per stalled client."""
 
 
 def _ns(t_s: float) -> int:
@@ -241,7 +251,11 @@ class McapRecorder:
         if live is not None:
             try:
                 self._server = foxglove.start_server(
-                    name="visograsp", host=live.host, port=live.port, context=ctx
+                    name="visograsp",
+                    host=live.host,
+                    port=live.port,
+                    context=ctx,
+                    message_backlog_size=live.backlog_messages,
                 )
             except Exception as exc:  # noqa: BLE001 - foxglove raises its own error types
                 self.close()
@@ -448,8 +462,14 @@ class McapRecorder:
             self._writer.close()
             self._writer = None
         if self._server is not None:
-            self._server.stop()
-            self._server = None
+            server, self._server = self._server, None
+            # foxglove-sdk's stop waits for every client's queue to drain, which a stalled client never
+            # does: stop in the background and go on after a bounded wait.
+            stopper = threading.Thread(target=server.stop, name="foxglove-live-stop", daemon=True)
+            stopper.start()
+            stopper.join(LIVE_STOP_WAIT_S)
+            if stopper.is_alive():
+                LOG.warning("live view: a client is not reading; its connection is dropped at exit")
 
 
 def _tree_state(info: TickInfo) -> dict[str, Any]:

@@ -8,6 +8,7 @@ true object boxes, the scored grasp attempts), so that nobody mistakes it for pe
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Mapping
 from typing import Any
 
@@ -124,6 +125,11 @@ def trial_recorders(
     The recorder comes last so that it closes after its companion has logged its final tick.
     """
     recorder = McapRecorder(out_dir, params, robot=sim_robot_feed(world), thresholds=thresholds, live=live)
+    if live is not None:
+        print(
+            f"live view: ws://{live.host}:{recorder.live_port} (Foxglove: open a WebSocket connection)",
+            file=sys.stderr,
+        )
     return [SimTruthRecorder(recorder, referee, supervisor), recorder]
 
 
