@@ -18,6 +18,7 @@ from visograsp_bt.core.types import GraspSet, OrientedBox, SceneObject
 from visograsp_bt.executive.foxglove_layout import LAYOUT_FILE, layout_json
 from visograsp_bt.executive.observers import TickInfo
 from visograsp_bt.executive.recorder import McapRecorder, RecorderParams
+from visograsp_bt.executive.sim_recording import SimTruthRecorder
 
 TICKS = 6
 PERIOD_S = 0.1
@@ -56,7 +57,8 @@ def fake_blackboard(i: int, world: FakeWorld, rng: np.random.Generator) -> dict[
 def record(directory: Path, image_period_s: float = 0.0) -> None:
     world = FakeWorld(start_s=START_S)
     rng = np.random.default_rng(0)
-    recorder = McapRecorder(directory, RecorderParams(image_period_s=image_period_s, cloud_period_s=0.0))
+    params = RecorderParams(image_period_s=image_period_s, cloud_period_s=0.0)
+    recorder = McapRecorder(directory, params, thresholds={"q_max": 0.5, "kappa_max": 30.0})
     for i in range(TICKS):
         written = fake_blackboard(i, world, rng)
         info = TickInfo(i + 1, world.now_s(), 1.0, Status.RUNNING, "Root", (), {}, (), written, written)
@@ -140,6 +142,7 @@ def test_json_channels_hold_tree_state_and_vlm(tmp_path: Path) -> None:
     assert by_topic["/bt/scalars"][0]["q_best"] == 0.9
     stats = by_topic["/grasps/stats"][0]
     assert stats["count"] == 5 and stats["best_q"] == 0.9 and stats["best_kappa"] == 40.0
+    assert stats["q_max"] == 0.5 and stats["kappa_max"] == 30.0  # the thresholds, for the plots
 
 
 def test_frame_period_thins_images_but_not_transforms(tmp_path: Path) -> None:
@@ -156,10 +159,13 @@ def test_frame_period_thins_images_but_not_transforms(tmp_path: Path) -> None:
 
 def test_shipped_layout_is_current_and_names_recorded_topics(tmp_path: Path) -> None:
     assert LAYOUT_FILE.read_text(encoding="utf-8") == layout_json()
-    record(tmp_path)
-    with (tmp_path / "run.mcap").open("rb") as f:
-        summary = make_reader(f).get_summary()
-    assert summary is not None
-    recorded = {c.topic for c in summary.channels.values()}
+    recorder = McapRecorder(tmp_path)
+    SimTruthRecorder(recorder, referee=None, supervisor=None)  # type: ignore[arg-type]  # registers /sim/
+    declared = set(recorder.topics)
+    recorder.close()
     referenced = {m.split(".")[0] for m in re.findall(r'"(/[a-z_/]+(?:\.[a-z_]+)?)"', layout_json())}
-    assert referenced and referenced <= recorded
+    assert {"/robot/model", "/camera/annotations", "/log", "/sim/objects"} <= referenced <= declared
+    # Expect: the plotted fields are those the recorder writes
+    fields = {m for m in re.findall(r'"/[a-z_/]+\.([a-z_]+)"', layout_json())}
+    assert fields <= {"best_q", "q_max", "best_kappa", "kappa_max", "width_m", "force_n", "status", "held"}
+    assert '"/sim/objects":{"visible":false}' in layout_json().replace(" ", "")

@@ -1,11 +1,13 @@
-"""The Foxglove layout for ``run.mcap``, built with ``foxglove.layouts`` and shipped as JSON.
+"""The Foxglove layout for ``run.mcap`` and the live view, built with ``foxglove.layouts``, shipped as JSON.
 
 ``foxglove_layout.json`` next to this module is the output of :func:`layout_json`; a test keeps the two
 in sync. Regenerate with ``python -m visograsp_bt.executive.foxglove_layout``.
 
-Panels: wrist colour image (with calibration), depth image, the 3D scene (cloud, objects, grasps,
-V-NBV field, camera path, TF), the tree state (raw JSON), a plot of the best grasp's q and κ, the
-tree's root status over time, and the VLM's questions and answers.
+Panels (docs/recording.md says how each helps): the wrist colour image with O' boxes drawn on it
+(image annotations) and the depth image; the 3D scene (robot model on TF, cloud, O' boxes, grasps
+coloured by quality, V-NBV field, camera path; the simulation's true boxes listed but hidden); the tree
+state, the log and the VLM exchange; q* against q_max and kappa* against kappa_max; the gripper's width
+and force; the root status and the gripper's object signal over time.
 """
 
 from __future__ import annotations
@@ -18,81 +20,125 @@ from visograsp_bt.executive.foxglove_convert import WORLD_FRAME
 
 LAYOUT_FILE = Path(__file__).with_name("foxglove_layout.json")
 
-THREE_D_TOPICS = ("/camera/points", "/objects", "/grasps", "/vnbv/field", "/vnbv/camera_path")
+THREE_D_TOPICS = ("/robot/model", "/objects", "/grasps", "/vnbv/field", "/vnbv/camera_path")
+"""SceneUpdate topics shown in 3D (besides the cloud)."""
+
+HIDDEN_THREE_D_TOPICS = ("/sim/objects",)
+"""Listed in the 3D panel but off: the simulation's ground truth, to be switched on deliberately."""
 
 
-def build_layout() -> fl.Layout:
-    """The layout object."""
+def _images() -> fl.SplitContainer:
     color = fl.ImagePanel(
-        title="Wrist camera",
+        title="Wrist camera (O' boxes drawn)",
         config=fl.ImageConfig(
             image_mode=fl.ImageModeConfig(
-                image_topic="/camera/color", calibration_topic="/camera/calibration"
+                image_topic="/camera/color",
+                calibration_topic="/camera/calibration",
+                annotations={"/camera/annotations": fl.ImageAnnotationSettings(visible=True)},
             )
         ),
     )
     depth = fl.ImagePanel(
         title="Depth", config=fl.ImageConfig(image_mode=fl.ImageModeConfig(image_topic="/camera/depth"))
     )
+    return fl.SplitContainer(
+        direction="column",
+        items=[fl.SplitItem(proportion=1, content=color), fl.SplitItem(proportion=1, content=depth)],
+    )
+
+
+def _scene() -> fl.ThreeDeePanel:
     topics: dict[str, fl.BaseRendererTopicSettings] = {
-        THREE_D_TOPICS[0]: fl.BaseRendererPointCloudTopicSettings(visible=True, point_size=3.0)
+        "/camera/points": fl.BaseRendererPointCloudTopicSettings(visible=True, point_size=3.0)
     }
-    topics |= {topic: fl.BaseRendererSceneUpdateTopicSettings(visible=True) for topic in THREE_D_TOPICS[1:]}
-    scene = fl.ThreeDeePanel(
-        title="Scene",
-        config=fl.ThreeDeeConfig(follow_tf=WORLD_FRAME, fixed_frame=WORLD_FRAME, topics=topics),
+    topics |= {topic: fl.BaseRendererSceneUpdateTopicSettings(visible=True) for topic in THREE_D_TOPICS}
+    topics |= {
+        topic: fl.BaseRendererSceneUpdateTopicSettings(visible=False) for topic in HIDDEN_THREE_D_TOPICS
+    }
+    return fl.ThreeDeePanel(
+        title="Scene: robot, O', grasps, V-NBV",
+        config=fl.ThreeDeeConfig(
+            follow_tf=WORLD_FRAME,
+            fixed_frame=WORLD_FRAME,
+            topics=topics,
+            transforms=fl.BaseRendererTransforms(show_label=False, axis_size=0.05),
+        ),
     )
-    tree_state = fl.RawMessagesPanel(
-        title="Tree state", config=fl.RawMessagesConfig(topic_path="/tree/state")
-    )
-    vlm = fl.RawMessagesPanel(
-        title="VLM questions and answers", config=fl.RawMessagesConfig(topic_path="/vlm", expansion="all")
-    )
-    plot = fl.PlotPanel(
-        title="Best grasp: q and kappa",
+
+
+def _plots() -> list[fl.SplitItem]:
+    criteria = fl.PlotPanel(
+        title="Best grasp: q* vs q_max, kappa* vs kappa_max",
         config=fl.PlotConfig(
             paths=[
                 fl.PlotSeries(value="/grasps/stats.best_q", label="q*"),
+                fl.PlotSeries(value="/grasps/stats.q_max", label="q_max", line_style="dashed"),
                 fl.PlotSeries(value="/grasps/stats.best_kappa", label="kappa*", use_right_y_axis=True),
+                fl.PlotSeries(
+                    value="/grasps/stats.kappa_max",
+                    label="kappa_max",
+                    use_right_y_axis=True,
+                    line_style="dashed",
+                ),
+            ],
+            show_legend=True,
+        ),
+    )
+    gripper = fl.PlotPanel(
+        title="Gripper: width and force",
+        config=fl.PlotConfig(
+            paths=[
+                fl.PlotSeries(value="/robot/gripper.width_m", label="width (m)"),
+                fl.PlotSeries(value="/robot/gripper.force_n", label="force (N)", use_right_y_axis=True),
             ],
             show_legend=True,
         ),
     )
     status = fl.StateTransitionsPanel(
-        title="Root status",
+        title="Root status, object signal",
         config=fl.StateTransitionsConfig(
-            paths=[fl.StateTransitionsSeries(value="/tree/state.status", label="root")]
+            paths=[
+                fl.StateTransitionsSeries(value="/tree/state.status", label="root"),
+                fl.StateTransitionsSeries(value="/robot/gripper.held", label="held"),
+            ]
         ),
     )
-    left = fl.SplitContainer(
-        direction="column",
-        items=[
-            fl.SplitItem(proportion=1, content=color),
-            fl.SplitItem(proportion=1, content=depth),
-        ],
-    )
-    right = fl.SplitContainer(
-        direction="column",
-        items=[
-            fl.SplitItem(
-                proportion=2,
-                content=fl.TabContainer(
-                    tabs=[
-                        fl.TabItem(title="Tree", content=tree_state),
-                        fl.TabItem(title="VLM", content=vlm),
-                    ]
+    return [
+        fl.SplitItem(proportion=1, content=criteria),
+        fl.SplitItem(proportion=1, content=gripper),
+        fl.SplitItem(proportion=1, content=status),
+    ]
+
+
+def build_layout() -> fl.Layout:
+    """The layout object."""
+    tabs = fl.TabContainer(
+        tabs=[
+            fl.TabItem(
+                title="Tree",
+                content=fl.RawMessagesPanel(
+                    title="Tree state", config=fl.RawMessagesConfig(topic_path="/tree/state")
                 ),
             ),
-            fl.SplitItem(proportion=1, content=plot),
-            fl.SplitItem(proportion=1, content=status),
-        ],
+            fl.TabItem(
+                title="Log", content=fl.LogPanel(title="Log", config=fl.LogConfig(topic_to_render="/log"))
+            ),
+            fl.TabItem(
+                title="VLM",
+                content=fl.RawMessagesPanel(
+                    title="VLM questions and answers",
+                    config=fl.RawMessagesConfig(topic_path="/vlm", expansion="all"),
+                ),
+            ),
+        ]
     )
+    right = fl.SplitContainer(direction="column", items=[fl.SplitItem(proportion=2, content=tabs), *_plots()])
     return fl.Layout(
         content=fl.SplitContainer(
             direction="row",
             items=[
-                fl.SplitItem(proportion=1, content=left),
-                fl.SplitItem(proportion=2, content=scene),
+                fl.SplitItem(proportion=1, content=_images()),
+                fl.SplitItem(proportion=2, content=_scene()),
                 fl.SplitItem(proportion=1, content=right),
             ],
         )

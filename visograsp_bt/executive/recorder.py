@@ -273,6 +273,23 @@ class McapRecorder:
         self._grasps = SceneUpdateChannel("/grasps", context=ctx)
         self._field = SceneUpdateChannel("/vnbv/field", context=ctx)
         self._path = SceneUpdateChannel("/vnbv/camera_path", context=ctx)
+        self._topics = [
+            c.topic()
+            for c in (
+                self._color,
+                self._depth,
+                self._annotations,
+                self._calib,
+                self._cloud,
+                self._tf,
+                self._log,
+                self._model,
+                self._objects,
+                self._grasps,
+                self._field,
+                self._path,
+            )
+        ]
         self._json = {topic: self.json_channel(topic, name) for topic, name in JSON_TOPICS.items()}
         self._vlm_logged = 0
         self._last_intrinsics: CameraIntrinsics | None = None
@@ -291,14 +308,21 @@ class McapRecorder:
         """The port the live view listens on (None without live view)."""
         return self._server.port if self._server is not None else None
 
+    @property
+    def topics(self) -> tuple[str, ...]:
+        """Every topic this recording may carry (a topic appears in the file with its first message)."""
+        return tuple(sorted(self._topics))
+
     def json_channel(self, topic: str, schema_name: str) -> foxglove.Channel:
         """A JSON channel on this recording (for other observers, e.g. the simulation's ``/sim/`` topics)."""
+        self._topics.append(topic)
         return foxglove.Channel(
             topic, schema=json_schema(schema_name), message_encoding="json", context=self.context
         )
 
     def scene_channel(self, topic: str) -> SceneUpdateChannel:
         """A SceneUpdate channel on this recording."""
+        self._topics.append(topic)
         return SceneUpdateChannel(topic, context=self.context)
 
     def on_tick(self, info: TickInfo) -> None:
