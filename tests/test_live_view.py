@@ -1,4 +1,4 @@
-"""``--live``: a WebSocket client on 127.0.0.1 subscribes and receives; a stalled client costs the tick nothing."""
+"""``--live``: a WebSocket client on 127.0.0.1 subscribes and receives; a stalled client costs nothing."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import time
 
 import numpy as np
 from py_trees.common import Status
+from ws_client import FoxgloveClient, MessageData
 
 from drivers.fake import FakeWorld
-from tests.ws_client import FoxgloveClient, MessageData
 from visograsp_bt.executive.observers import TickInfo
 from visograsp_bt.executive.recorder import LiveOptions, McapRecorder, RecorderParams
 

@@ -115,7 +115,7 @@ def test_decoded_messages_carry_the_data(tmp_path: Path) -> None:
     image = cv2.imdecode(np.frombuffer(color.data, np.uint8), cv2.IMREAD_COLOR)
     assert image.shape == (48, 64, 3) and abs(int(image.mean()) - 128) <= 2
     assert (depth.width, depth.height) == (64, 48)
-    assert depth.encoding == "32FC1" and np.allclose(np.frombuffer(depth.data, np.float32), 0.4)
+    assert depth.encoding == "16UC1" and np.all(np.frombuffer(depth.data, "<u2") == 400)  # mm
     assert color.timestamp.seconds == int(START_S) and color.timestamp.nanos == 0
     entity = decoded["/objects"].entities[0]
     assert entity.id == "object/7" and "red cup" in entity.texts[0].text and len(entity.cubes) == 1

@@ -45,9 +45,8 @@ def wait_for_ticks(process: subprocess.Popen[str], ticks_file: Path, ticks: int)
     deadline = time.monotonic() + START_TIMEOUT_S
     while time.monotonic() < deadline:
         if process.poll() is not None:
-            pytest.fail(
-                f"the run ended early ({process.returncode}): {process.stderr.read() if process.stderr else ''}"
-            )
+            err = process.stderr.read() if process.stderr else ""
+            pytest.fail(f"the run ended early ({process.returncode}): {err}")
         if ticks_file.is_file() and len(ticks_file.read_text(errors="replace").splitlines()) > ticks:
             return
         time.sleep(0.1)

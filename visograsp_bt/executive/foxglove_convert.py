@@ -166,18 +166,24 @@ def jpeg_image(frame: RGBDFrame, quality: int, frame_id: str = CAMERA_FRAME) -> 
     )
 
 
+DEPTH_UNIT_M = 0.001
+"""/camera/depth is 16UC1 in millimetres (as depth cameras stream it): half the bytes of 32FC1, and it
+compresses several times better; 0 = no reading."""
+
+
 def depth_image(frame: RGBDFrame, frame_id: str = CAMERA_FRAME) -> RawImage:
-    """The frame's depth image in metres (32FC1)."""
+    """The frame's depth image as 16UC1 millimetres (0 where invalid)."""
     h, w = frame.depth_m.shape
-    data = np.ascontiguousarray(frame.depth_m, dtype=np.float32).tobytes()
+    d = np.nan_to_num(np.asarray(frame.depth_m, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    mm = np.clip(np.round(d / DEPTH_UNIT_M), 0, np.iinfo(np.uint16).max).astype("<u2")
     return RawImage(
         timestamp=timestamp(frame.stamp_s),
         frame_id=frame_id,
         width=w,
         height=h,
-        encoding="32FC1",
-        step=4 * w,
-        data=data,
+        encoding="16UC1",
+        step=2 * w,
+        data=mm.tobytes(),
     )
 
 

@@ -61,7 +61,6 @@ def _scene() -> fl.ThreeDeePanel:
             follow_tf=WORLD_FRAME,
             fixed_frame=WORLD_FRAME,
             topics=topics,
-            transforms=fl.BaseRendererTransforms(show_label=False, axis_size=0.05),
         ),
     )
 

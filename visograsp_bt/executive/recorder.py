@@ -12,7 +12,7 @@ execution included. The same channels go to a foxglove-sdk WebSocket server when
 key                type                          topics
 =================  ============================  =====================================================
 ``frame``          ``core.types.RGBDFrame``      /camera/color (CompressedImage, JPEG), /camera/depth
-                                                 (RawImage 32FC1, m), /camera/annotations (O' boxes
+                                                 (RawImage 16UC1, mm), /camera/annotations (O' boxes
                                                  projected), /camera/calibration: at most once per
                                                  ``image_period_s``; /camera/points (PointCloud,
                                                  world) at most once per ``cloud_period_s``
