@@ -14,12 +14,14 @@ from mcap_protobuf.decoder import DecoderFactory
 from py_trees.common import Status
 from scipy.spatial.transform import Rotation
 
-from drivers.pybullet.assets.ur10e_2f85 import urdf_text
+from drivers.fake import FakeWorld
+from drivers.protocols import DeviceFault, DeviceFaultError, FaultKind
+from drivers.pybullet.assets.ur10e_2f85 import ARM_JOINT_NAMES, FINGER_JOINTS, urdf_text
 from drivers.pybullet.camera import SimCameraConfig
 from drivers.pybullet.world import SimWorld, SimWorldConfig
 from visograsp_bt.core.transforms import from_pos_quat
 from visograsp_bt.executive.observers import TickInfo
-from visograsp_bt.executive.recorder import McapRecorder, RecorderParams
+from visograsp_bt.executive.recorder import McapRecorder, RecorderParams, RobotFeed
 from visograsp_bt.executive.robot_model import RobotModel
 from visograsp_bt.executive.sim_recording import sim_robot_feed
 
@@ -171,3 +173,34 @@ def test_params_refuse_negative_or_nan_periods() -> None:
         RecorderParams(image_period_s=-1.0)
     with pytest.raises(ValueError, match="flush_period_s"):
         RecorderParams(flush_period_s=float("nan"))
+
+
+def test_faulted_devices_are_logged_and_the_recording_goes_on(tmp_path: Path) -> None:
+    world = FakeWorld()
+    fault = DeviceFault("camera", FaultKind.STALLED, "no frame for 0.5 s")
+
+    def stalled_camera() -> Any:
+        raise DeviceFaultError(fault)
+
+    feed = RobotFeed(
+        model=RobotModel.from_urdf(urdf_text()),
+        T_world_base=np.eye(4),
+        arm=world.arm,
+        gripper=world.gripper,
+        arm_joint_names=ARM_JOINT_NAMES,
+        finger_joint_names=FINGER_JOINTS,
+        tcp_link="tcp",
+        camera_link="camera_optical",
+        latest_frame=stalled_camera,
+    )
+    recorder = McapRecorder(tmp_path, robot=feed)
+    world.arm.injected_fault = DeviceFault("arm", FaultKind.PROTECTIVE_STOP, "force limit")
+    for i in range(4):
+        recorder.on_tick(TickInfo(i + 1, world.now_s(), 1.0, Status.RUNNING, "Root", (), {}, (), {}, {}))
+        world.step(PERIOD_S)
+    recorder.close()
+    messages, _, _ = read(tmp_path)
+    errors = [m.message for m in messages["/log"] if m.level == 4]  # foxglove.Log ERROR
+    # Expect: each fault logged once when it appears (the arm's every tick, the camera's when a frame is due)
+    assert sorted(errors) == ["protective_stop: force limit", "stalled: no frame for 0.5 s"]
+    assert len(messages["/tf"]) == 4 and "/camera/color" not in messages

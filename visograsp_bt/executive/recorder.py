@@ -65,7 +65,7 @@ from foxglove.channels import (
 from foxglove.messages import FrameTransforms, SceneUpdate
 from py_trees.common import Status
 
-from drivers.protocols import Arm, Gripper, MotionError
+from drivers.protocols import Arm, DeviceFault, DeviceFaultError, Gripper, MotionError
 from visograsp_bt.core.transforms import Mat4
 from visograsp_bt.core.types import CameraIntrinsics, GraspSet, RGBDFrame
 from visograsp_bt.errors import UserInputError
@@ -302,6 +302,7 @@ class McapRecorder:
         self._arm_error = MotionError.NONE
         self._held: bool | None = None
         self._attached = False
+        self._faults: dict[str, str] = {}
 
     @property
     def live_port(self) -> int | None:
@@ -332,7 +333,10 @@ class McapRecorder:
         t_s, t_ns = info.sim_time_s, _ns(info.sim_time_s)
         written, bb = info.written, info.blackboard
         if self.robot is not None:
-            self._log_robot(t_s, t_ns)
+            try:
+                self._log_robot(t_s, t_ns)
+            except DeviceFaultError as exc:  # hardware: a faulted device has no state to record
+                self._log_fault(t_s, exc.fault)
         elif "T_world_tcp" in written:
             tf = fc.transform(np.asarray(written["T_world_tcp"]), fc.WORLD_FRAME, fc.TCP_FRAME, t_s)
             self._tf.log(FrameTransforms(transforms=[tf]), log_time=t_ns)
@@ -399,10 +403,23 @@ class McapRecorder:
         if self._held is not None and held != self._held:
             self.log_text(t_s, "info", "gripper", "object detected" if held else "object signal cleared")
         self._held = held
+        for device, name in ((robot.arm, "arm"), (robot.gripper, "gripper")):
+            fault = device.fault()
+            if fault is not None:
+                self._log_fault(t_s, fault)
+            else:
+                self._faults.pop(name, None)
         motion = robot.arm.motion_state()
         if motion.error != self._arm_error and motion.error is not MotionError.NONE:
             self.log_text(t_s, "error", LOG_NAME_ARM, f"{motion.error.name}: {motion.message}")
         self._arm_error = motion.error
+
+    def _log_fault(self, t_s: float, fault: DeviceFault) -> None:
+        """Log a device's fault when it appears or changes (not every tick it lasts)."""
+        message = f"{fault.kind.value}: {fault.message}"
+        if self._faults.get(fault.device) != message:
+            self.log_text(t_s, "error", fault.device, message)
+            self._faults[fault.device] = message
 
     def _camera_frame_id(self) -> str:
         return self.robot.camera_link if self.robot is not None else fc.CAMERA_FRAME
@@ -415,7 +432,10 @@ class McapRecorder:
             return
         frame = tree_frame if isinstance(tree_frame, RGBDFrame) else None
         if frame is None and self.robot is not None and self.robot.latest_frame is not None:
-            frame = self.robot.latest_frame()
+            try:
+                frame = self.robot.latest_frame()
+            except DeviceFaultError as exc:
+                self._log_fault(t_s, exc.fault)
         if frame is None:
             self._image_clock.last_s = None  # nothing to record yet: the next frame is due at once
             return
