@@ -6,6 +6,7 @@ shows it is running (a few seconds of start-up on this machine).
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import signal
@@ -19,7 +20,7 @@ from mcap.reader import make_reader
 
 from visograsp_bt import REPO_ROOT
 from visograsp_bt.cli import main
-from visograsp_bt.cli.interrupt import EXIT_INTERRUPTED, EXIT_TERMINATED
+from visograsp_bt.cli.interrupt import EXIT_INTERRUPTED, EXIT_TERMINATED, StopSignal, stop_on_signals
 from visograsp_bt.executive.runner import EndReason
 
 START_TIMEOUT_S = 180.0
@@ -112,3 +113,16 @@ def test_ctrl_c_during_start_up_gives_a_message_and_its_exit_code(tmp_path: Path
     _, err = process.communicate(timeout=120)
     assert process.returncode == EXIT_INTERRUPTED, err
     assert "Traceback" not in err and "visograsp: " in err
+
+
+def test_a_second_signal_while_stopping_is_reported_not_raised() -> None:
+    stream = io.StringIO()
+    with stop_on_signals(stream) as state:
+        with pytest.raises(StopSignal) as first:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1.0)  # the handler runs at the next bytecode; never reached
+        os.kill(os.getpid(), signal.SIGINT)  # during the clean-up: must not interrupt it
+        time.sleep(0.05)
+    assert str(first.value) == "SIGTERM" and state.exit_code == EXIT_TERMINATED
+    assert "SIGINT again: still stopping" in stream.getvalue()
+    assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL  # restored on exit
