@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import json
+import socket
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
+import pytest
 from py_trees.common import Status
 from ws_client import FoxgloveClient, MessageData
 
 from drivers.fake import FakeWorld
+from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.observers import TickInfo
 from visograsp_bt.executive.recorder import LiveOptions, McapRecorder, RecorderParams
 
@@ -37,7 +41,7 @@ def advertised(client: FoxgloveClient, topics: set[str]) -> dict[str, int]:
     return channels
 
 
-def test_client_subscribes_and_receives_the_recorded_channels(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_client_subscribes_and_receives_the_recorded_channels(tmp_path: Path) -> None:
     recorder = McapRecorder(tmp_path, RecorderParams(image_period_s=0.0), live=LiveOptions(port=0))
     world = FakeWorld()
     assert recorder.live_port
@@ -119,3 +123,13 @@ def test_a_stalled_client_does_not_slow_the_tick() -> None:
     # ticks; the server drops the client's oldest messages instead of blocking the caller.
     assert np.median(stalled) < 2.0 * np.median(alone) + 5.0, (np.median(alone), np.median(stalled))
     assert max(stalled) < 1000.0
+
+
+def test_a_busy_port_is_a_clear_error(tmp_path: Path) -> None:
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        with pytest.raises(UserInputError, match=f"--live: cannot serve on 127.0.0.1:{port}"):
+            McapRecorder(tmp_path, live=LiveOptions(port=port))
+        assert not (tmp_path / "run.mcap").exists()  # nothing left behind

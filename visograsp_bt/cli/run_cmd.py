@@ -41,7 +41,11 @@ def add_trial_arguments(parser: argparse.ArgumentParser) -> None:
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add ``run``."""
-    parser = subparsers.add_parser("run", help="run one trial of a tree on a scene in simulation")
+    parser = subparsers.add_parser(
+        "run", help="run one trial of a tree on a scene in simulation",
+        epilog="exit codes: 0 target held, 1 not held, 2 bad input, 130 Ctrl-C, 143 SIGTERM "
+        "(after either, the arm is stopped and result.json and run.mcap are written)",
+    )
     parser.add_argument("--scene", required=True, help="bundled name, scene file, or random-pile:SEED / random-packed:SEED")
     parser.add_argument("--tree", type=Path, default=DEFAULT_TREE, help="tree file (default: trees/viso_grasp.yaml)")
     parser.add_argument("--seed", type=int, default=0, help="trial seed")

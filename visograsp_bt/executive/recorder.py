@@ -244,11 +244,7 @@ class McapRecorder:
         self.path: Path | None = None
         self._writer: foxglove.MCAPWriter | None = None
         self._server: foxglove.WebSocketServer | None = None
-        if directory is not None:
-            self.path = Path(directory) / MCAP_FILE
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._writer = foxglove.open_mcap(self.path, allow_overwrite=True, context=ctx)
-        if live is not None:
+        if live is not None:  # first: a busy port must not leave a file behind
             try:
                 self._server = foxglove.start_server(
                     name="visograsp",
@@ -258,8 +254,11 @@ class McapRecorder:
                     message_backlog_size=live.backlog_messages,
                 )
             except Exception as exc:  # noqa: BLE001 - foxglove raises its own error types
-                self.close()
                 raise UserInputError(f"--live: cannot serve on {live.host}:{live.port} ({exc})") from exc
+        if directory is not None:
+            self.path = Path(directory) / MCAP_FILE
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._writer = foxglove.open_mcap(self.path, allow_overwrite=True, context=ctx)
         self._open = True
         self._color = CompressedImageChannel("/camera/color", context=ctx)
         self._depth = RawImageChannel("/camera/depth", context=ctx)

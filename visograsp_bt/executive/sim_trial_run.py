@@ -188,8 +188,6 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
         supervisor = TrialReferee(world, trial.referee)
         stats = _RunStats()
         observers: list[Observer] = [stats, supervisor]
-        if out_dir is not None:
-            observers.append(TickLogger(out_dir, tree.name))
         if (out_dir is not None and options.record) or options.live is not None:
             observers += trial_recorders(
                 trial.world,
@@ -199,6 +197,8 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
                 thresholds=execution_thresholds(tree.parameters),
                 live=options.live,
             )
+        if out_dir is not None:
+            observers.insert(2, TickLogger(out_dir, tree.name))
         if options.progress:
             observers.append(_ProgressWithLabels(stats))
         services = build_services(trial, options)
