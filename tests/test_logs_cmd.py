@@ -130,3 +130,28 @@ def test_logs_summary_lists_topics_counts_and_sim_time_range(
     (run_dir / "junk.mcap").write_bytes(b"not an mcap file")
     assert cli("logs", "summary", str(run_dir / "junk.mcap"))[0] == 2
     assert "not a readable MCAP file" in capsys.readouterr().err
+
+
+def test_logs_read_a_killed_runs_files(run_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # A killed run: no result.json, a half-written last tick line, a recording cut inside its last chunk
+    (run_dir / "result.json").unlink()
+    with (run_dir / "ticks.jsonl").open("a") as f:
+        f.write('{"tick": 5, "t_s": 0.')
+    data = (run_dir / "run.mcap").read_bytes()
+    (run_dir / "run.mcap").write_bytes(data[: len(data) - 200])  # the summary and footer gone
+    assert cli("logs", "show", str(run_dir))[0] == 0
+    out = capsys.readouterr().out
+    assert "no result.json" in out and "last line was cut short" in out and "Tick 4 of 4" in out
+    assert "no footer" in out
+    assert cli("logs", "summary", str(run_dir / "run.mcap"))[0] == 0
+    captured = capsys.readouterr()
+    assert "no footer" in captured.err and "/tree/state" in captured.out
+    fixed = run_dir / "fixed.mcap"
+    assert cli("logs", "recover", str(run_dir / "run.mcap"), str(fixed))[0] == 0
+    assert "had no footer" in capsys.readouterr().out
+    assert cli("logs", "summary", str(fixed))[0] == 0
+    captured = capsys.readouterr()
+    assert captured.err == "" and "/tree/state" in captured.out
+    assert cli("logs", "recover", str(fixed), str(fixed), "--overwrite")[0] == 2  # never onto itself
+    assert cli("logs", "recover", str(run_dir / "junk"), str(run_dir / "x.mcap"))[0] == 2
+    assert not (run_dir / "x.mcap").exists()  # no half-written output

@@ -9,6 +9,7 @@ one (:attr:`McapSummary.complete` is False and :attr:`McapSummary.note` says wha
 
 from __future__ import annotations
 
+import struct
 from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -25,7 +26,7 @@ from visograsp_bt.errors import UserInputError
 
 NS_PER_S = 1e9
 
-READ_ERRORS = (McapError, ValueError, EOFError, KeyError, AssertionError)
+READ_ERRORS = (McapError, ValueError, EOFError, KeyError, AssertionError, struct.error)
 """What the mcap package raises on a damaged or cut record."""
 
 
@@ -109,10 +110,14 @@ def recover_mcap(source: Path | str, target: Path | str, *, overwrite: bool = Fa
         out = dst.open("wb")
     except OSError as exc:
         raise UserInputError(f"{dst}: cannot write ({exc.strerror})") from exc
-    with out:
-        copier = _Copier(Writer(out, compression=CompressionType.ZSTD))
-        scan = _scan(src, on_record=copier.add)
-        copier.finish()
+    try:
+        with out:
+            copier = _Copier(Writer(out, compression=CompressionType.ZSTD))
+            scan = _scan(src, on_record=copier.add)
+            copier.finish()
+    except BaseException:
+        dst.unlink(missing_ok=True)  # no half-written output
+        raise
     return _summary(scan, src)
 
 
