@@ -18,6 +18,7 @@ from visograsp_bt.core.types import GraspSet, OrientedBox, SceneObject
 from visograsp_bt.executive.foxglove_layout import LAYOUT_FILE, layout_json
 from visograsp_bt.executive.observers import TickInfo
 from visograsp_bt.executive.recorder import McapRecorder, RecorderParams
+from visograsp_bt.executive.sim_recording import SimTruthRecorder
 
 TICKS = 6
 PERIOD_S = 0.1
@@ -53,10 +54,11 @@ def fake_blackboard(i: int, world: FakeWorld, rng: np.random.Generator) -> dict[
     return written
 
 
-def record(directory: Path, frame_period_s: float = 0.0) -> None:
+def record(directory: Path, image_period_s: float = 0.0) -> None:
     world = FakeWorld(start_s=START_S)
     rng = np.random.default_rng(0)
-    recorder = McapRecorder(directory, RecorderParams(frame_period_s=frame_period_s))
+    params = RecorderParams(image_period_s=image_period_s, cloud_period_s=0.0)
+    recorder = McapRecorder(directory, params, thresholds={"q_max": 0.5, "kappa_max": 30.0})
     for i in range(TICKS):
         written = fake_blackboard(i, world, rng)
         info = TickInfo(i + 1, world.now_s(), 1.0, Status.RUNNING, "Root", (), {}, (), written, written)
@@ -82,6 +84,7 @@ def test_recording_reads_back_with_sim_log_times(tmp_path: Path) -> None:
         "/camera/depth": TICKS,
         "/camera/calibration": 1,
         "/camera/points": TICKS,
+        "/camera/annotations": TICKS,
         "/tf": TICKS,
         "/grasps": TICKS,
         "/grasps/stats": TICKS,
@@ -89,6 +92,7 @@ def test_recording_reads_back_with_sim_log_times(tmp_path: Path) -> None:
         "/vnbv/camera_path": 3,
         "/vnbv/field": 3,
         "/vlm": 2,
+        "/log": 3,  # the branch "Root" once, two VLM questions
         "/tree/state": TICKS,
         "/bt/scalars": TICKS,
     }
@@ -111,7 +115,7 @@ def test_decoded_messages_carry_the_data(tmp_path: Path) -> None:
     image = cv2.imdecode(np.frombuffer(color.data, np.uint8), cv2.IMREAD_COLOR)
     assert image.shape == (48, 64, 3) and abs(int(image.mean()) - 128) <= 2
     assert (depth.width, depth.height) == (64, 48)
-    assert depth.encoding == "32FC1" and np.allclose(np.frombuffer(depth.data, np.float32), 0.4)
+    assert depth.encoding == "16UC1" and np.all(np.frombuffer(depth.data, "<u2") == 400)  # mm
     assert color.timestamp.seconds == int(START_S) and color.timestamp.nanos == 0
     entity = decoded["/objects"].entities[0]
     assert entity.id == "object/7" and "red cup" in entity.texts[0].text and len(entity.cubes) == 1
@@ -138,10 +142,11 @@ def test_json_channels_hold_tree_state_and_vlm(tmp_path: Path) -> None:
     assert by_topic["/bt/scalars"][0]["q_best"] == 0.9
     stats = by_topic["/grasps/stats"][0]
     assert stats["count"] == 5 and stats["best_q"] == 0.9 and stats["best_kappa"] == 40.0
+    assert stats["q_max"] == 0.5 and stats["kappa_max"] == 30.0  # the thresholds, for the plots
 
 
 def test_frame_period_thins_images_but_not_transforms(tmp_path: Path) -> None:
-    record(tmp_path, frame_period_s=0.25)
+    record(tmp_path, image_period_s=0.25)
     with (tmp_path / "run.mcap").open("rb") as f:
         times: dict[str, list[int]] = {}
         for _, channel, message in make_reader(f).iter_messages(topics=["/camera/color", "/tf"]):
@@ -154,10 +159,13 @@ def test_frame_period_thins_images_but_not_transforms(tmp_path: Path) -> None:
 
 def test_shipped_layout_is_current_and_names_recorded_topics(tmp_path: Path) -> None:
     assert LAYOUT_FILE.read_text(encoding="utf-8") == layout_json()
-    record(tmp_path)
-    with (tmp_path / "run.mcap").open("rb") as f:
-        summary = make_reader(f).get_summary()
-    assert summary is not None
-    recorded = {c.topic for c in summary.channels.values()}
+    recorder = McapRecorder(tmp_path)
+    SimTruthRecorder(recorder, referee=None, supervisor=None)  # type: ignore[arg-type]  # registers /sim/
+    declared = set(recorder.topics)
+    recorder.close()
     referenced = {m.split(".")[0] for m in re.findall(r'"(/[a-z_/]+(?:\.[a-z_]+)?)"', layout_json())}
-    assert referenced and referenced <= recorded
+    assert {"/robot/model", "/camera/annotations", "/log", "/sim/objects"} <= referenced <= declared
+    # Expect: the plotted fields are those the recorder writes
+    fields = {m for m in re.findall(r'"/[a-z_/]+\.([a-z_]+)"', layout_json())}
+    assert fields <= {"best_q", "q_max", "best_kappa", "kappa_max", "width_m", "force_n", "status", "held"}
+    assert '"/sim/objects":{"visible":false}' in layout_json().replace(" ", "")
