@@ -75,6 +75,8 @@ class ErrorCode(enum.IntEnum):
     """The V-NBV field stagnated without meeting the execution criteria."""
     NO_OCCLUDER = 130
     """Occlusion reasoning found no plausible occluder."""
+    NOTHING_LEFT = 140
+    """Every recovery was tried (what, in the message): the tree stops instead of repeating itself."""
 
 
 @dataclass(frozen=True)

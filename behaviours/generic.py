@@ -72,6 +72,28 @@ class SetBlackboard(Leaf):
         return self.succeed(f"set {self.params.key}")
 
 
+class Enabled(Leaf):
+    """Condition set by the tree file: SUCCESS when ``flag`` is true, else FAILURE. A switch for a branch,
+    typically ``flag: ${parameter}`` (e.g. view planning off in the fixed-view ablations).
+
+    Usage in YAML: ``- Enabled: {name: ViewPlanningOn, flag: ${view_planning}}``
+    """
+
+    @dataclass(frozen=True)
+    class Params:
+        """Parameters of Enabled."""
+
+        flag: bool
+        """Whether the branch behind this condition is switched on."""
+
+    def update(self) -> Status:
+        """Return the flag."""
+        if self.params.flag:
+            return self.succeed("enabled")
+        self.feedback_message = "disabled by the tree file"
+        return Status.FAILURE
+
+
 class WaitSimTime(Leaf):
     """RUNNING until ``duration_s`` of run time have passed since activation, then SUCCESS.
 
@@ -170,6 +192,7 @@ class StatusQueue(Leaf):
 LEAVES: tuple[type[Leaf], ...] = (
     CheckBlackboardFlag,
     SetBlackboard,
+    Enabled,
     WaitSimTime,
     ErrorCodesPresent,
     StatusQueue,

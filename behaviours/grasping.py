@@ -23,6 +23,7 @@ from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
 from visograsp_bt.grasping.poses import PoseParams, select_pose
 from visograsp_bt.perception.amov3d import Amov3D
+from visograsp_bt.planning.failure_memory import FailedGrasp, like_failed
 
 MAX_RANKED_GRASPS = 20
 """Fused grasps of the current target tried, best first, before SelectGrasp gives up (IK, bins)."""
@@ -163,8 +164,9 @@ class FuseGrasps(Leaf):
 
 
 class GraspCriteriaMet(Leaf):
-    """SUCCESS when the current target's best fused grasp meets the execution criteria (§IV-D):
-    q* > q_max and kappa* > kappa_max, or q* > q_max alone at a stagnation point; else FAILURE (NO_GRASP).
+    """Condition: the current target's best fused grasp meets the execution criteria (§IV-D):
+    q* > q_max and kappa* > kappa_max (criterion ii, unless ``kappa_criterion`` is false), or q* > q_max
+    alone at a final view (``at_stagnation``); else FAILURE (NO_GRASP).
 
     Usage in YAML: ``- GraspCriteriaMet: {name: ReadyToGrasp, q_max: ${q_max}, kappa_max: ${kappa_max}}``
     """
@@ -183,6 +185,8 @@ class GraspCriteriaMet(Leaf):
         """Quality threshold q_max (criterion i)."""
         kappa_max: float = ExecutionCriteria.kappa_max
         """Baseline-precision threshold kappa_max (criterion ii)."""
+        kappa_criterion: bool = True
+        """False: criterion ii never holds, a grasp is executed only at a final view (w/o GF)."""
 
     def update(self) -> Status:
         """Check the criteria."""
@@ -192,26 +196,35 @@ class GraspCriteriaMet(Leaf):
             return self.fail(ErrorCode.NO_GRASP, "no fused grasp on the current target")
         q, kappa = best
         at_stagnation = bool(self.read("at_stagnation", False))
-        criteria = ExecutionCriteria(q_max=self.params.q_max, kappa_max=self.params.kappa_max)
+        criteria = ExecutionCriteria(
+            q_max=self.params.q_max, kappa_max=self.params.kappa_max, kappa_criterion=self.params.kappa_criterion
+        )
         if should_execute(q, kappa, at_stagnation, criteria=criteria):
             return self.succeed("grasp criteria met" + (" at stagnation" if at_stagnation else ""))
         return self.fail(ErrorCode.NO_GRASP, "best grasp below q_max/kappa_max")
 
 
 class SelectGrasp(Leaf):
-    """Turn the current target's best fused grasps into a reachable 6-DoF gripper pose. SUCCESS with
-    ``grasp_pose``; FAILURE (NO_GRASP / NO_IK) when no grasp has an acceptable, reachable approach.
-    Approaches whose fingers enter another object's box in O' are skipped, and grasps with no other
-    approach are forbidden in the buffer (so q* reflects only feasible grasps from then on).
+    """Find an executable grasp on the current target: the best fused grasps turned into 6-DoF gripper
+    poses that are reachable (IK), approach through a free bin, keep the fingers out of the other
+    objects' boxes in O', and do not repeat a failed grasp (``failed_grasps``: same region, same side).
+    SUCCESS with ``grasp_pose``; FAILURE (NO_GRASP / NO_IK) when there is none.
 
-    Usage in YAML: ``- SelectGrasp: {name: Select}``
+    Writes ``approach_blockers``: the objects whose boxes the fingers of the best grasps would enter,
+    most often first (what a recovery may remove). Grasps with no approach clear of the neighbours are
+    forbidden in the buffer (so q* reflects only feasible grasps from then on).
+    Usage in YAML: ``- SelectGrasp: {name: ExecutableGraspExists}``
     """
 
     READS = {
         "current_target_id": Port(object, "id in O' of the object to grasp now"),
         "objects": Port(list, "the object list O': the fingers stay out of the other objects' boxes"),
+        "failed_grasps": Port(list, "executed grasps that held nothing (FailedGrasp): not repeated"),
     }
-    WRITES = {"grasp_pose": Port(GraspPose, "the chosen gripper pose (TCP frame at the grasp)")}
+    WRITES = {
+        "grasp_pose": Port(GraspPose, "the chosen gripper pose (TCP frame at the grasp)"),
+        "approach_blockers": Port(dict, "{'object_id': target, 'blockers': ids, most-blocking first}"),
+    }
 
     @dataclass(frozen=True)
     class Params:
@@ -228,11 +241,11 @@ class SelectGrasp(Leaf):
         self.buffer: GraspBuffer = self.require(kwargs, "grasp_buffer")
 
     def update(self) -> Status:
-        """Pick the best reachable grasp."""
+        """Pick the best executable grasp."""
         assert self.world is not None
         target = self.read("current_target_id", None)
         ranked = self.buffer.ranked_indices(target)[:MAX_RANKED_GRASPS]
-        if len(ranked) == 0:
+        if target is None or len(ranked) == 0:
             return self.fail(ErrorCode.NO_GRASP, "no fused grasp with an approachable bin on the target")
         grasps = self.buffer.grasps()
         arm = self.world.arm
@@ -240,27 +253,44 @@ class SelectGrasp(Leaf):
         def reachable(T_world_tcp: Mat4) -> bool:
             return arm.solve_ik(T_world_tcp) is not None
 
+        failures: list[FailedGrasp] = self.read("failed_grasps", [])
+
+        def executable(T_world_tcp: Mat4) -> bool:
+            repeat = like_failed(failures, int(target), T_world_tcp[:3, 3], T_world_tcp[:3, 2])
+            return not repeat and reachable(T_world_tcp)
+
         params = PoseParams(min_bin_score=self.params.min_bin_score, max_tilt_deg=self.params.max_tilt_deg)
         objects: list[SceneObject] = self.read("objects", [])
-        obstacles = [o.box for o in objects if o.object_id != target]
+        others = [o for o in objects if o.object_id != target]
+        obstacles = [o.box for o in others]
+        hits: dict[int, int] = {}
         blocked = 0
+        chosen: GraspPose | None = None
         for i in ranked:
             pose = select_pose(
-                grasps, int(i), params=params, reachable=reachable, object_id=int(target), obstacles=obstacles
+                grasps, int(i), params=params, reachable=executable, object_id=int(target), obstacles=obstacles
             )
             if pose is not None:
-                self.write("grasp_pose", pose)
-                return self.succeed("grasp selected")
+                chosen = pose
+                break
             if select_pose(grasps, int(i), params=params, obstacles=obstacles) is None and select_pose(
                 grasps, int(i), params=params
             ) is not None:
                 # Every approach puts a finger into a neighbour: the grasp is infeasible, not unlucky.
+                for o in others:
+                    if select_pose(grasps, int(i), params=params, obstacles=[o.box]) is None:
+                        hits[o.object_id] = hits.get(o.object_id, 0) + 1
                 center = grasps.contacts[i] + 0.5 * grasps.widths[i] * grasps.baseline_mu[i]
                 self.buffer.forbid(center, grasps.baseline_mu[i])
                 blocked += 1
+        order = sorted(hits, key=lambda k: (-hits[k], k))
+        self.write("approach_blockers", {"object_id": target, "blockers": order})
+        if chosen is not None:
+            self.write("grasp_pose", chosen)
+            return self.succeed("executable grasp selected")
         return self.fail(
             ErrorCode.NO_IK,
-            f"none of the {len(ranked)} best grasps is reachable ({blocked} put a finger into a neighbour's box)",
+            f"none of the {len(ranked)} best grasps is executable ({blocked} put a finger into a neighbour's box)",
         )
 
 
@@ -361,10 +391,12 @@ class ReleaseObject(Leaf):
         "grasp_outcome": Port(GraspOutcome, "what the robot knows after the attempt"),
         "grasp_pose": Port(GraspPose, "the executed pose (its object id)"),
         "target_id": Port(object, "id of the prompted target in O'"),
+        "failed_grasps": Port(list, "executed grasps that held nothing so far"),
     }
     WRITES = {
         "target_held": Port(bool, "the prompted target was grasped and lifted"),
         "objects": Port(list, "the object list O' after removing a grasped object"),
+        "failed_grasps": Port(list, "executed grasps that held nothing (FailedGrasp), for SelectGrasp"),
     }
 
     @dataclass(frozen=True)
@@ -399,6 +431,9 @@ class ReleaseObject(Leaf):
         if pose is not None and not self._held:
             # The TCP lies at the grasp centre (up to the gripper model's tcp_depth_m, a few mm at most).
             self.buffer.forbid(pose.T_world_grasp[:3, 3], pose.T_world_grasp[:3, 0])
+            c, a = pose.T_world_grasp[:3, 3], pose.T_world_grasp[:3, 2]
+            failure = FailedGrasp(object_id, (float(c[0]), float(c[1]), float(c[2])), (float(a[0]), float(a[1]), float(a[2])))
+            self.write("failed_grasps", [*self.read("failed_grasps", []), failure])
         if self._held:
             self.buffer.remove_object(object_id)
             self.amov3d.remove(object_id)

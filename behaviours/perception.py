@@ -196,16 +196,16 @@ class FindOccluder(_AskVlm):
 
 
 class AskRemovalOrder(_AskVlm):
-    """Ask in which order to remove objects to reach the target (§IV-D criterion iii); the first one
-    still in O' becomes ``removal_id``. SUCCESS, or FAILURE (NO_OCCLUDER) with no usable answer.
+    """Ask the VLM to rank the objects to remove to reach the target (§IV-D criterion iii). SUCCESS with
+    ``removal_order``: the ranked objects still in O', the target left out; FAILURE (NO_OCCLUDER) with no
+    usable answer. RUNNING while the VLM thinks. Which object goes next is ChooseNextRemoval's choice.
 
     Usage in YAML: ``- AskRemovalOrder: {name: AskRemovalOrder}``
     """
 
     READS = {**_AskVlm.READS, "vlm_log": Port(list, "VLM questions and answers so far")}
     WRITES = {
-        "removal_id": Port(object, "id in O' of the object to remove next"),
-        "removal_order": Port(list, "labels in the order the VLM proposed"),
+        "removal_order": Port(list, "ids in O' in the order the VLM ranked them, first to remove first"),
         "vlm_log": Port(list, "VLM questions and answers (newest last)"),
     }
 
@@ -214,7 +214,7 @@ class AskRemovalOrder(_AskVlm):
         return self.amov3d.removal_order(target)
 
     def answered(self, answer: RemovalOrder, latency_s: float) -> Status:
-        """Pick the first proposed object that is still known."""
+        """Map the ranked labels to O'."""
         entry = {
             "question": "removal_order",
             "target": self.read("target_label"),
@@ -224,14 +224,16 @@ class AskRemovalOrder(_AskVlm):
             "latency_s": round(latency_s, 3),
         }
         self.write("vlm_log", _append_log(self.read("vlm_log", []), entry))
-        self.write("removal_order", list(answer.labels))
         target_id = _object_id_by_label(self.amov3d, self.read("target_label"))
+        order: list[int] = []
         for label in answer.labels:
             object_id = _object_id_by_label(self.amov3d, label)
-            if object_id is not None and object_id != target_id:
-                self.write("removal_id", object_id)
-                return self.succeed(f"remove next: {label}")
-        return self.fail(ErrorCode.NO_OCCLUDER, f"no known object in the VLM's order {list(answer.labels)}")
+            if object_id is not None and object_id != target_id and object_id not in order:
+                order.append(object_id)
+        self.write("removal_order", order)
+        if not order:
+            return self.fail(ErrorCode.NO_OCCLUDER, f"no known object in the VLM's order {list(answer.labels)}")
+        return self.succeed(f"removal order: {', '.join(answer.labels)}")
 
 
 LEAVES: tuple[type[Leaf], ...] = (CaptureFrame, UpdateObjectList, FindOccluder, AskRemovalOrder)

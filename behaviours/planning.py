@@ -6,7 +6,6 @@ Services (``setup`` kwargs): ``world`` (arm). The view centre of the fixed views
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,126 +15,227 @@ from py_trees.common import Status
 
 from behaviours.base import ErrorCode, Leaf, Port
 from drivers.protocols import MotionError
-from visograsp_bt.core.transforms import Mat4
 from visograsp_bt.core.types import SceneObject
 from visograsp_bt.core.views import INITIAL_AZIMUTH_DEG, TOP_DOWN_ELEVATION_DEG, view_on_sphere
 from visograsp_bt.planning.relations import RelationParams
-from visograsp_bt.planning.rules import DecisionKind, PlanningDecision, decide
-from visograsp_bt.planning.velocity_field import FieldParams, Hemisphere, VelocityField
+from visograsp_bt.planning.rules import high_occluders, objects_on, topmost_above
+from visograsp_bt.planning.velocity_field import FieldParams, VelocityField
+from visograsp_bt.planning.vnbv_loop import VnbvLoop, camera_pose, vnbv_field
 from visograsp_bt.planning.view_motion import (
-    FieldFollower,
     MotionParams,
     StepOutcome,
     camera_to_tcp,
-    ik_reachability,
-    tcp_twist,
 )
 
 FIELD_SAMPLE_GRID = (6, 16)
 """Elevations x azimuths at which the field is sampled for the recording (``field_samples``)."""
 
 
-class DecideGraspOrder(Leaf):
-    """Apply the grasp-order rules i-iv to O' for the focus object and choose the current grasp target.
+@dataclass(frozen=True)
+class RelationFields:
+    """Thresholds of the spatial relations (§IV-C) shared by the planning leaves' parameters."""
 
-    The focus is the prompted target when it is known, else the occluder the VLM named. SUCCESS with
-    ``decision`` and ``current_target_id``; FAILURE (TARGET_NOT_FOUND) while there is no focus.
-    At a stagnation point with the focus still not graspable (q* <= q_max), the object the VLM wants
-    removed first (``removal_id``, §IV-D criterion iii) becomes the current target, unless rule i
-    already names an object lying on the focus.
-    Usage in YAML: ``- DecideGraspOrder: {name: Decide, q_max: ${q_max}}``
+    proximity_margin_m: float = RelationParams.proximity_margin_m
+    """Isotropic box expansion of the Proximity relation (m)."""
+    gamma_below_m: float = RelationParams.below_overlap_tolerance_m
+    """Below: tolerated overlap of the lower object's top and the upper one's bottom (m)."""
+    gamma_hl_m: float = RelationParams.high_low_threshold_m
+    """High/Low: top-height difference threshold gamma_HL (m)."""
+
+    def relations(self) -> RelationParams:
+        """As :class:`RelationParams`."""
+        return RelationParams(
+            proximity_margin_m=self.proximity_margin_m,
+            below_overlap_tolerance_m=self.gamma_below_m,
+            high_low_threshold_m=self.gamma_hl_m,
+        )
+
+
+def _known(leaf: Leaf, port: str) -> int | None:
+    """The object id of ``port`` when that object is in O', else None."""
+    object_id = leaf.read(port, None)
+    objects: list[SceneObject] = leaf.read("objects", [])
+    return object_id if object_id is not None and any(o.object_id == object_id for o in objects) else None
+
+
+def _label(objects: list[SceneObject], object_id: int | None) -> str:
+    return next((o.label for o in objects if o.object_id == object_id), str(object_id))
+
+
+class TargetKnown(Leaf):
+    """Condition: the prompted target is in the object list O' (§IV-B). SUCCESS or FAILURE.
+
+    Usage in YAML: ``- TargetKnown: {name: TargetKnown}``
     """
 
     READS = {
         "objects": Port(list, "the object list O'"),
         "target_id": Port(object, "id of the prompted target in O', or None"),
-        "occluder_id": Port(object, "id of the presumed occluder from FindOccluder, or None"),
-        "removal_id": Port(object, "id of the object the VLM wants removed next, or None"),
-        "at_stagnation": Port(bool, "the V-NBV field has stagnated at the current view"),
-        "grasp_quality": Port(dict, "object id -> (q*, kappa*) of its best fused grasp"),
     }
-    WRITES = {
-        "decision": Port(PlanningDecision, "the rules' decision for the focus object"),
-        "current_target_id": Port(object, "id in O' of the object to grasp now, or None"),
+
+    def update(self) -> Status:
+        """Look the target up."""
+        if _known(self, "target_id") is None:
+            self.feedback_message = "target not in O'"
+            return Status.FAILURE
+        return self.succeed("target in O'")
+
+
+class SetFocus(Leaf):
+    """Make an object of O' the focus the grasp-order rules work on (the target, or the occluder the VLM
+    named). SUCCESS; FAILURE (TARGET_NOT_FOUND) when the input names no object of O'.
+
+    Usage in YAML: ``- SetFocus: {name: FocusOnTarget, inputs: {object_id: target_id}}``
+    """
+
+    READS = {
+        "objects": Port(list, "the object list O'"),
+        "object_id": Port(object, "id of the object to focus on (remap it)"),
+    }
+    WRITES = {"focus_id": Port(object, "id in O' of the focus object")}
+
+    def update(self) -> Status:
+        """Copy a known id."""
+        object_id = _known(self, "object_id")
+        if object_id is None:
+            return self.fail(ErrorCode.TARGET_NOT_FOUND, f"{self.keys['object_id']} names no object of O'")
+        self.write("focus_id", object_id)
+        return self.succeed(f"focus: {_label(self.read('objects', []), object_id)}")
+
+
+class SetGraspTarget(Leaf):
+    """Make an object of O' the one to grasp now. SUCCESS; FAILURE (TARGET_NOT_FOUND) when the input
+    names no object of O' (e.g. no removal target was chosen, or it was removed).
+
+    Usage in YAML: ``- SetGraspTarget: {name: GraspFocus, inputs: {object_id: focus_id}}``
+    """
+
+    READS = {
+        "objects": Port(list, "the object list O'"),
+        "object_id": Port(object, "id of the object to grasp (remap it)"),
+    }
+    WRITES = {"current_target_id": Port(object, "id in O' of the object to grasp now")}
+
+    def update(self) -> Status:
+        """Copy a known id."""
+        object_id = _known(self, "object_id")
+        if object_id is None:
+            return self.fail(ErrorCode.TARGET_NOT_FOUND, f"{self.keys['object_id']} names no object of O'")
+        self.write("current_target_id", object_id)
+        return self.succeed(f"grasp target: {_label(self.read('objects', []), object_id)}")
+
+
+class FocusBelowObject(Leaf):
+    """Condition, rule i (§IV-C): the focus lies Below another object of O'. SUCCESS or FAILURE.
+
+    Usage in YAML: ``- FocusBelowObject: {name: FocusBelowObject}``
+    """
+
+    READS = {"objects": Port(list, "the object list O'"), "focus_id": Port(object, "id of the focus in O'")}
+
+    @dataclass(frozen=True)
+    class Params(RelationFields):
+        """Parameters of FocusBelowObject (the relation thresholds)."""
+
+    def update(self) -> Status:
+        """Check the Below relation."""
+        focus = _known(self, "focus_id")
+        above = () if focus is None else objects_on(self.read("objects"), focus, self.params.relations())
+        if not above:
+            self.feedback_message = "nothing lies on the focus"
+            return Status.FAILURE
+        return self.succeed(f"the focus lies below {len(above)} object(s)")
+
+
+class TargetObjectAbove(Leaf):
+    """Rule i: make the top-most object lying on the focus the one to grasp now. SUCCESS; FAILURE
+    (TARGET_NOT_FOUND) when nothing lies on the focus.
+
+    Usage in YAML: ``- TargetObjectAbove: {name: GraspWhatLiesOnFocus}``
+    """
+
+    READS = {"objects": Port(list, "the object list O'"), "focus_id": Port(object, "id of the focus in O'")}
+    WRITES = {"current_target_id": Port(object, "id in O' of the object to grasp now")}
+
+    @dataclass(frozen=True)
+    class Params(RelationFields):
+        """Parameters of TargetObjectAbove (the relation thresholds)."""
+
+    def update(self) -> Status:
+        """Follow the Below links up."""
+        focus = _known(self, "focus_id")
+        objects: list[SceneObject] = self.read("objects", [])
+        top = None if focus is None else topmost_above(objects, focus, self.params.relations())
+        if top is None:
+            return self.fail(ErrorCode.TARGET_NOT_FOUND, "nothing lies on the focus")
+        self.write("current_target_id", top)
+        return self.succeed(f"grasp first: {_label(objects, top)} (rule i)")
+
+
+class HighOccluderNear(Leaf):
+    """Condition, rules ii/iv (§IV-C): an object of O' is High relative to the object to grasp now
+    (with ``proximal_only``: High and in Proximity). SUCCESS or FAILURE.
+
+    Usage in YAML: ``- HighOccluderNear: {name: HighOccluderNear}``
+    """
+
+    READS = {
+        "objects": Port(list, "the object list O'"),
+        "current_target_id": Port(object, "id in O' of the object to grasp now"),
     }
 
     @dataclass(frozen=True)
-    class Params:
-        """Parameters of DecideGraspOrder."""
+    class Params(RelationFields):
+        """Parameters of HighOccluderNear."""
 
-        q_max: float = 0.5
-        """The focus counts as graspable when its best grasp's quality exceeds this (rule ii)."""
-        proximity_margin_m: float = RelationParams.proximity_margin_m
-        """Isotropic box expansion of the Proximity relation (m)."""
-        gamma_below_m: float = RelationParams.below_overlap_tolerance_m
-        """Below: tolerated overlap of the lower object's top and the upper one's bottom (m)."""
-        gamma_hl_m: float = RelationParams.high_low_threshold_m
-        """High/Low: top-height difference threshold gamma_HL (m)."""
-        view_planning: bool = True
-        """False: High occluders never trigger V-NBV (fixed-view ablations); the view is final."""
+        proximal_only: bool = False
+        """Count only the High objects in Proximity (rule ii) instead of every High object (rule iv)."""
 
     def update(self) -> Status:
-        """Decide for the current focus."""
-        objects: list[SceneObject] = self.read("objects", [])
-        known = {o.object_id for o in objects}
-        focus = self.read("target_id", None)
-        if focus not in known:
-            focus = self.read("occluder_id", None)
-        if focus not in known:
-            self.write("current_target_id", None)
-            self.write("decision", PlanningDecision(DecisionKind.TARGET_UNKNOWN, None, reason="no focus object"))
-            return self.fail(ErrorCode.TARGET_NOT_FOUND, "target not found and no presumed occluder")
-        quality = self.read("grasp_quality", {}).get(focus)
-        params = RelationParams(
-            proximity_margin_m=self.params.proximity_margin_m,
-            below_overlap_tolerance_m=self.params.gamma_below_m,
-            high_low_threshold_m=self.params.gamma_hl_m,
+        """Check the High (and Proximity) relations."""
+        target = _known(self, "current_target_id")
+        high = () if target is None else high_occluders(
+            self.read("objects"), target, self.params.relations(), proximal_only=self.params.proximal_only
         )
-        decision = decide(
-            objects,
-            focus,
-            target_graspable=None if quality is None else quality[0] > self.params.q_max,
-            at_stagnation=bool(self.read("at_stagnation", False)),
-            params=params,
-        )
-        if decision.kind is DecisionKind.VIEW_PLAN and not self.params.view_planning:
-            decision = dataclasses.replace(
-                decision, kind=DecisionKind.GRASP_TARGET, reason="fixed view: V-NBV disabled, view is final"
-            )
-        current = decision.object_id
-        removal = self.read("removal_id", None)
-        stagnant_without_grasp = bool(self.read("at_stagnation", False)) and not (
-            quality is not None and quality[0] > self.params.q_max
-        )
-        if stagnant_without_grasp and removal in known and decision.kind is not DecisionKind.REMOVE_OBJECT_ABOVE:
-            current = removal
-        self.write("decision", decision)
-        self.write("current_target_id", current)
-        return self.succeed(f"{decision.kind.value}: {decision.reason}")
+        if not high:
+            self.feedback_message = "no High occluder"
+            return Status.FAILURE
+        return self.succeed(f"{len(high)} High occluder(s)")
 
 
-def _camera_pose_now(world: Any) -> Mat4:
-    return world.arm.tcp_pose() @ world.arm.T_tcp_camera
+class ViewFinal(Leaf):
+    """Condition: the current view is final: the V-NBV field stagnated here, or there was nothing to plan
+    (``at_stagnation``; reset by MoveToView). SUCCESS or FAILURE.
+
+    Usage in YAML: ``- ViewFinal: {name: ViewFinal}``
+    """
+
+    READS = {"at_stagnation": Port(bool, "the view is final")}
+
+    def update(self) -> Status:
+        """Read the flag."""
+        if self.read("at_stagnation", False):
+            return self.succeed("view is final")
+        self.feedback_message = "view not final"
+        return Status.FAILURE
 
 
 class MoveAlongField(Leaf):
-    """Follow the V-NBV field around the High occluders of the focus until it stagnates (§IV-C).
+    """Follow the V-NBV field around the High occluders of the object to grasp now until it stagnates
+    (§IV-C, :class:`~visograsp_bt.planning.vnbv_loop.VnbvLoop`).
 
-    Only a ``view_plan`` decision moves the camera. RUNNING while moving (and for ``dwell_s`` at the
-    stagnation point); SUCCESS at the next-best view, with ``at_stagnation`` set; SUCCESS at once when
-    there is nothing to plan (another decision, or no High occluder: the current view is final) or
-    when this view already stagnated (``at_stagnation``, reset by MoveToView); FAILURE (MOTION_FAILED)
-    on a protective stop. The field is rebuilt every tick from the refined object list. Stops the arm
-    when pre-empted.
+    RUNNING while moving (and for ``dwell_s`` at the stagnation point, so fusion sees a few frames
+    there); SUCCESS at the next-best view, with ``at_stagnation`` set; FAILURE (MOTION_FAILED) on a
+    protective stop, (INVALID_INPUT) when there is no field (no High occluder: use HighOccluderNear
+    first). The field is rebuilt every tick from the refined object list. Stops the arm when pre-empted.
     Usage in YAML: ``- MoveAlongField: {name: FollowField, radius_m: 0.3}``
     """
 
     MOVES_ARM = True
     READS = {
         "objects": Port(list, "the object list O'"),
-        "decision": Port(PlanningDecision, "the rules' decision (focus and High occluders)"),
+        "current_target_id": Port(object, "id in O' of the object to grasp now (the sphere's centre)"),
         "camera_path": Port(object, "(N, 3) camera positions visited so far (m)"),
-        "at_stagnation": Port(bool, "the current view already stagnated"),
     }
     WRITES = {
         "at_stagnation": Port(bool, "the field has stagnated: the next-best view is reached"),
@@ -145,7 +245,7 @@ class MoveAlongField(Leaf):
     }
 
     @dataclass(frozen=True)
-    class Params:
+    class Params(RelationFields):
         """Parameters of MoveAlongField."""
 
         radius_m: float = 0.30
@@ -156,31 +256,20 @@ class MoveAlongField(Leaf):
         """Stagnation threshold on ||x_dot|| / M."""
         dwell_s: float = 0.5
         """Time to stay at the stagnation point before SUCCESS, so fusion sees a few frames there (s)."""
+        period_s: float = 0.1
+        """Control period: the commanded twist reaches the next step in this time (s; the tick period)."""
 
     def initialise(self) -> None:
         """Start following with fresh history."""
-        self._follower: FieldFollower | None = None
+        self._loop: VnbvLoop | None = None
         self._stagnant_since: float | None = None
-        self._reason = ""
-
-    def _field(self, decision: PlanningDecision, objects: list[SceneObject]) -> VelocityField | None:
-        by_id = {o.object_id: o for o in objects}
-        focus = by_id.get(decision.object_id) if decision.object_id is not None else None
-        occluders = [by_id[i].box for i in decision.high_occluder_ids if i in by_id]
-        if focus is None or not occluders:
-            return None
-        center = np.asarray(focus.box.center_world, dtype=float)
-        sphere = Hemisphere(center_world=center, radius_m=self.params.radius_m)
-        return VelocityField.from_boxes(
-            center, occluders, sphere, params=FieldParams(stagnation_speed=self.params.stagnation_speed)
-        )
 
     def _record(self, field: VelocityField, x_world: NDArray[np.float64]) -> None:
         path = self.read("camera_path", None)
         path = x_world[None, :] if path is None else np.vstack([path, x_world])
         self.write("camera_path", path)
         self.write("camera_path_m", float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()))
-        if self._follower is not None and len(self._follower.steps) % 10 != 1:
+        if self._loop is not None and len(self._loop.follower.steps) % 10 != 1:
             return
         el = np.linspace(field.sphere.min_elevation_rad, np.radians(85.0), FIELD_SAMPLE_GRID[0])
         az = np.linspace(0.0, 2.0 * np.pi, FIELD_SAMPLE_GRID[1], endpoint=False)
@@ -191,37 +280,33 @@ class MoveAlongField(Leaf):
         """One step along the field."""
         assert self.world is not None
         arm = self.world.arm
-        if self._stagnant_since is None and self.read("at_stagnation", False):
-            return self.succeed("view already at stagnation")
-        decision: PlanningDecision = self.read("decision")
-        field = self._field(decision, self.read("objects", [])) if decision.kind is DecisionKind.VIEW_PLAN else None
+        if self._stagnant_since is not None:
+            if self.now_s() - self._stagnant_since >= self.params.dwell_s:
+                self.write("at_stagnation", True)
+                return self.succeed("next-best view reached")
+            return self.running("dwelling at the next-best view")
+        field = vnbv_field(
+            self.read("objects", []),
+            self.read("current_target_id", None),
+            self.params.radius_m,
+            relation_params=self.params.relations(),
+            field_params=FieldParams(stagnation_speed=self.params.stagnation_speed),
+        )
         if field is None:
-            self.write("at_stagnation", True)
-            return self.succeed("nothing to plan: view kept")
+            return self.fail(ErrorCode.INVALID_INPUT, "no High occluder around the object to grasp: no field")
         if arm.motion_state().error is MotionError.COLLISION:
             return self.fail(ErrorCode.MOTION_FAILED, f"protective stop: {arm.motion_state().message}")
-        T_now = _camera_pose_now(self.world)
-        if self._follower is None:
-            reach = ik_reachability(
-                arm.solve_ik, arm.T_tcp_camera, joint_positions=lambda: arm.joint_state().positions
-            )
-            self._follower = FieldFollower(field, is_reachable=reach, params=MotionParams(max_speed_mps=self.params.max_speed_mps))
-        self._follower.field = field
-        step = self._follower.step(T_now[:3, 3], T_now)
-        self._record(field, T_now[:3, 3])
-        if step.done or self._stagnant_since is not None:
-            arm.stop()
-            if self._stagnant_since is None:
-                self._stagnant_since = self.now_s()
-                self._reason = step.reason
-            self.write("at_stagnation", True)
-            if self.now_s() - self._stagnant_since >= self.params.dwell_s:
-                kind = "next-best view" if step.outcome is StepOutcome.STAGNANT else "reach-limited view"
-                return self.succeed(f"{kind} reached")
-            return self.running("dwelling at the next-best view")
-        self.write("at_stagnation", False)
-        v, w = tcp_twist(T_now, step.T_world_camera, arm.T_tcp_camera, 0.1)
-        arm.command_velocity(v, w)
+        if self._loop is None:
+            motion = MotionParams(max_speed_mps=self.params.max_speed_mps)
+            self._loop = VnbvLoop(arm, field, motion=motion, dt_s=self.params.period_s)
+        self._loop.set_field(field)
+        x_now = camera_pose(arm)[:3, 3]
+        step = self._loop.step()
+        self._record(field, x_now)
+        if step.done:
+            self._stagnant_since = self.now_s()
+            kind = "next-best view" if step.outcome is StepOutcome.STAGNANT else "reach-limited view"
+            return self.running(f"{kind}: {step.reason}; dwelling")
         return self.running("moving along the V-NBV field" if not step.projected else "detour around reach limit")
 
 
@@ -239,7 +324,10 @@ class MoveToView(Leaf):
 
     MOVES_ARM = True
     READS = {"view_center": Port(object, "(3,) centre of the workspace the fixed views look at (m)")}
-    WRITES = {"at_stagnation": Port(bool, "reset: a new view starts without stagnation")}
+    WRITES = {
+        "at_stagnation": Port(bool, "reset: a new view starts without stagnation"),
+        "current_view": Port(str, "name of the fixed view the camera moved to last"),
+    }
 
     @dataclass(frozen=True)
     class Params:
@@ -303,8 +391,19 @@ class MoveToView(Leaf):
         if state.active:
             return self.running("retreating upward" if self._retreating else f"moving to the {self.params.view} view")
         self.write("at_stagnation", False)
+        self.write("current_view", self.params.view)
         return self.succeed(f"at the {self.params.view} view")
 
 
-LEAVES: tuple[type[Leaf], ...] = (DecideGraspOrder, MoveAlongField, MoveToView)
+LEAVES: tuple[type[Leaf], ...] = (
+    TargetKnown,
+    SetFocus,
+    SetGraspTarget,
+    FocusBelowObject,
+    TargetObjectAbove,
+    HighOccluderNear,
+    ViewFinal,
+    MoveAlongField,
+    MoveToView,
+)
 """Leaves registered by :func:`visograsp_bt.executive.registry.default_registry`."""

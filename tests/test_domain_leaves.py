@@ -15,14 +15,22 @@ from behaviours.base import ErrorCode, Leaf
 from behaviours.grasping import ExecuteGrasp, FuseGrasps, GenerateGrasps, GraspCriteriaMet, ReleaseObject
 from drivers.grasp_execution import GraspOutcome
 from behaviours.perception import CaptureFrame, FindOccluder
-from behaviours.planning import DecideGraspOrder, MoveAlongField, MoveToView
+from behaviours.planning import (
+    FocusBelowObject,
+    HighOccluderNear,
+    MoveAlongField,
+    MoveToView,
+    SetFocus,
+    SetGraspTarget,
+    TargetKnown,
+    TargetObjectAbove,
+)
 from drivers.fake import FakeWorld
 from drivers.protocols import MotionError, MotionState
 from visograsp_bt.core.transforms import make_transform
 from visograsp_bt.core.types import GraspPose, GraspSet, OrientedBox, RGBDFrame, SceneObject
 from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.perception.interfaces import OccluderAnswer
-from visograsp_bt.planning.rules import DecisionKind, PlanningDecision
 
 
 @pytest.fixture(autouse=True)
@@ -103,44 +111,43 @@ def test_capture_frame_writes_frame_and_rejects_empty_depth() -> None:
     assert _get("error_code") is ErrorCode.INVALID_INPUT
 
 
-def test_decide_grasp_order_removes_object_lying_on_target_first() -> None:
+def test_rule_i_condition_and_action_pick_what_lies_on_the_focus() -> None:
     target = _obj(1, "red cup", (0.0, 0.0, 0.05), (0.08, 0.08, 0.10))
     ball = _obj(2, "tennis ball", (0.0, 0.0, 0.13), (0.065, 0.065, 0.065))
-    _bb(objects=[target, ball], target_id=1, occluder_id=None, removal_id=None, at_stagnation=False, grasp_quality={})
-    leaf = DecideGraspOrder("Decide")
-    leaf.setup(world=FakeWorld())
-    assert _tick(leaf) == [Status.SUCCESS]
-    assert _get("decision").kind is DecisionKind.REMOVE_OBJECT_ABOVE
-    assert _get("current_target_id") == 2
+    _bb(objects=[target, ball], focus_id=1)
+    below, above = FocusBelowObject("Below"), TargetObjectAbove("Above")
+    assert _tick(below) == [Status.SUCCESS]
+    assert _tick(above) == [Status.SUCCESS] and _get("current_target_id") == 2
+    _bb(focus_id=2)
+    # Expect: nothing lies on the ball: the condition fails, the action refuses
+    assert _tick(below) == [Status.FAILURE]
+    assert _tick(above) == [Status.FAILURE] and _get("error_code") is ErrorCode.TARGET_NOT_FOUND
 
 
-def test_decide_grasp_order_uses_occluder_then_removal_order() -> None:
+def test_focus_and_grasp_target_copy_only_known_ids() -> None:
     block = _obj(5, "wooden block", (-0.1, 0.0, 0.075), (0.05, 0.15, 0.15))
-    _bb(objects=[block], target_id=None, occluder_id=None, removal_id=None, at_stagnation=False, grasp_quality={})
-    leaf = DecideGraspOrder("Decide")
-    leaf.setup(world=FakeWorld())
-    # Expect: FAILURE while neither the target nor a presumed occluder is known
-    assert _tick(leaf) == [Status.FAILURE]
-    assert _get("error_code") is ErrorCode.TARGET_NOT_FOUND
-    other = _obj(6, "blue box", (0.2, 0.0, 0.03), (0.06, 0.06, 0.06))
-    _bb(objects=[block, other], occluder_id=5, removal_id=6, at_stagnation=True, grasp_quality={5: (0.2, 1.0)})
-    # Expect: the occluder is the focus; at stagnation without a good grasp the VLM's removal choice wins
-    assert _tick(leaf) == [Status.SUCCESS]
-    assert _get("current_target_id") == 6
+    _bb(objects=[block], target_id=None, occluder_id=5)
+    assert _tick(TargetKnown("Known")) == [Status.FAILURE]
+    assert _tick(SetFocus("FocusTarget", remap={"object_id": "target_id"})) == [Status.FAILURE]
+    assert _tick(SetFocus("FocusOccluder", remap={"object_id": "occluder_id"})) == [Status.SUCCESS]
+    assert _get("focus_id") == 5
+    _bb(removal_id=9)  # no longer in O' (grasped away)
+    assert _tick(SetGraspTarget("Removal", remap={"object_id": "removal_id"})) == [Status.FAILURE]
+    assert _tick(SetGraspTarget("Focus", remap={"object_id": "focus_id"})) == [Status.SUCCESS]
+    assert _get("current_target_id") == 5
 
 
-def test_fixed_view_turns_view_planning_into_grasping() -> None:
+def test_high_occluder_condition_and_proximity() -> None:
     target = _obj(1, "pear", (0.0, 0.0, 0.03), (0.06, 0.06, 0.06))
     tall = _obj(2, "cereal box", (-0.08, 0.0, 0.12), (0.05, 0.2, 0.24))
-    _bb(objects=[target, tall], target_id=1, occluder_id=None, removal_id=None, at_stagnation=False, grasp_quality={})
-    moving = DecideGraspOrder("Decide")
-    moving.setup(world=FakeWorld())
-    _tick(moving)
-    assert _get("decision").kind is DecisionKind.VIEW_PLAN
-    fixed = DecideGraspOrder("DecideFixed", DecideGraspOrder.Params(view_planning=False))
-    fixed.setup(world=FakeWorld())
-    _tick(fixed)
-    assert _get("decision").kind is DecisionKind.GRASP_TARGET
+    far_tall = _obj(3, "bottle", (0.4, 0.0, 0.12), (0.06, 0.06, 0.24))
+    _bb(objects=[target, far_tall], current_target_id=1)
+    assert _tick(HighOccluderNear("High")) == [Status.SUCCESS]
+    assert _tick(HighOccluderNear("Near", HighOccluderNear.Params(proximal_only=True))) == [Status.FAILURE]
+    _bb(objects=[target, tall])
+    assert _tick(HighOccluderNear("Near", HighOccluderNear.Params(proximal_only=True))) == [Status.SUCCESS]
+    _bb(current_target_id=2)
+    assert _tick(HighOccluderNear("High")) == [Status.FAILURE]
 
 
 def test_grasp_criteria_thresholds_and_stagnation() -> None:
@@ -152,6 +159,11 @@ def test_grasp_criteria_thresholds_and_stagnation() -> None:
     assert _tick(leaf) == [Status.SUCCESS]  # criterion iii: q* alone at stagnation
     _bb(grasp_quality={3: (0.4, 100.0)})
     assert _tick(leaf) == [Status.FAILURE]  # q* below q_max never executes
+    no_kappa = GraspCriteriaMet("NoKappa", GraspCriteriaMet.Params(kappa_criterion=False))
+    _bb(grasp_quality={3: (0.7, 1000.0)}, at_stagnation=False)
+    assert _tick(no_kappa) == [Status.FAILURE]  # criterion ii switched off: only a final view executes
+    _bb(at_stagnation=True)
+    assert _tick(no_kappa) == [Status.SUCCESS]
 
 
 def test_find_occluder_asks_off_thread_and_writes_the_occluder() -> None:
@@ -184,12 +196,13 @@ def test_move_to_view_and_move_along_field_without_occluders() -> None:
     move.setup(world=world)
     assert _tick(move) == [Status.SUCCESS]
     assert _get("at_stagnation") is False
-    _bb(objects=[], decision=PlanningDecision(DecisionKind.GRASP_TARGET, 1), camera_path=None)
+    assert _get("current_view") == "initial"
+    _bb(objects=[], current_target_id=1, camera_path=None)
     field_leaf = MoveAlongField("Field")
     field_leaf.setup(world=world)
-    # Expect: nothing to plan -> SUCCESS at once, the view is final
-    assert _tick(field_leaf) == [Status.SUCCESS]
-    assert _get("at_stagnation") is True
+    # Expect: no High occluder -> no field: FAILURE (the tree asks HighOccluderNear first)
+    assert _tick(field_leaf) == [Status.FAILURE]
+    assert _get("error_code") is ErrorCode.INVALID_INPUT and _get("at_stagnation") is False
 
 
 def _grasps(n: int, offset: float = 0.0) -> GraspSet:
@@ -284,7 +297,7 @@ def test_leaves_register_their_types() -> None:
     from visograsp_bt.executive.registry import default_registry
 
     names = set(default_registry().names())
-    assert {"CaptureFrame", "UpdateObjectList", "DecideGraspOrder", "MoveAlongField", "ExecuteGrasp"} <= names
+    assert {"CaptureFrame", "UpdateObjectList", "TargetKnown", "MoveAlongField", "ExecuteGrasp"} <= names
 
 
 def test_release_after_a_failed_attempt_forbids_only_the_executed_grasp() -> None:

@@ -76,11 +76,13 @@ def test_only_visible_objects_are_candidates_when_any_is_visible() -> None:
 
 def test_removal_order_clears_the_stack_then_the_occluder() -> None:
     order = removal_order("baseball", [BOWL, BALL_ON_BOWL, BLOCK])
-    assert order.labels[-1] == find_occluder("baseball", [BOWL, BALL_ON_BOWL, BLOCK]).occluder_label
+    occluder = find_occluder("baseball", [BOWL, BALL_ON_BOWL, BLOCK]).occluder_label
+    # what rests on the occluder, the occluder, then the rest: a ranking of every candidate
+    assert occluder in order.labels and sorted(order.labels) == sorted({BOWL.label, BALL_ON_BOWL.label, BLOCK.label})
     target = obj("red cup", (0.0, 0.0, 0.03), (0.08, 0.08, 0.06), color="red")
     on_cup = obj("tennis ball", (0.0, 0.0, 0.09), (0.067, 0.067, 0.067))
     top = obj("sponge", (0.0, 0.0, 0.14), (0.06, 0.06, 0.03))
-    assert removal_order("red cup", [target, on_cup, top, BLOCK]).labels == ("sponge", "tennis ball")
+    assert removal_order("red cup", [target, on_cup, top, BLOCK]).labels == ("sponge", "tennis ball", BLOCK.label)
 
 
 def test_heuristic_reasoner_cannot_describe_but_answers() -> None:
@@ -97,14 +99,13 @@ def test_removal_order_frees_the_narrow_side_of_a_hemmed_in_target() -> None:
     lemon = obj("yellow lemon", (0.13, 0.0, 0.026), (0.07, 0.05, 0.05))
     apple = obj("red apple", (0.06, 0.09, 0.038), (0.075, 0.075, 0.075))
     far = obj("white bowl", (-0.04, 0.25, 0.03), (0.15, 0.15, 0.06), container=True)
-    assert removal_order("green pear", [pear, apple, lemon, far]).labels == ("yellow lemon",)
+    # the crowding lemon first, then the others nearest first
+    assert removal_order("green pear", [pear, apple, lemon, far]).labels == ("yellow lemon", "red apple", "white bowl")
     # What the target sits in is no neighbour: removing it would take the target along.
     cup = obj("green cup", (0.06, 0.0, 0.015), (0.064, 0.064, 0.03), container=True)
-    assert removal_order("green pear", [pear, cup, apple, lemon, far]).labels == ("yellow lemon",)
+    assert removal_order("green pear", [pear, cup, apple, lemon, far]).labels[0] == "yellow lemon"
     # A neighbour at the pear's end is in no finger's way; nothing else within the gap: the occluder rule.
-    assert removal_order("green pear", [pear, apple, far]).labels == (find_occluder("green pear", [pear, apple, far]).occluder_label,)
+    assert removal_order("green pear", [pear, apple, far]).labels[0] == find_occluder("green pear", [pear, apple, far]).occluder_label
     # Nothing within the crowding gap: the occluder rule answers.
     roomy = obj("yellow lemon", (0.20, 0.0, 0.026), (0.07, 0.05, 0.05))
-    assert removal_order("green pear", [pear, roomy, far]).labels == (
-        find_occluder("green pear", [pear, roomy, far]).occluder_label,
-    )
+    assert removal_order("green pear", [pear, roomy, far]).labels[0] == find_occluder("green pear", [pear, roomy, far]).occluder_label

@@ -32,7 +32,7 @@ def test_short_trial_writes_result_ticks_and_recording(tmp_path: Path) -> None:
     assert len(ticks) == 20
     assert ticks[1]["t_s"] == 0.1  # one period of sim time per tick
     written = set().union(*(t["written"].keys() for t in ticks))
-    assert {"frame", "objects", "fused_grasps", "decision", "current_target_id"} <= written
+    assert {"frame", "objects", "fused_grasps", "focus_id", "current_target_id"} <= written
     summary = summarise_mcap(tmp_path / "run.mcap")
     topics = {t.topic for t in summary.topics}
     assert {"/camera/color", "/objects", "/grasps", "/tree/state"} <= topics

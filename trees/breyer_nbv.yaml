@@ -8,6 +8,7 @@
 # box; move toward the best view. Stop when the best grasp is stable with high quality, the gain is
 # exhausted, or after max_views views; then grasp. Same grasp cycle as viso_grasp.yaml: after every
 # grasp, return to the initial view and start again with a fresh TSDF; stop when the target is held.
+# The grasp itself is grasp_and_release.yaml's GraspAndRelease (the same execution and release as viso_grasp).
 tree: breyer_nbv
 
 parameters:
@@ -88,17 +89,7 @@ root:
                               - subtree: Observe
                               - subtree: StopOrMove
                     - SelectGrasp: {name: SelectGrasp}
-                    - Selector:
-                        name: GraspAndRelease
-                        memory: true
-                        children:
-                          - Sequence:
-                              name: GraspHeld
-                              memory: true
-                              children:
-                                - ExecuteGrasp: {name: ExecuteGrasp}
-                                - ReleaseObject: {name: PlaceAside}
-                          - ReleaseObject: {name: ClearFailedAttempt}
+                    - include: {file: grasp_and_release.yaml, subtree: GraspAndRelease}
 
 blackboard:
   target_held: false

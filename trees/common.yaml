@@ -1,25 +1,27 @@
 # Building blocks shared by the shipped strategies (no root: included by the strategy files).
-# FetchTarget: the grasp cycle of the paper (§IV) — return to the start view, seek a grasp (observe,
-# choose the focus, grasp when the criteria hold or else move along V-NBV, switch target at
-# stagnation), grasp, repeat until the target is held. Observe: one perception + grasp-fusion update per tick. ChooseFocus: the grasp-order rules on the
-# target, or on the occluder the VLM names while the target is unknown. SwitchTargetAtStagnation:
-# ask the VLM for the removal order when the view is final and no grasp is good enough; if the new
-# target has no grasp meeting the criteria within switch_wait_s, look from the fallback view (top-down)
-# and wait there for the rest of the seek budget.
-# GraspAndRelease: execute the selected grasp, then release and update beliefs either way.
+# FetchTarget: the grasp cycle of the paper (§IV). Return to the start view, then seek a grasp: every
+# tick observe (AMOV3D, grasp generation, RT-UMGF fusion), choose the focus (the target if it is known
+# in O', else the object the VLM says hides it), choose what to grasp now (what a recovery chose to
+# remove; else, rule i, what lies on the focus; else the focus), improve the view until it is final
+# (the criteria already hold, or V-NBV around the High occluders stagnated, or there is nothing to
+# plan), and grasp when the criteria hold for an executable grasp. When they do not hold at the final
+# view, Recover chooses another object or view; nothing that failed here is tried again (the failure
+# memory). After every grasp, release and start the next cycle; stop when the target is held, or with
+# the reason once everything was tried.
 tree: common
 
 parameters:
   q_max: 0.5              # execution criterion i: quality of the best fused grasp
   kappa_max: 30.0         # execution criterion ii: vMF precision of its baseline
+  kappa_criterion: true   # false: criterion ii never holds, grasp only at a final view (w/o GF)
   fuse: true              # RT-UMGF fusion across views (false: latest frame only)
   seek_budget_s: 30.0     # sim time to find a grasp in one cycle before starting over
   start_view: initial     # view each cycle starts from: initial (45 deg) or top_down
   view_planning: true     # High occluders trigger V-NBV (false: the start view is final)
   radius_m: 0.30          # V-NBV hemisphere radius R_s around the focus (public code: 0.3 m)
   cycles: 12              # failed cycles (no grasp found in budget) tolerated before giving up
-  switch_wait_s: 3.0      # after a target switch at stagnation: time for its grasps at this view...
-  fallback_view: top_down # ... before looking from this view (initial or top_down)
+  recoveries: 12          # recoveries (another object or view) within one cycle
+  fallback_view: top_down # the fixed view a recovery may look from (initial or top_down)
 
 subtrees:
   FetchTarget:
@@ -28,43 +30,52 @@ subtrees:
       memory: false
       children:
         - CheckBlackboardFlag: {name: TargetHeld, key: target_held}
-        - Retry:
-            name: StartOverAfterFailedCycle
-            num_failures: "${cycles}"
-            child:
-              Repeat:
-                name: GraspUntilTargetHeld
-                num_success: -1
-                child:
-                  Sequence:
-                    name: GraspCycle
-                    memory: true
-                    children:
-                      - MoveToView: {name: ReturnToStartView, view: "${start_view}"}
-                      - Timeout:
-                          name: SeekBudget
-                          duration_s: "${seek_budget_s}"
-                          child:
-                            Sequence:
-                              name: SeekGrasp
-                              memory: false
-                              children:
-                                - subtree: Observe
-                                - subtree: ChooseFocus
-                                - subtree: ReadyOrMove
-                      - subtree: GraspAndRelease
+        - Sequence:
+            name: FetchUntilEverythingTried
+            memory: false
+            children:
+              - SomethingLeftToTry: {name: SomethingLeftToTry}
+              - Retry:
+                  name: StartOverAfterFailedCycle
+                  num_failures: "${cycles}"
+                  child:
+                    Repeat:
+                      name: GraspUntilTargetHeld
+                      num_success: -1
+                      child:
+                        subtree: GraspCycle
 
-  ReadyOrMove:
-    Selector:
-      name: ReadyOrMove
+  GraspCycle:
+    Sequence:
+      name: GraspCycle
+      memory: true
+      children:
+        - MoveToView: {name: ReturnToStartView, view: "${start_view}"}
+        - SetBlackboard: {name: NoRemovalTargetYet, key: removal_id, value: null}
+        - Timeout:
+            name: SeekBudget
+            duration_s: "${seek_budget_s}"
+            child:
+              RecoveryNode:
+                name: SeekWithRecovery
+                num_retries: "${recoveries}"
+                children:
+                  - subtree: SeekGrasp
+                  - subtree: Recover
+        - include: {file: grasp_and_release.yaml, subtree: GraspAndRelease}
+
+  # Succeeds when an executable grasp meeting the criteria is selected; RUNNING while the view improves;
+  # fails at a final view without one (then Recover runs).
+  SeekGrasp:
+    Sequence:
+      name: SeekGrasp
       memory: false
       children:
-        - GraspCriteriaMet: {name: GraspReady, q_max: "${q_max}", kappa_max: "${kappa_max}"}
-        - Inverter:               # at the next-best view, fall through to the removal order
-            name: UntilStagnation
-            child:
-              MoveAlongField: {name: FollowVNBV, radius_m: "${radius_m}"}
-        - subtree: SwitchTargetAtStagnation
+        - subtree: Observe
+        - subtree: ChooseFocus
+        - subtree: ChooseGraspTarget
+        - subtree: ImproveViewUntilFinal
+        - subtree: GraspReady
 
   Observe:
     Sequence:
@@ -76,52 +87,122 @@ subtrees:
         - GenerateGrasps: {name: GenerateGrasps}
         - FuseGrasps: {name: FuseGrasps, fuse: "${fuse}"}
 
+  # §IV-B3: the target if it is known in O', else the object the VLM says most likely hides it.
   ChooseFocus:
     Selector:
       name: ChooseFocus
       memory: false
       children:
-        - DecideGraspOrder: {name: DecideOnKnownFocus, q_max: "${q_max}", view_planning: "${view_planning}"}
         - Sequence:
-            name: ReasonAboutOcclusion
+            name: FocusOnTarget
+            memory: false
+            children:
+              - TargetKnown: {name: TargetKnown}
+              - SetFocus: {name: FocusTarget, inputs: {object_id: target_id}}
+        - Sequence:
+            name: FocusOnOccluder
             memory: true
             children:
               - FindOccluder: {name: AskWhatHidesTarget}
-              - DecideGraspOrder: {name: DecideOnOccluder, q_max: "${q_max}", view_planning: "${view_planning}"}
+              - SetFocus: {name: FocusOccluder, inputs: {object_id: occluder_id}}
 
-  SwitchTargetAtStagnation:
+  # §IV-C grasp-order rules: a removal target chosen by a recovery first; rule i (the focus lies below
+  # another object: grasp the top-most one on it); else the focus itself (rules ii-iv decide the view).
+  ChooseGraspTarget:
+    Selector:
+      name: ChooseGraspTarget
+      memory: false
+      children:
+        - SetGraspTarget: {name: GraspRemovalTarget, inputs: {object_id: removal_id}}
+        - Sequence:
+            name: RemoveWhatLiesOnFocus
+            memory: false
+            children:
+              - FocusBelowObject: {name: FocusBelowObject}
+              - TargetObjectAbove: {name: GraspWhatLiesOnFocus}
+        - SetGraspTarget: {name: GraspFocus, inputs: {object_id: focus_id}}
+
+  # §IV-C/D: no better view is needed once criteria i and ii hold; a final view stays final; High
+  # occluders (rule iv) -> follow V-NBV until it stagnates; otherwise the current view is final.
+  ImproveViewUntilFinal:
+    Selector:
+      name: ImproveViewUntilFinal
+      memory: false
+      children:
+        - GraspCriteriaMet:
+            name: CriteriaHoldAlready
+            q_max: "${q_max}"
+            kappa_max: "${kappa_max}"
+            kappa_criterion: "${kappa_criterion}"
+        - ViewFinal: {name: ViewFinal}
+        - Sequence:
+            name: FollowVNBV
+            memory: false
+            children:
+              - Enabled: {name: ViewPlanningOn, flag: "${view_planning}"}
+              - HighOccluderNear: {name: HighOccluderNear}
+              - MoveAlongField: {name: MoveAlongField, radius_m: "${radius_m}"}
+        - SetBlackboard: {name: NothingToPlan, key: at_stagnation, value: true}
+
+  # §IV-D: the criteria hold (at a final view q* > q_max suffices) and the grasp can be executed:
+  # reachable, approach free, fingers clear of the neighbours, not a repeat of a failed grasp.
+  GraspReady:
     Sequence:
-      name: SwitchTargetAtStagnation
+      name: GraspReady
+      memory: false
+      children:
+        - GraspCriteriaMet:
+            name: CriteriaHold
+            q_max: "${q_max}"
+            kappa_max: "${kappa_max}"
+            kappa_criterion: "${kappa_criterion}"
+        - SelectGrasp: {name: ExecutableGraspExists}
+
+  # Recovery at a final view without a grasp ready: remember that this object had none here, then try
+  # the first strategy that has something new to try; a success re-plans (SeekGrasp runs again).
+  Recover:
+    Sequence:
+      name: Recover
       memory: true
       children:
-        - AskRemovalOrder: {name: AskRemovalOrder}
-        - WaitSimTime: {name: GraspNewTargetHere, duration_s: "${switch_wait_s}"}
-        - MoveToView: {name: LookFromFallbackView, view: "${fallback_view}"}
-        - WaitSimTime: {name: GraspNewTargetWhenReady, duration_s: .inf}   # until the seek budget ends
-
-  GraspAndRelease:
-    Sequence:
-      name: GraspSelected
-      memory: true
-      children:
-        - SelectGrasp: {name: SelectGrasp}
+        - RecordNoGraspHere: {name: RememberNoGraspHere}
         - Selector:
-            name: GraspAndRelease
+            name: NextStrategy
             memory: true
             children:
+              # The target (or removal target) has grasps, but every approach hits a neighbour:
+              # remove the object the fingers would hit, then re-plan.
+              - ChooseBlockingObject: {name: RemoveWhatBlocksTheApproach}
+              # No grasp on this object here: the next object of the VLM's ranked removal order that
+              # was not tried at this view.
               - Sequence:
-                  name: GraspHeld
+                  name: RemoveNextInRankedOrder
                   memory: true
                   children:
-                    - ExecuteGrasp: {name: ExecuteGrasp}
-                    - ReleaseObject: {name: PlaceAside}
-              - ReleaseObject: {name: ClearFailedAttempt}
+                    - AskRemovalOrder: {name: AskRemovalOrder}
+                    - ChooseNextRemoval: {name: NextInRemovalOrder}
+              # Every ranked object was tried here: look from the fallback view, once per object.
+              - Sequence:
+                  name: LookFromFallbackView
+                  memory: true
+                  children:
+                    - ViewUntried: {name: FallbackViewUntried, view: "${fallback_view}"}
+                    - MoveToView: {name: MoveToFallbackView, view: "${fallback_view}"}
+              # Nothing new left: stop, naming what was tried.
+              - ReportEverythingTried: {name: EverythingTried}
 
 blackboard:
   target_held: false
   at_stagnation: false
+  current_view: initial
   occluder_id: null
+  focus_id: null
   removal_id: null
+  removal_order: []
+  approach_blockers: {}
+  no_grasp_at: []
+  failed_grasps: []
+  gave_up: null
   vlm_log: []
   camera_path: null
   grasp_quality: {}

@@ -6,6 +6,7 @@ with/without-memory difference is the most common source of surprises, so a file
 
 from __future__ import annotations
 
+import typing
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -86,12 +87,87 @@ class GuardParams:
     """The child runs only while the key equals this value."""
 
 
+@dataclass(frozen=True)
+class RecoveryParams:
+    """Parameters of RecoveryNode."""
+
+    num_retries: int
+    """Recoveries allowed: after the num_retries-th successful recovery a failure of the main child fails."""
+
+
+class RecoveryNode(py_trees.composites.Composite):
+    """nav2's RecoveryNode: tick the main (first) child; when it fails, tick the recovery (second) child;
+    a successful recovery restarts the main child on the next tick.
+
+    SUCCESS as soon as the main child succeeds; FAILURE when the recovery fails, or when the main child
+    fails after ``num_retries`` recoveries; RUNNING otherwise (main running, recovery running, or main
+    about to restart). The retry count starts afresh every time the node is started.
+    """
+
+    def __init__(self, name: str, children: Sequence[Behaviour], num_retries: int) -> None:
+        if len(children) != 2:
+            raise ValueError(f"RecoveryNode needs exactly two children (main, recovery), got {len(children)}")
+        if num_retries < 0:
+            raise ValueError(f"num_retries must be >= 0, got {num_retries}")
+        super().__init__(name=name, children=list(children))
+        self.num_retries = num_retries
+        self.retries = 0
+        self._recovering = False
+
+    def tick(self) -> typing.Iterator[Behaviour]:
+        """Main child, else the recovery child, as described above."""
+        if self.status != py_trees.common.Status.RUNNING:
+            for child in self.children:
+                if child.status != py_trees.common.Status.INVALID:
+                    child.stop(py_trees.common.Status.INVALID)
+            self.retries, self._recovering = 0, False
+            self.initialise()
+        main, recovery = self.children
+        if not self._recovering:
+            self.current_child = main
+            yield from main.tick()
+            if main.status != py_trees.common.Status.FAILURE:
+                self._finish(main.status, f"main: {main.status.name}")
+                yield self
+                return
+            if self.retries >= self.num_retries:
+                self._finish(py_trees.common.Status.FAILURE, f"main failed after {self.retries} recoveries")
+                yield self
+                return
+            self._recovering = True
+        self.current_child = recovery
+        yield from recovery.tick()
+        if recovery.status == py_trees.common.Status.SUCCESS:
+            self.retries += 1
+            self._recovering = False
+            main.stop(py_trees.common.Status.INVALID)
+            recovery.stop(py_trees.common.Status.INVALID)
+            self.status = py_trees.common.Status.RUNNING
+            self.feedback_message = f"recovered ({self.retries}/{self.num_retries}): restarting the main child"
+        elif recovery.status == py_trees.common.Status.FAILURE:
+            self._finish(py_trees.common.Status.FAILURE, "recovery failed")
+        else:
+            self.status = py_trees.common.Status.RUNNING
+        yield self
+
+    def _finish(self, status: py_trees.common.Status, message: str) -> None:
+        self.feedback_message = message
+        if status == py_trees.common.Status.RUNNING:
+            self.status = status
+        else:
+            self.stop(status)
+
+
 def _sequence(name: str, params: MemoryParams, children: Sequence[Behaviour]) -> Behaviour:
     return py_trees.composites.Sequence(name=name, memory=params.memory, children=list(children))
 
 
 def _selector(name: str, params: MemoryParams, children: Sequence[Behaviour]) -> Behaviour:
     return py_trees.composites.Selector(name=name, memory=params.memory, children=list(children))
+
+
+def _recovery(name: str, params: RecoveryParams, children: Sequence[Behaviour]) -> Behaviour:
+    return RecoveryNode(name, children, params.num_retries)
 
 
 def _parallel(name: str, params: ParallelParams, children: Sequence[Behaviour]) -> Behaviour:
@@ -144,6 +220,7 @@ BUILTIN_COMPOSITES: tuple[BuiltinEntry, ...] = (
     ("Sequence", _sequence, MemoryParams, "Tick children in order until one does not succeed."),
     ("Selector", _selector, MemoryParams, "Tick children in order until one does not fail (fallback)."),
     ("Parallel", _parallel, ParallelParams, "Tick every child every tick; policy decides success."),
+    ("RecoveryNode", _recovery, RecoveryParams, "Tick main; on its failure tick recovery, then retry main."),
 )
 """(name, build(name, params, children), Params, description) of the built-in composites."""
 

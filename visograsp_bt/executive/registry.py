@@ -30,6 +30,7 @@ LEAF_MODULES: tuple[str, ...] = (
     "behaviours.perception",
     "behaviours.planning",
     "behaviours.grasping",
+    "behaviours.recovery",
     "behaviours.breyer",
 )
 """Modules whose ``LEAVES`` tuple is registered by :func:`default_registry` (class name = YAML tag)."""

@@ -18,11 +18,14 @@ class ExecutionCriteria:
             evaluation 30 lies at the 90th percentile of kappa* after one view (32) and near the 75th
             after three fused views (29); grasps above it succeeded 94 % after one view (n = 16) and
             100 % after two or three (n = 19, 30). Below it the tree keeps moving to better views.
+        kappa_criterion: whether criterion ii applies at all; without it a grasp is executed only at a
+            stagnation point (criterion iii; the *w/o GF* ablation, whose single-frame kappa means nothing).
 
     """
 
     q_max: float = 0.5
     kappa_max: float = 30.0
+    kappa_criterion: bool = True
 
 
 def should_execute(
@@ -48,4 +51,5 @@ def should_execute(
 
     """
     good_quality = q_star > criteria.q_max
-    return (good_quality and kappa_star > criteria.kappa_max) or (at_stagnation and good_quality)
+    precise = criteria.kappa_criterion and kappa_star > criteria.kappa_max
+    return (good_quality and precise) or (at_stagnation and good_quality)

@@ -18,11 +18,11 @@ Aggregation: most votes wins; ties go to the larger summed expert confidence, th
 alphabetical order (deterministic). The target's size comes from its box if it was seen, else from
 :data:`TYPICAL_SIZE_M` by head noun, else :data:`DEFAULT_TARGET_SIZE_M`.
 
-Removal order: when the target is known, what stands on or over it (top-most first); else, when it is
-known but hemmed in, the neighbour that leaves the fingers least room across the target's narrow side
-(see :func:`crowding_neighbour`); else the objects resting on the presumed occluder (xy footprints
-overlap and their bottom is above its top minus ``stack_tolerance_m``) from the top-most down, then the
-occluder itself.
+Removal order, a ranking of every candidate: first, when the target is known, what stands on or over it
+(top-most first); else, when it is known but hemmed in, the neighbour that leaves the fingers least room
+across the target's narrow side (see :func:`crowding_neighbour`); else the objects resting on the
+presumed occluder (xy footprints overlap and their bottom is above its top minus ``stack_tolerance_m``)
+from the top-most down, then the occluder itself. The remaining candidates follow, nearest first.
 """
 
 from __future__ import annotations
@@ -259,6 +259,16 @@ def crowding_neighbour(
     return min(scored, key=lambda s: s[:2])[2] if scored else None
 
 
+def _ranked(primary: Sequence[KnownObject], candidates: Sequence[KnownObject], ref_xy: np.ndarray) -> tuple[str, ...]:
+    """``primary`` in its order, then every other candidate by xy distance to ``ref_xy`` (ties: label)."""
+    first = [o.label for o in primary]
+    rest = sorted(
+        (o for o in candidates if o.label not in first),
+        key=lambda o: (float(np.linalg.norm(np.asarray(o.center_world[:2]) - ref_xy)), o.label),
+    )
+    return tuple(first) + tuple(o.label for o in rest)
+
+
 def removal_order(
     target: str,
     objects: Sequence[KnownObject],
@@ -266,27 +276,32 @@ def removal_order(
     params: ReasoningParams | None = None,
     source: str = "heuristic",
 ) -> RemovalOrder:
-    """Objects to remove, top-most first, ending at the presumed occluder (or at what covers the target).
+    """A ranking of every candidate, first to remove first.
 
-    When the target is known, the objects that stand on it or overlap its footprint and stand higher are
-    removed (top-most first), else the neighbour that crowds it (:func:`crowding_neighbour`); otherwise
-    the objects resting on the presumed occluder, then the occluder.
+    It opens with what must go: when the target is known, the objects that stand on it or overlap its
+    footprint and stand higher (top-most first), else the neighbour that crowds it
+    (:func:`crowding_neighbour`); otherwise the objects resting on the presumed occluder, then the
+    occluder. The other candidates follow, nearest to the target (or the occluder) first, so that the
+    tree has a next object when the first ones cannot be grasped.
     """
     p = params or ReasoningParams()
     known_target, candidates = split_target(target, objects, p)
     if known_target is not None:
+        ref_xy = np.asarray(known_target.center_world[:2], dtype=float)
         covering = [
             o for o in candidates if _xy_overlap(o, known_target) and o.top_z_m > known_target.top_z_m
         ]
         if covering:
             ordered = sorted(covering, key=lambda o: (-_bottom(o), o.label))
             return RemovalOrder(
-                tuple(o.label for o in ordered), "objects above the target, top-most first", source
+                _ranked(ordered, candidates, ref_xy), "objects above the target, top-most first, then the nearest", source
             )
         crowding = crowding_neighbour(known_target, candidates, p)
         if crowding is not None:
             return RemovalOrder(
-                (crowding.label,), "the neighbour that leaves the fingers no room beside the target", source
+                _ranked([crowding], candidates, ref_xy),
+                "the neighbour that leaves the fingers no room beside the target, then the nearest",
+                source,
             )
     answer = find_occluder(target, objects, params=p, source=source)
     if answer.occluder_label is None:
@@ -298,9 +313,11 @@ def removal_order(
         if o is not occ and _xy_overlap(o, occ) and _bottom(o) >= occ.top_z_m - p.stack_tolerance_m
     ]
     ordered = sorted(on_top, key=lambda o: (-_bottom(o), o.label))
-    labels = tuple(o.label for o in ordered) + (occ.label,)
+    ref_xy = np.asarray((known_target or occ).center_world[:2], dtype=float)
     return RemovalOrder(
-        labels, f"clear what rests on the presumed occluder '{occ.label}', then remove it", source
+        _ranked([*ordered, occ], candidates, ref_xy),
+        f"clear what rests on the presumed occluder '{occ.label}', then remove it, then the nearest",
+        source,
     )
 
 

@@ -139,3 +139,43 @@ def decide(
         proximal_high,
         reason=f"{len(high)} High occluder(s) ({len(proximal_high)} in proximity): follow V-NBV (rule iv)",
     )
+
+
+def _relations(objects: Sequence[SceneObject], params: RelationParams | None) -> SpatialRelations:
+    return compute_relations(
+        [o.object_id for o in objects], [o.box for o in objects], params=params or RelationParams()
+    )
+
+
+def objects_on(objects: Sequence[SceneObject], object_id: int, params: RelationParams | None = None) -> tuple[int, ...]:
+    """Ids of the objects lying on ``object_id`` (it is Below them: rule i); empty when it is not in O'."""
+    if object_id not in {o.object_id for o in objects}:
+        return ()
+    return tuple(_relations(objects, params).objects_above(object_id))
+
+
+def topmost_above(objects: Sequence[SceneObject], object_id: int, params: RelationParams | None = None) -> int | None:
+    """The object to grasp first when ``object_id`` lies below others (rule i): follow the Below links
+    up to an object with nothing on it; None when nothing lies on ``object_id``."""
+    if not objects_on(objects, object_id, params):
+        return None
+    return _topmost_above(_relations(objects, params), object_id)
+
+
+def high_occluders(
+    objects: Sequence[SceneObject],
+    object_id: int,
+    params: RelationParams | None = None,
+    *,
+    proximal_only: bool = False,
+) -> tuple[int, ...]:
+    """The objects High relative to ``object_id`` (the V-NBV occluders of rule iv); with
+    ``proximal_only``, only those also in Proximity (rule ii). Empty when it is not in O'."""
+    if object_id not in {o.object_id for o in objects}:
+        return ()
+    relations = _relations(objects, params)
+    high = relations.high_relative_to(object_id)
+    if not proximal_only:
+        return tuple(high)
+    proximal = set(relations.proximal_to(object_id))
+    return tuple(i for i in high if i in proximal)

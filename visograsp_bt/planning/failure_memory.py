@@ -1,0 +1,113 @@
+"""What the robot already tried without success, so that a recovery never repeats a failing step.
+
+Two records, both kept on the blackboard by the tree's leaves:
+
+* :class:`NoGraspAt`: an object that had no executable grasp meeting the execution criteria (§IV-D) at
+  a view. Valid only until the next grasp attempt (an attempt may change the scene). A recovery never
+  chooses an object again at a view where it had no grasp since the last attempt.
+* :class:`FailedGrasp`: an executed grasp that did not hold its object: its centre and approach. A
+  later grasp on the same object must lie elsewhere or come from another side.
+
+Plain values and functions (no py_trees): the leaves in ``behaviours/`` read and write them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+SAME_VIEW_M = 0.05
+"""Two camera positions closer than this are the same view for the memory (m)."""
+
+SAME_REGION_M = 0.02
+"""A grasp centre closer than this to a failed one lies in the failed grasp's region (m)..."""
+
+SAME_APPROACH_DEG = 30.0
+"""... and an approach within this angle of the failed one comes from the same side (deg)."""
+
+
+@dataclass(frozen=True)
+class NoGraspAt:
+    """An object without an executable grasp at a view.
+
+    Attributes:
+        object_id: the object's id in O'.
+        label: its label (for the give-up reason).
+        view: name of the fixed view the camera last moved to ("initial", "top_down"); the V-NBV views
+            reached from it carry the same name.
+        position_m: (3,) camera position when it happened (world, m).
+        attempt: number of grasp attempts made before (the record is stale after another one).
+    """
+
+    object_id: int
+    label: str
+    view: str
+    position_m: tuple[float, float, float]
+    attempt: int
+
+
+@dataclass(frozen=True)
+class FailedGrasp:
+    """An executed grasp that held nothing (or the wrong thing).
+
+    Attributes:
+        object_id: the grasped object's id in O'.
+        center_m: (3,) the TCP position at the grasp (world, m).
+        approach: (3,) unit approach direction (world).
+    """
+
+    object_id: int
+    center_m: tuple[float, float, float]
+    approach: tuple[float, float, float]
+
+
+def current(records: Sequence[NoGraspAt], attempt: int) -> list[NoGraspAt]:
+    """The records made since the last grasp attempt."""
+    return [r for r in records if r.attempt == attempt]
+
+
+def tried_here(
+    records: Sequence[NoGraspAt], object_id: int, position_m: NDArray[np.float64], attempt: int
+) -> bool:
+    """Whether ``object_id`` already had no grasp at this camera position since the last attempt."""
+    p = np.asarray(position_m, dtype=float)
+    return any(
+        r.object_id == object_id and float(np.linalg.norm(np.asarray(r.position_m) - p)) < SAME_VIEW_M
+        for r in current(records, attempt)
+    )
+
+
+def tried_from_view(records: Sequence[NoGraspAt], object_id: int, view: str, attempt: int) -> bool:
+    """Whether ``object_id`` already had no grasp from the named view (or a V-NBV view reached from it)."""
+    return any(r.object_id == object_id and r.view == view for r in current(records, attempt))
+
+
+def like_failed(
+    failures: Sequence[FailedGrasp], object_id: int, center_m: NDArray[np.float64], approach: NDArray[np.float64]
+) -> bool:
+    """Whether a grasp at ``center_m`` approaching along ``approach`` repeats a failed one on the object."""
+    c, a = np.asarray(center_m, dtype=float), np.asarray(approach, dtype=float)
+    a = a / max(float(np.linalg.norm(a)), 1e-12)
+    cos_max = float(np.cos(np.radians(SAME_APPROACH_DEG)))
+    for f in failures:
+        if f.object_id != object_id:
+            continue
+        if float(np.linalg.norm(np.asarray(f.center_m) - c)) < SAME_REGION_M and float(np.dot(f.approach, a)) > cos_max:
+            return True
+    return False
+
+
+def summary(records: Sequence[NoGraspAt], failures: Sequence[FailedGrasp]) -> str:
+    """One line naming what was tried: objects without a grasp by view, and the failed grasps."""
+    by_view: dict[str, list[str]] = {}
+    for r in records:
+        labels = by_view.setdefault(r.view, [])
+        if r.label not in labels:
+            labels.append(r.label)
+    parts = [f"no executable grasp on {', '.join(labels)} from the {view} view" for view, labels in by_view.items()]
+    if failures:
+        parts.append(f"{len(failures)} failed grasp attempt(s)")
+    return "; ".join(parts) if parts else "nothing recorded"
