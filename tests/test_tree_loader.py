@@ -327,3 +327,69 @@ def test_tree_types_documents_parameters_and_ports(capsys: pytest.CaptureFixture
     assert "code: ErrorCode [key error_code]" in out and "error_msg: str" in out
     args = parser.parse_args(["tree", "types", "Wait"])
     assert args.func(args) == 2 and "did you mean" in capsys.readouterr().err
+
+
+RECOVERY = """\
+root:
+  RecoveryNode:
+    name: Root
+    num_retries: 2
+    children:
+      - StatusQueue: {name: Main, queue: [FAILURE, RUNNING, FAILURE, FAILURE], eventually: SUCCESS}
+      - StatusQueue: {name: Recover, queue: [RUNNING, SUCCESS], eventually: SUCCESS}
+"""
+
+
+def test_recovery_node_retries_main_after_each_successful_recovery(tmp_path: Path) -> None:
+    tree = load_tree(write(tmp_path, "r.yaml", RECOVERY))
+    main, recover = tree.root.children
+    # tick 1: main fails -> recovery RUNNING; 2: recovery succeeds -> main restarts next tick;
+    # 3: main RUNNING; 4: main fails -> recovery succeeds at once; 5: main fails after 2 recoveries
+    assert tick_to_end(tree) == [Status.RUNNING] * 4 + [Status.FAILURE]
+    assert isinstance(main, StatusQueue) and main.ticks == 4 and isinstance(recover, StatusQueue) and recover.ticks == 3
+
+
+def test_recovery_node_fails_when_the_recovery_fails_and_passes_main_success(tmp_path: Path) -> None:
+    failing = RECOVERY.replace("queue: [RUNNING, SUCCESS], eventually: SUCCESS", "queue: [FAILURE]")
+    assert tick_to_end(load_tree(write(tmp_path, "f.yaml", failing))) == [Status.FAILURE]
+    ok = RECOVERY.replace("queue: [FAILURE, RUNNING, FAILURE, FAILURE]", "queue: [RUNNING]")
+    assert tick_to_end(load_tree(write(tmp_path, "ok.yaml", ok))) == [Status.RUNNING, Status.SUCCESS]
+    three = RECOVERY.replace("      - StatusQueue: {name: Recover", "      - StatusQueue: {name: Extra}\n      - StatusQueue: {name: Recover")
+    assert_error_at(write(tmp_path, "three.yaml", three), 2, "RecoveryNode 'Root'", "exactly two children")
+
+
+def test_tree_show_knows_what_run_provides_and_prints_json(capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from visograsp_bt import REPO_ROOT
+
+    parser = argparse.ArgumentParser()
+    tree_cmd.register(parser.add_subparsers())
+    for name in ("viso_grasp", "no_fusion", "init_view", "top_down", "breyer_nbv"):
+        args = parser.parse_args(["tree", "show", str(REPO_ROOT / "trees" / f"{name}.yaml")])
+        assert args.func(args) == 0, capsys.readouterr().err
+        assert f"Tree '{name}'" in capsys.readouterr().out
+    args = parser.parse_args(["tree", "show", str(REPO_ROOT / "trees" / "no_fusion.yaml"), "--json"])
+    assert args.func(args) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["tree"] == "no_fusion" and data["parameters"]["kappa_criterion"] is False
+    by_path = {n["path"]: n for n in data["nodes"]}
+    assert by_path["FetchTarget"] == {"path": "FetchTarget", "type": "Selector", "parameters": {"memory": False}}
+    recovery = next(n for p, n in by_path.items() if p.endswith("/SeekWithRecovery"))
+    assert recovery["type"] == "RecoveryNode" and recovery["parameters"] == {"num_retries": 12}
+    fuse = next(n for p, n in by_path.items() if p.endswith("/FuseGrasps"))
+    assert fuse["parameters"]["fuse"] is False and fuse["ports"]["outputs"]["grasp_quality"] == "grasp_quality"
+    assert fuse["ports"]["inputs"]["frame"] == "frame" and fuse["where"].startswith(str(REPO_ROOT / "trees" / "common.yaml"))
+
+
+def test_the_format_example_loads(tmp_path: Path) -> None:
+    from visograsp_bt import REPO_ROOT
+
+    text = (REPO_ROOT / "trees" / "FORMAT.md").read_text(encoding="utf-8")
+    example = text.split("## A complete example", 1)[1].split("```yaml\n", 1)[1].split("```", 1)[0]
+    for library in ("common.yaml", "grasp_and_release.yaml"):
+        (tmp_path / library).write_text((REPO_ROOT / "trees" / library).read_text(encoding="utf-8"), encoding="utf-8")
+    path = write(tmp_path, "grasp_with_retry.yaml", example)
+    tree = load_tree(path, provided_keys=("target_label", "view_center"))
+    assert tree.name == "grasp_with_retry" and tree.description.startswith("Perceive")
+    assert {leaf.type for leaf in tree.leaves} >= {"CaptureFrame", "SelectGrasp", "ExecuteGrasp", "ReleaseObject"}

@@ -21,15 +21,10 @@ from visograsp_bt.core.transforms import Mat4
 from visograsp_bt.core.types import SceneObject
 from visograsp_bt.perception.amov3d import Amov3D
 from visograsp_bt.perception.config import PerceptionConfig, build_amov3d
-from visograsp_bt.planning.rules import PlanningDecision, decide
+from visograsp_bt.planning.rules import decide
 from visograsp_bt.planning.velocity_field import DEFAULT_RADIUS_M, Hemisphere, VelocityField
-from visograsp_bt.planning.view_motion import (
-    FieldFollower,
-    MotionParams,
-    StepOutcome,
-    ik_reachability,
-    tcp_twist,
-)
+from visograsp_bt.planning.view_motion import MotionParams, StepOutcome
+from visograsp_bt.planning.vnbv_loop import VnbvLoop, camera_pose, vnbv_field
 from visograsp_bt.scenes.schema import Scene
 
 BoxesSource = Literal["perception", "ground_truth"]
@@ -101,13 +96,9 @@ def _target_px(trial: SimTrial) -> int:
     return int(trial.referee.visible_pixels(ids).get(trial.scene.target, 0))
 
 
-def _field(
-    objects: list[SceneObject], decision: PlanningDecision, target_id: int, radius_m: float
-) -> VelocityField:
-    by_id = {o.object_id: o for o in objects}
-    centre = np.asarray(by_id[target_id].box.center_world, dtype=float)
-    boxes = [by_id[i].box for i in decision.high_occluder_ids]
-    return VelocityField.from_boxes(centre, boxes, Hemisphere(centre, radius_m))
+def _field(objects: list[SceneObject], target_id: int | None, radius_m: float) -> VelocityField | None:
+    """The field the MoveAlongField leaf would follow (same code: :func:`vnbv_field`)."""
+    return vnbv_field(objects, target_id, radius_m)
 
 
 def run_field_eval(scene: Scene, *, seed: int, boxes: BoxesSource, settings: EvalSettings) -> dict[str, Any]:
@@ -153,7 +144,7 @@ def _run(trial: SimTrial, *, seed: int, boxes: BoxesSource, settings: EvalSettin
             outcome=f"not run: {why}",
         )
         return result
-    result.update(_follow(trial, geometry, objects, decision, target_id, settings))
+    result.update(_follow(trial, geometry, objects, target_id, settings))
     return result
 
 
@@ -161,43 +152,43 @@ def _follow(
     trial: SimTrial,
     geometry: _Geometry,
     objects: list[SceneObject],
-    decision: PlanningDecision,
     target_id: int,
     settings: EvalSettings,
 ) -> dict[str, Any]:
-    """Move the camera along the field through the arm until the follower stops; score the end view."""
+    """Move the camera along the field through the arm until the follower stops; score the end view.
+
+    The loop is :class:`~visograsp_bt.planning.vnbv_loop.VnbvLoop`, the MoveAlongField leaf's own."""
     world, arm = trial.world, trial.world.arm
-    T_tcp_camera = arm.T_tcp_camera
-    T_now: Mat4 = arm.tcp_pose() @ T_tcp_camera
-    field = _field(objects, decision, target_id, settings.radius_m)
-    reach = ik_reachability(arm.solve_ik, T_tcp_camera, joint_positions=lambda: arm.joint_state().positions)
-    follower = FieldFollower(field, is_reachable=reach, params=settings.motion)
+    T_now: Mat4 = camera_pose(arm)
+    field = _field(objects, target_id, settings.radius_m)
+    assert field is not None
+    loop = VnbvLoop(arm, field, motion=settings.motion, dt_s=settings.dt_s)
+    follower = loop.follower
     start, t0 = T_now[:3, 3].copy(), world.now_s()
     on_sphere_px: int | None = None
-    outcome, ticks, motion_errors = "max_ticks", 0, set()
+    outcome, ticks = "max_ticks", 0
     for ticks in range(1, settings.max_ticks + 1):
         if ticks % settings.perceive_every == 0:
             objects, tid = geometry.refresh()
-            d = decide(objects, tid)
-            if tid is not None and d.high_occluder_ids:
-                field = follower.field = _field(objects, d, tid, settings.radius_m)
+            rebuilt = _field(objects, tid, settings.radius_m)
+            if rebuilt is not None:
+                loop.set_field(rebuilt)
+                field = rebuilt
         off_m = abs(float(np.linalg.norm(T_now[:3, 3] - field.sphere.center_world)) - field.sphere.radius_m)
         if on_sphere_px is None and off_m <= settings.motion.sphere_tolerance_m:
             on_sphere_px = _target_px(trial)
-        step = follower.step(T_now[:3, 3], T_now)
+        step = loop.step()
         if step.done:
             outcome = step.outcome.value
             break
-        state = arm.command_velocity(*tcp_twist(T_now, step.T_world_camera, T_tcp_camera, settings.dt_s))
-        if state.error:
-            motion_errors.add(state.message)
         world.step(settings.dt_s)
-        T_now = arm.tcp_pose() @ T_tcp_camera
+        T_now = camera_pose(arm)
+    motion_errors = loop.motion_errors
     time_s = world.now_s() - t0
     arm.stop()
     for _ in range(settings.settle_ticks):
         world.step(settings.dt_s)
-    T_end = arm.tcp_pose() @ T_tcp_camera
+    T_end = camera_pose(arm)
     return {
         "on_sphere_visible_px": on_sphere_px,
         "nbv_visible_px": _target_px(trial),

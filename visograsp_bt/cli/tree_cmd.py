@@ -1,11 +1,15 @@
-"""``visograsp tree show FILE [--set k=v ...] [--dot out.svg]`` and ``visograsp tree types [TYPE ...]``."""
+"""``visograsp tree show FILE [--set k=v ...] [--dot out.svg] [--json]`` and ``visograsp tree types [TYPE ...]``."""
 
 from __future__ import annotations
 
 import argparse
+import enum
+import json
+import math
 import shutil
 import sys
 from pathlib import Path
+from typing import Any
 
 import py_trees
 
@@ -39,8 +43,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         action="append",
         default=[],
         metavar="KEY",
-        help="blackboard key the caller writes before the first tick (repeatable)",
+        help="another blackboard key the caller writes before the first tick (repeatable; the keys "
+        "'visograsp run' provides are always known)",
     )
+    show.add_argument("--json", action="store_true", help="print the nodes as JSON (path, type, parameters, ports)")
     show.add_argument("--dot", type=Path, metavar="OUT", help="also draw the tree (svg/png/pdf by suffix)")
     show.set_defaults(func=show_tree)
     types = sub.add_parser("types", help="list the node types a tree file may use, with parameters and ports")
@@ -50,11 +56,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 def show_tree(args: argparse.Namespace) -> int:
     """Print the validated tree; exit code 2 on a bad file."""
+    from visograsp_bt.executive.sim_trial_run import PROVIDED_KEYS
+
     try:
-        tree = load_tree(args.file, overrides=parse_set_args(args.overrides), provided_keys=args.provide)
+        tree = load_tree(
+            args.file, overrides=parse_set_args(args.overrides), provided_keys=[*PROVIDED_KEYS, *args.provide]
+        )
     except UserInputError as exc:
         print(f"visograsp: {exc}", file=sys.stderr)
         return 2
+    if args.json:
+        print(json.dumps(nodes_json(tree), indent=2))
+        return 0
     print(describe(tree))
     if args.dot is not None:
         print(write_dot(tree, args.dot))
@@ -101,6 +114,47 @@ def describe(tree: LoadedTree) -> str:
         if writes:
             lines.append("      writes: " + ", ".join(_arrow(p, k) for p, k in writes.items()))
     return "\n".join(lines)
+
+
+def _jsonable(value: Any) -> Any:
+    """Parameter values as JSON: tuples as lists, enums by name, non-finite floats as text."""
+    if isinstance(value, enum.Enum):
+        return value.name
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    return repr(value)
+
+
+def nodes_json(tree: LoadedTree) -> dict[str, Any]:
+    """What ``tree show --json`` prints: the tree's name, parameters and every node in tree order with
+    its path, type, parameters and (leaves) ports as ``port -> blackboard key``."""
+    leaves = {leaf.path: leaf for leaf in tree.leaves}
+    nodes = []
+    for path, type_name in tree.node_types.items():
+        params = tree.node_params.get(path)
+        node: dict[str, Any] = {
+            "path": path,
+            "type": type_name,
+            "parameters": {k: _jsonable(v) for k, v in (vars(params) if params is not None else {}).items()},
+        }
+        leaf = leaves.get(path)
+        if leaf is not None:
+            node["ports"] = {"inputs": dict(leaf.reads), "outputs": dict(leaf.writes)}
+            node["where"] = str(leaf.where)
+        nodes.append(node)
+    return {
+        "tree": tree.name,
+        "file": str(tree.path),
+        "parameters": {k: _jsonable(v) for k, v in tree.parameters.items()},
+        "blackboard": {k: _jsonable(v) for k, v in tree.initial_blackboard.items()},
+        "nodes": nodes,
+    }
 
 
 def _arrow(port: str, key: str) -> str:

@@ -75,6 +75,7 @@ class LoadedTree:
         initial_blackboard: values to write before the first tick.
         leaves: every leaf, in tree order.
         node_types: node path -> the type name used in the file (logs show these, not py_trees classes).
+        node_params: node path -> the node's validated Params instance (every node, in tree order).
     """
 
     path: Path
@@ -86,6 +87,7 @@ class LoadedTree:
     initial_blackboard: dict[str, Any]
     leaves: list[LeafInfo]
     node_types: dict[str, str]
+    node_params: dict[str, Any] = dataclasses.field(default_factory=dict)
 
 
 def parse_set_args(items: Sequence[str]) -> dict[str, str]:
@@ -148,6 +150,7 @@ def load_tree(
         initial_blackboard=initial,
         leaves=builder.leaves,
         node_types=builder.node_types,
+        node_params=builder.node_params,
     )
 
 
@@ -182,6 +185,7 @@ class _Builder:
         self.parameters = parameters
         self.leaves: list[LeafInfo] = []
         self.node_types: dict[str, str] = {}
+        self.node_params: dict[str, Any] = {}
         self.reads: list[_Read] = []
         self.written: set[str] = set()
 
@@ -247,6 +251,7 @@ class _Builder:
         self.node_types[path] = node.type
         label = f"{node.type} '{name}'"
         params = self.params(node, node_type, label)
+        self.node_params[path] = params
         self._check_shape(node, node_type, label)
         try:
             if node_type.kind is NodeKind.LEAF:
