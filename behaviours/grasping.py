@@ -35,7 +35,8 @@ NEW_VIEW_DEG = 3.0
 
 class _ViewGate:
     """Tells new views from repeats: a frame from (almost) the camera pose of the last accepted one, with
-    no grasp attempt since (an attempt may change the scene), repeats that observation."""
+    no grasp attempt since (an attempt may change the scene), repeats that observation.
+    """
 
     def __init__(self, new_view_m: float, new_view_deg: float) -> None:
         self.new_view_m, self.new_view_deg = new_view_m, new_view_deg
@@ -197,7 +198,9 @@ class GraspCriteriaMet(Leaf):
         q, kappa = best
         at_stagnation = bool(self.read("at_stagnation", False))
         criteria = ExecutionCriteria(
-            q_max=self.params.q_max, kappa_max=self.params.kappa_max, kappa_criterion=self.params.kappa_criterion
+            q_max=self.params.q_max,
+            kappa_max=self.params.kappa_max,
+            kappa_criterion=self.params.kappa_criterion,
         )
         if should_execute(q, kappa, at_stagnation, criteria=criteria):
             return self.succeed("grasp criteria met" + (" at stagnation" if at_stagnation else ""))
@@ -268,7 +271,12 @@ class SelectGrasp(Leaf):
         chosen: GraspPose | None = None
         for i in ranked:
             pose = select_pose(
-                grasps, int(i), params=params, reachable=executable, object_id=int(target), obstacles=obstacles
+                grasps,
+                int(i),
+                params=params,
+                reachable=executable,
+                object_id=int(target),
+                obstacles=obstacles,
             )
             if pose is not None:
                 chosen = pose
@@ -290,7 +298,8 @@ class SelectGrasp(Leaf):
             return self.succeed("executable grasp selected")
         return self.fail(
             ErrorCode.NO_IK,
-            f"none of the {len(ranked)} best grasps is executable ({blocked} put a finger into a neighbour's box)",
+            f"none of the {len(ranked)} best grasps is executable "
+            f"({blocked} put a finger into a neighbour's box)",
         )
 
 
@@ -374,6 +383,10 @@ class ExecuteGrasp(Leaf):
         return self.fail(ErrorCode.GRASP_FAILED, outcome.message)
 
 
+def _xyz(v: Any) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
 class ReleaseObject(Leaf):
     """After an attempt: open the gripper and update what the robot believes. RUNNING while opening,
     then SUCCESS. A held object counts as removed: it leaves O' and the grasp buffer, and if it was
@@ -432,7 +445,7 @@ class ReleaseObject(Leaf):
             # The TCP lies at the grasp centre (up to the gripper model's tcp_depth_m, a few mm at most).
             self.buffer.forbid(pose.T_world_grasp[:3, 3], pose.T_world_grasp[:3, 0])
             c, a = pose.T_world_grasp[:3, 3], pose.T_world_grasp[:3, 2]
-            failure = FailedGrasp(object_id, (float(c[0]), float(c[1]), float(c[2])), (float(a[0]), float(a[1]), float(a[2])))
+            failure = FailedGrasp(object_id, _xyz(c), _xyz(a))
             self.write("failed_grasps", [*self.read("failed_grasps", []), failure])
         if self._held:
             self.buffer.remove_object(object_id)

@@ -232,7 +232,8 @@ class AskRemovalOrder(_AskVlm):
                 order.append(object_id)
         self.write("removal_order", order)
         if not order:
-            return self.fail(ErrorCode.NO_OCCLUDER, f"no known object in the VLM's order {list(answer.labels)}")
+            labels = list(answer.labels)
+            return self.fail(ErrorCode.NO_OCCLUDER, f"no known object in the VLM's order {labels}")
         return self.succeed(f"removal order: {', '.join(answer.labels)}")
 
 

@@ -20,12 +20,12 @@ from visograsp_bt.core.views import INITIAL_AZIMUTH_DEG, TOP_DOWN_ELEVATION_DEG,
 from visograsp_bt.planning.relations import RelationParams
 from visograsp_bt.planning.rules import high_occluders, objects_on, topmost_above
 from visograsp_bt.planning.velocity_field import FieldParams, VelocityField
-from visograsp_bt.planning.vnbv_loop import VnbvLoop, camera_pose, vnbv_field
 from visograsp_bt.planning.view_motion import (
     MotionParams,
     StepOutcome,
     camera_to_tcp,
 )
+from visograsp_bt.planning.vnbv_loop import VnbvLoop, camera_pose, vnbv_field
 
 FIELD_SAMPLE_GRID = (6, 16)
 """Elevations x azimuths at which the field is sampled for the recording (``field_samples``)."""

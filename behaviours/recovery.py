@@ -72,7 +72,9 @@ class RecordNoGraspHere(Leaf):
         if _untried_here(self, target):
             x = _camera_position(self)
             view = str(self.read("current_view", "initial"))
-            records.append(NoGraspAt(int(target), label, view, (float(x[0]), float(x[1]), float(x[2])), _attempt(self)))
+            records.append(
+                NoGraspAt(int(target), label, view, (float(x[0]), float(x[1]), float(x[2])), _attempt(self))
+            )
             self.write("no_grasp_at", records)
         return self.succeed(f"no executable grasp on {label} here")
 
@@ -88,7 +90,9 @@ class ChooseBlockingObject(Leaf):
     READS = {
         **_MEMORY_READS,
         "current_target_id": Port(object, "id in O' of the object to grasp now"),
-        "approach_blockers": Port(dict, "{'object_id', 'blockers': ids, most-blocking first} from SelectGrasp"),
+        "approach_blockers": Port(
+            dict, "{'object_id', 'blockers': ids, most-blocking first} from SelectGrasp"
+        ),
         "target_id": Port(object, "id of the prompted target in O' (never removed)"),
     }
     WRITES = {"removal_id": Port(object, "id in O' of the object to remove next")}
@@ -102,9 +106,15 @@ class ChooseBlockingObject(Leaf):
         if blockers.get("object_id") != current or current is None:
             return self.fail(ErrorCode.NO_GRASP, "no blocked approach known for the object to grasp now")
         for object_id in blockers.get("blockers", ()):
-            if object_id in known and object_id != self.read("target_id", None) and _untried_here(self, object_id):
+            if (
+                object_id in known
+                and object_id != self.read("target_id", None)
+                and _untried_here(self, object_id)
+            ):
                 self.write("removal_id", object_id)
-                return self.succeed(f"remove {_label(objects, object_id)}: it blocks {_label(objects, current)}")
+                return self.succeed(
+                    f"remove {_label(objects, object_id)}: it blocks {_label(objects, current)}"
+                )
         return self.fail(ErrorCode.NO_GRASP, "every object blocking the approach was tried here")
 
 
@@ -157,7 +167,9 @@ class ViewUntried(Leaf):
     def update(self) -> Status:
         """Look the view up in the memory."""
         target = self.read("current_target_id", None)
-        if target is not None and tried_from_view(self.read("no_grasp_at", []), target, self.params.view, _attempt(self)):
+        if target is not None and tried_from_view(
+            self.read("no_grasp_at", []), target, self.params.view, _attempt(self)
+        ):
             self.feedback_message = f"already tried from the {self.params.view} view"
             return Status.FAILURE
         return self.succeed(f"not yet tried from the {self.params.view} view")

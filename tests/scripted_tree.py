@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Union
+from typing import Any
 
 import py_trees
 from py_trees.blackboard import Blackboard
@@ -28,7 +28,7 @@ from visograsp_bt.executive.sim_trial_run import PROVIDED_KEYS
 
 TREES = REPO_ROOT / "trees"
 
-Behave = Union[str, Sequence[str], Callable[[Leaf], Status]]
+Behave = str | Sequence[str] | Callable[[Leaf], Status]
 """A status name, statuses for successive ticks (the last repeated), or a function of the leaf."""
 
 REAL_LEAVES = {cls.__name__ for cls in generic.LEAVES}
@@ -66,6 +66,7 @@ class Script:
         ticks: per tick, the (leaf name, status) pairs in the order the leaves ran.
         started: leaf names in the order they were (re)started.
         ticks_of: how often each leaf ran so far.
+
     """
 
     behaviours: dict[str, Behave] = field(default_factory=dict)
@@ -88,7 +89,8 @@ class Script:
 
 def scripted_registry(script: Script, real_leaves: Sequence[str] = ()) -> Registry:
     """The default registry with every domain leaf replaced by a stand-in bound to ``script``, except the
-    generic ones and the types named in ``real_leaves``."""
+    generic ones and the types named in ``real_leaves``.
+    """
     real = default_registry()
     registry = Registry()
     for name in real.names():
@@ -105,7 +107,13 @@ def scripted_registry(script: Script, real_leaves: Sequence[str] = ()) -> Regist
             stand_in = type(
                 name,
                 (_Scripted,),
-                {"Params": cls.Params, "READS": cls.READS, "WRITES": cls.WRITES, "script": script, "__doc__": cls.__doc__},
+                {
+                    "Params": cls.Params,
+                    "READS": cls.READS,
+                    "WRITES": cls.WRITES,
+                    "script": script,
+                    "__doc__": cls.__doc__,
+                },
             )
             registry.register_leaf(name, stand_in)
     return registry
@@ -158,9 +166,19 @@ def run_scripted(
     """Load ``trees/<tree_file>`` with stand-ins and seed the blackboard (the run's provided keys too)."""
     script = Script(behaviours=dict(behaviours or {}))
     path = TREES / tree_file if not Path(tree_file).is_absolute() else Path(tree_file)
-    tree = load_tree(path, overrides=overrides, registry=scripted_registry(script, real_leaves), provided_keys=PROVIDED_KEYS)
+    tree = load_tree(
+        path,
+        overrides=overrides,
+        registry=scripted_registry(script, real_leaves),
+        provided_keys=PROVIDED_KEYS,
+    )
     Blackboard.storage.clear()
-    seed = {**tree.initial_blackboard, "target_label": "red cup", "view_center": (0.5, 0.0, 0.0), **(blackboard or {})}
+    seed = {
+        **tree.initial_blackboard,
+        "target_label": "red cup",
+        "view_center": (0.5, 0.0, 0.0),
+        **(blackboard or {}),
+    }
     for key, value in seed.items():
         Blackboard.set("/" + key, value)
     clock = SimClock(0.0)

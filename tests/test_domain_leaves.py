@@ -340,3 +340,32 @@ def test_generate_grasps_runs_the_generator_on_new_views_only() -> None:
     _bb(grasp_attempt={"number": 1})  # an attempt may have changed the scene
     _tick(leaf)
     assert len(calls) == 2
+
+
+def test_select_grasp_never_repeats_a_failed_grasp_and_names_blocking_neighbours() -> None:
+    from behaviours.grasping import SelectGrasp
+    from visograsp_bt.planning.failure_memory import FailedGrasp
+
+    target = _obj(1, "red cup", (0.025, 0.025, 0.0), (0.08, 0.08, 0.04))
+    buffer = GraspBuffer(4)
+    buffer.update(_grasps(3), 0.0)
+    buffer.attribute([target])
+    _bb(current_target_id=1, objects=[target], failed_grasps=[])
+    select = SelectGrasp("Select")
+    select.setup(world=FakeWorld(), grasp_buffer=buffer)
+    assert _tick(select) == [Status.SUCCESS]
+    first: GraspPose = _get("grasp_pose")
+    assert _get("approach_blockers") == {"object_id": 1, "blockers": []}
+    c, a = first.T_world_grasp[:3, 3], first.T_world_grasp[:3, 2]
+    _bb(failed_grasps=[FailedGrasp(1, tuple(c), tuple(a))])
+    # Expect: the next pose lies elsewhere or approaches from another side
+    assert _tick(select) == [Status.SUCCESS]
+    second: GraspPose = _get("grasp_pose")
+    moved = np.linalg.norm(second.T_world_grasp[:3, 3] - c) >= 0.02
+    turned = float(np.dot(second.T_world_grasp[:3, 2], a)) <= np.cos(np.radians(30.0))
+    assert moved or turned
+    # A neighbour filling the space around the target: every approach puts a finger into it
+    wall = _obj(2, "box", (0.025, 0.025, 0.0), (0.4, 0.4, 0.4))
+    _bb(objects=[target, wall], failed_grasps=[])
+    assert _tick(select) == [Status.FAILURE]
+    assert _get("approach_blockers") == {"object_id": 1, "blockers": [2]}

@@ -346,7 +346,8 @@ def test_recovery_node_retries_main_after_each_successful_recovery(tmp_path: Pat
     # tick 1: main fails -> recovery RUNNING; 2: recovery succeeds -> main restarts next tick;
     # 3: main RUNNING; 4: main fails -> recovery succeeds at once; 5: main fails after 2 recoveries
     assert tick_to_end(tree) == [Status.RUNNING] * 4 + [Status.FAILURE]
-    assert isinstance(main, StatusQueue) and main.ticks == 4 and isinstance(recover, StatusQueue) and recover.ticks == 3
+    assert isinstance(main, StatusQueue) and isinstance(recover, StatusQueue)
+    assert main.ticks == 4 and recover.ticks == 3
 
 
 def test_recovery_node_fails_when_the_recovery_fails_and_passes_main_success(tmp_path: Path) -> None:
@@ -354,7 +355,8 @@ def test_recovery_node_fails_when_the_recovery_fails_and_passes_main_success(tmp
     assert tick_to_end(load_tree(write(tmp_path, "f.yaml", failing))) == [Status.FAILURE]
     ok = RECOVERY.replace("queue: [FAILURE, RUNNING, FAILURE, FAILURE]", "queue: [RUNNING]")
     assert tick_to_end(load_tree(write(tmp_path, "ok.yaml", ok))) == [Status.RUNNING, Status.SUCCESS]
-    three = RECOVERY.replace("      - StatusQueue: {name: Recover", "      - StatusQueue: {name: Extra}\n      - StatusQueue: {name: Recover")
+    extra = "      - StatusQueue: {name: Extra}\n      - StatusQueue: {name: Recover"
+    three = RECOVERY.replace("      - StatusQueue: {name: Recover", extra)
     assert_error_at(write(tmp_path, "three.yaml", three), 2, "RecoveryNode 'Root'", "exactly two children")
 
 
@@ -374,12 +376,14 @@ def test_tree_show_knows_what_run_provides_and_prints_json(capsys: pytest.Captur
     data = json.loads(capsys.readouterr().out)
     assert data["tree"] == "no_fusion" and data["parameters"]["kappa_criterion"] is False
     by_path = {n["path"]: n for n in data["nodes"]}
-    assert by_path["FetchTarget"] == {"path": "FetchTarget", "type": "Selector", "parameters": {"memory": False}}
+    root = {"path": "FetchTarget", "type": "Selector", "parameters": {"memory": False}}
+    assert by_path["FetchTarget"] == root
     recovery = next(n for p, n in by_path.items() if p.endswith("/SeekWithRecovery"))
     assert recovery["type"] == "RecoveryNode" and recovery["parameters"] == {"num_retries": 12}
     fuse = next(n for p, n in by_path.items() if p.endswith("/FuseGrasps"))
-    assert fuse["parameters"]["fuse"] is False and fuse["ports"]["outputs"]["grasp_quality"] == "grasp_quality"
-    assert fuse["ports"]["inputs"]["frame"] == "frame" and fuse["where"].startswith(str(REPO_ROOT / "trees" / "common.yaml"))
+    assert fuse["parameters"]["fuse"] is False
+    assert fuse["ports"]["outputs"]["grasp_quality"] == "grasp_quality" and fuse["ports"]["inputs"]["frame"] == "frame"
+    assert fuse["where"].startswith(str(REPO_ROOT / "trees" / "common.yaml"))
 
 
 def test_the_format_example_loads(tmp_path: Path) -> None:
@@ -388,8 +392,10 @@ def test_the_format_example_loads(tmp_path: Path) -> None:
     text = (REPO_ROOT / "trees" / "FORMAT.md").read_text(encoding="utf-8")
     example = text.split("## A complete example", 1)[1].split("```yaml\n", 1)[1].split("```", 1)[0]
     for library in ("common.yaml", "grasp_and_release.yaml"):
-        (tmp_path / library).write_text((REPO_ROOT / "trees" / library).read_text(encoding="utf-8"), encoding="utf-8")
+        text = (REPO_ROOT / "trees" / library).read_text(encoding="utf-8")
+        (tmp_path / library).write_text(text, encoding="utf-8")
     path = write(tmp_path, "grasp_with_retry.yaml", example)
     tree = load_tree(path, provided_keys=("target_label", "view_center"))
     assert tree.name == "grasp_with_retry" and tree.description.startswith("Perceive")
-    assert {leaf.type for leaf in tree.leaves} >= {"CaptureFrame", "SelectGrasp", "ExecuteGrasp", "ReleaseObject"}
+    types = {leaf.type for leaf in tree.leaves}
+    assert types >= {"CaptureFrame", "SelectGrasp", "ExecuteGrasp", "ReleaseObject"}

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 from py_trees.blackboard import Blackboard
 from py_trees.common import Status
+from scripted_tree import run_scripted, writes
 
 from behaviours.base import Leaf
-from scripted_tree import run_scripted, writes
 from visograsp_bt.core.transforms import make_transform
 from visograsp_bt.core.types import OrientedBox, SceneObject
 
@@ -57,7 +57,12 @@ def _criteria_at_final_view(leaf: Leaf) -> Status:
 def test_known_target_with_criteria_met_is_grasped_and_the_run_ends() -> None:
     run = run_scripted(
         "viso_grasp.yaml",
-        {**PLAIN, "CriteriaHoldAlready": "SUCCESS", "ExecuteGrasp": ["RUNNING", "SUCCESS"], "PlaceAside": _held},
+        {
+            **PLAIN,
+            "CriteriaHoldAlready": "SUCCESS",
+            "ExecuteGrasp": ["RUNNING", "SUCCESS"],
+            "PlaceAside": _held,
+        },
     )
     assert run.tick(10) == Status.SUCCESS
     assert run.script.ran(0) == [
@@ -73,7 +78,9 @@ def test_known_target_with_criteria_met_is_grasped_and_the_run_ends() -> None:
 
 
 def test_unknown_target_focuses_on_the_object_the_vlm_names() -> None:
-    run = run_scripted("viso_grasp.yaml", {**PLAIN, "TargetKnown": "FAILURE", "AskWhatHidesTarget": ["RUNNING", "SUCCESS"]})
+    run = run_scripted(
+        "viso_grasp.yaml", {**PLAIN, "TargetKnown": "FAILURE", "AskWhatHidesTarget": ["RUNNING", "SUCCESS"]}
+    )
     run.tick(2)
     assert run.script.ran(0)[len(CYCLE_START) + len(OBSERVE) :] == ["TargetKnown", "AskWhatHidesTarget"]
     after_observe = run.script.ran(1)[2 + len(OBSERVE) :]
@@ -82,11 +89,18 @@ def test_unknown_target_focuses_on_the_object_the_vlm_names() -> None:
 
 
 def test_rule_i_grasps_what_lies_on_the_focus_first() -> None:
-    run = run_scripted("viso_grasp.yaml", {**PLAIN, "FocusBelowObject": "SUCCESS", "CriteriaHoldAlready": "SUCCESS"})
+    run = run_scripted(
+        "viso_grasp.yaml", {**PLAIN, "FocusBelowObject": "SUCCESS", "CriteriaHoldAlready": "SUCCESS"}
+    )
     run.tick()
     ran = run.script.ran(0)
     i = ran.index("GraspRemovalTarget")
-    assert ran[i : i + 4] == ["GraspRemovalTarget", "FocusBelowObject", "GraspWhatLiesOnFocus", "CriteriaHoldAlready"]
+    assert ran[i : i + 4] == [
+        "GraspRemovalTarget",
+        "FocusBelowObject",
+        "GraspWhatLiesOnFocus",
+        "CriteriaHoldAlready",
+    ]
     assert "GraspFocus" not in ran
 
 
@@ -120,7 +134,15 @@ def test_high_occluder_follows_vnbv_until_it_stagnates_then_grasps_at_the_final_
 
 @pytest.mark.parametrize("tree", ["init_view.yaml", "top_down.yaml"])
 def test_fixed_views_never_plan_a_view_the_start_view_is_final(tree: str) -> None:
-    run = run_scripted(tree, {**PLAIN, "HighOccluderNear": "SUCCESS", "CriteriaHold": _criteria_at_final_view, "ExecuteGrasp": "RUNNING"})
+    run = run_scripted(
+        tree,
+        {
+            **PLAIN,
+            "HighOccluderNear": "SUCCESS",
+            "CriteriaHold": _criteria_at_final_view,
+            "ExecuteGrasp": "RUNNING",
+        },
+    )
     run.tick(3)
     ran = run.script.ran(0)
     assert ran[ran.index("CriteriaHoldAlready") :] == [
@@ -128,22 +150,33 @@ def test_fixed_views_never_plan_a_view_the_start_view_is_final(tree: str) -> Non
         "CriteriaHold", "ExecutableGraspExists", "ExecuteGrasp",
     ]  # fmt: skip
     assert "MoveAlongField" not in run.script.all_ran()
-    views = {info.path.rsplit("/", 1)[-1]: info.params.view for info in run.tree.leaves if info.type == "MoveToView"}
+    views = {
+        info.path.rsplit("/", 1)[-1]: info.params.view
+        for info in run.tree.leaves
+        if info.type == "MoveToView"
+    }
     expected = "top_down" if tree == "top_down.yaml" else "initial"
     assert views == {"ReturnToStartView": expected, "MoveToFallbackView": expected}
 
 
 def test_no_fusion_fuses_nothing_and_switches_criterion_ii_off_by_name() -> None:
-    params = {info.path.rsplit("/", 1)[-1]: info.params for info in run_scripted("no_fusion.yaml").tree.leaves}
+    params = {
+        info.path.rsplit("/", 1)[-1]: info.params for info in run_scripted("no_fusion.yaml").tree.leaves
+    }
     assert params["FuseGrasps"].fuse is False
-    assert params["CriteriaHold"].kappa_criterion is False and params["CriteriaHoldAlready"].kappa_criterion is False
+    assert (
+        params["CriteriaHold"].kappa_criterion is False
+        and params["CriteriaHoldAlready"].kappa_criterion is False
+    )
     assert params["CriteriaHold"].kappa_max == 30.0  # the threshold stays a threshold
     viso = {info.path.rsplit("/", 1)[-1]: info.params for info in run_scripted("viso_grasp.yaml").tree.leaves}
     assert viso["FuseGrasps"].fuse is True and viso["CriteriaHold"].kappa_criterion is True
 
 
 def test_a_failed_attempt_is_cleared_and_the_next_cycle_starts_over() -> None:
-    run = run_scripted("viso_grasp.yaml", {**PLAIN, "CriteriaHoldAlready": "SUCCESS", "ExecuteGrasp": ["FAILURE", "RUNNING"]})
+    run = run_scripted(
+        "viso_grasp.yaml", {**PLAIN, "CriteriaHoldAlready": "SUCCESS", "ExecuteGrasp": ["FAILURE", "RUNNING"]}
+    )
     run.tick(2)
     assert run.script.ran(0)[-2:] == ["ExecuteGrasp", "ClearFailedAttempt"]
     assert run.script.ran(1)[:4] == CYCLE_START
@@ -209,7 +242,9 @@ def _recovery_run(behaviours: dict[str, Any], tree: str = "viso_grasp.yaml") -> 
         "AskRemovalOrder": writes(removal_order=[BOWL, SPONGE]),
         "ExecuteGrasp": "RUNNING",
     }
-    return run_scripted(tree, {**base, **behaviours}, real_leaves=LOGIC, blackboard={"frame": _frame_at(START_POSE)})
+    return run_scripted(
+        tree, {**base, **behaviours}, real_leaves=LOGIC, blackboard={"frame": _frame_at(START_POSE)}
+    )
 
 
 def _recovery_steps(run: Any, tick: int) -> list[str]:
@@ -219,7 +254,12 @@ def _recovery_steps(run: Any, tick: int) -> list[str]:
 
 def _grasp_target(run: Any, tick: int) -> str:
     ran = run.script.ran(tick)
-    return next(n for n in ran if n in ("GraspRemovalTarget", "GraspFocus", "GraspWhatLiesOnFocus") and run.script.status(tick, n) == "SUCCESS")
+    return next(
+        n
+        for n in ran
+        if n in ("GraspRemovalTarget", "GraspFocus", "GraspWhatLiesOnFocus")
+        and run.script.status(tick, n) == "SUCCESS"
+    )
 
 
 def test_no_executable_grasp_removes_what_blocks_the_best_approach_then_replans() -> None:
@@ -268,7 +308,11 @@ def test_the_fixed_view_ablation_tries_the_ranking_and_stops_without_moving() ->
     run = _recovery_run({}, tree="init_view.yaml")
     assert run.tick(20) == Status.FAILURE
     assert "MoveToFallbackView" not in run.script.all_ran() and "MoveAlongField" not in run.script.all_ran()
-    assert {(r.object_id, r.view) for r in run.bb("no_grasp_at")} == {(TARGET, "initial"), (BOWL, "initial"), (SPONGE, "initial")}
+    assert {(r.object_id, r.view) for r in run.bb("no_grasp_at")} == {
+        (TARGET, "initial"),
+        (BOWL, "initial"),
+        (SPONGE, "initial"),
+    }
 
 
 def test_a_grasp_attempt_makes_the_memory_stale_so_the_next_cycle_may_try_again() -> None:
@@ -276,7 +320,9 @@ def test_a_grasp_attempt_makes_the_memory_stale_so_the_next_cycle_may_try_again(
 
     def execute(leaf: Leaf) -> Status:
         attempts["n"] += 1
-        leaf.write("grasp_attempt", {"number": attempts["n"], "phase": "finished", "held": False, "object_id": BOWL})
+        leaf.write(
+            "grasp_attempt", {"number": attempts["n"], "phase": "finished", "held": False, "object_id": BOWL}
+        )
         return Status.FAILURE
 
     ready = {"n": 0}
@@ -287,10 +333,15 @@ def test_a_grasp_attempt_makes_the_memory_stale_so_the_next_cycle_may_try_again(
             return Status.SUCCESS
         return Status.FAILURE
 
-    run = _recovery_run({"CriteriaHold": "SUCCESS", "ExecutableGraspExists": bowl_once, "ExecuteGrasp": execute})
+    run = _recovery_run(
+        {"CriteriaHold": "SUCCESS", "ExecutableGraspExists": bowl_once, "ExecuteGrasp": execute}
+    )
     run.tick(30)
     ran = run.script.all_ran()
     assert ran.count("ExecuteGrasp") == 1 and ran.count("ClearFailedAttempt") == 1
     assert ran.count("ReturnToStartView") == 2  # the failed attempt started a second cycle
     # the second cycle tried the target, bowl and sponge at the start view again (the scene may have changed)
-    assert {(r.object_id, r.view, r.attempt) for r in run.bb("no_grasp_at")} >= {(TARGET, "initial", 0), (TARGET, "initial", 1)}
+    assert {(r.object_id, r.view, r.attempt) for r in run.bb("no_grasp_at")} >= {
+        (TARGET, "initial", 0),
+        (TARGET, "initial", 1),
+    }

@@ -44,6 +44,7 @@ class EvalSettings:
             image: the output's ``on_sphere_visible_px`` is the target's pixels when the camera first
             reaches the sphere, the fair baseline of the field's own gain.
         motion: field-following parameters.
+
     """
 
     dt_s: float = 0.1
@@ -157,7 +158,8 @@ def _follow(
 ) -> dict[str, Any]:
     """Move the camera along the field through the arm until the follower stops; score the end view.
 
-    The loop is :class:`~visograsp_bt.planning.vnbv_loop.VnbvLoop`, the MoveAlongField leaf's own."""
+    The loop is :class:`~visograsp_bt.planning.vnbv_loop.VnbvLoop`, the MoveAlongField leaf's own.
+    """
     world, arm = trial.world, trial.world.arm
     T_now: Mat4 = camera_pose(arm)
     field = _field(objects, target_id, settings.radius_m)

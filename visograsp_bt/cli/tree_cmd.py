@@ -1,4 +1,5 @@
-"""``visograsp tree show FILE [--set k=v ...] [--dot out.svg] [--json]`` and ``visograsp tree types [TYPE ...]``."""
+"""``visograsp tree show FILE [--set k=v ...] [--dot out.svg] [--json]`` and
+``visograsp tree types [TYPE ...]``."""
 
 from __future__ import annotations
 
@@ -46,7 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help="another blackboard key the caller writes before the first tick (repeatable; the keys "
         "'visograsp run' provides are always known)",
     )
-    show.add_argument("--json", action="store_true", help="print the nodes as JSON (path, type, parameters, ports)")
+    show.add_argument(
+        "--json", action="store_true", help="print the nodes as JSON (path, type, parameters, ports)"
+    )
     show.add_argument("--dot", type=Path, metavar="OUT", help="also draw the tree (svg/png/pdf by suffix)")
     show.set_defaults(func=show_tree)
     types = sub.add_parser("types", help="list the node types a tree file may use, with parameters and ports")
@@ -133,7 +136,8 @@ def _jsonable(value: Any) -> Any:
 
 def nodes_json(tree: LoadedTree) -> dict[str, Any]:
     """What ``tree show --json`` prints: the tree's name, parameters and every node in tree order with
-    its path, type, parameters and (leaves) ports as ``port -> blackboard key``."""
+    its path, type, parameters and (leaves) ports as ``port -> blackboard key``.
+    """
     leaves = {leaf.path: leaf for leaf in tree.leaves}
     nodes = []
     for path, type_name in tree.node_types.items():

@@ -143,7 +143,7 @@ class RecoveryNode(py_trees.composites.Composite):
             main.stop(py_trees.common.Status.INVALID)
             recovery.stop(py_trees.common.Status.INVALID)
             self.status = py_trees.common.Status.RUNNING
-            self.feedback_message = f"recovered ({self.retries}/{self.num_retries}): restarting the main child"
+            self.feedback_message = f"recovered ({self.retries}/{self.num_retries}): main restarts"
         elif recovery.status == py_trees.common.Status.FAILURE:
             self._finish(py_trees.common.Status.FAILURE, "recovery failed")
         else:

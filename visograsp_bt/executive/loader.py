@@ -51,6 +51,7 @@ class LeafInfo:
         writes: output port -> blackboard key (error ports included).
         params: the leaf's Params instance.
         where: position in the tree file.
+
     """
 
     path: str
@@ -76,6 +77,7 @@ class LoadedTree:
         leaves: every leaf, in tree order.
         node_types: node path -> the type name used in the file (logs show these, not py_trees classes).
         node_params: node path -> the node's validated Params instance (every node, in tree order).
+
     """
 
     path: Path
@@ -125,6 +127,7 @@ def load_tree(
     Raises:
         TreeFileError: anything wrong with the file, with file and line.
         UserInputError: an override names an unknown parameter or has the wrong type.
+
     """
     tree_file = parse_tree_file(path)
     registry = registry or default_registry()

@@ -259,7 +259,9 @@ def crowding_neighbour(
     return min(scored, key=lambda s: s[:2])[2] if scored else None
 
 
-def _ranked(primary: Sequence[KnownObject], candidates: Sequence[KnownObject], ref_xy: np.ndarray) -> tuple[str, ...]:
+def _ranked(
+    primary: Sequence[KnownObject], candidates: Sequence[KnownObject], ref_xy: np.ndarray
+) -> tuple[str, ...]:
     """``primary`` in its order, then every other candidate by xy distance to ``ref_xy`` (ties: label)."""
     first = [o.label for o in primary]
     rest = sorted(
@@ -294,7 +296,9 @@ def removal_order(
         if covering:
             ordered = sorted(covering, key=lambda o: (-_bottom(o), o.label))
             return RemovalOrder(
-                _ranked(ordered, candidates, ref_xy), "objects above the target, top-most first, then the nearest", source
+                _ranked(ordered, candidates, ref_xy),
+                "objects above the target, top-most first, then the nearest",
+                source,
             )
         crowding = crowding_neighbour(known_target, candidates, p)
         if crowding is not None:

@@ -40,6 +40,7 @@ class NoGraspAt:
             reached from it carry the same name.
         position_m: (3,) camera position when it happened (world, m).
         attempt: number of grasp attempts made before (the record is stale after another one).
+
     """
 
     object_id: int
@@ -57,6 +58,7 @@ class FailedGrasp:
         object_id: the grasped object's id in O'.
         center_m: (3,) the TCP position at the grasp (world, m).
         approach: (3,) unit approach direction (world).
+
     """
 
     object_id: int
@@ -86,7 +88,10 @@ def tried_from_view(records: Sequence[NoGraspAt], object_id: int, view: str, att
 
 
 def like_failed(
-    failures: Sequence[FailedGrasp], object_id: int, center_m: NDArray[np.float64], approach: NDArray[np.float64]
+    failures: Sequence[FailedGrasp],
+    object_id: int,
+    center_m: NDArray[np.float64],
+    approach: NDArray[np.float64],
 ) -> bool:
     """Whether a grasp at ``center_m`` approaching along ``approach`` repeats a failed one on the object."""
     c, a = np.asarray(center_m, dtype=float), np.asarray(approach, dtype=float)
@@ -95,7 +100,10 @@ def like_failed(
     for f in failures:
         if f.object_id != object_id:
             continue
-        if float(np.linalg.norm(np.asarray(f.center_m) - c)) < SAME_REGION_M and float(np.dot(f.approach, a)) > cos_max:
+        if (
+            float(np.linalg.norm(np.asarray(f.center_m) - c)) < SAME_REGION_M
+            and float(np.dot(f.approach, a)) > cos_max
+        ):
             return True
     return False
 
@@ -107,7 +115,9 @@ def summary(records: Sequence[NoGraspAt], failures: Sequence[FailedGrasp]) -> st
         labels = by_view.setdefault(r.view, [])
         if r.label not in labels:
             labels.append(r.label)
-    parts = [f"no executable grasp on {', '.join(labels)} from the {view} view" for view, labels in by_view.items()]
+    parts = [
+        f"no executable grasp on {', '.join(labels)} from the {view} view" for view, labels in by_view.items()
+    ]
     if failures:
         parts.append(f"{len(failures)} failed grasp attempt(s)")
     return "; ".join(parts) if parts else "nothing recorded"

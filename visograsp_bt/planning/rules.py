@@ -46,6 +46,7 @@ class PlanningDecision:
         high_occluder_ids: every object High relative to the target: the V-NBV occluders.
         proximal_high_ids: the High occluders in Proximity to the target (rule ii).
         reason: one line for logs and ``feedback_message``.
+
     """
 
     kind: DecisionKind
@@ -87,6 +88,7 @@ def decide(
 
     Returns:
         The decision with the occluders the V-NBV field needs.
+
     """
     by_id = {o.object_id: o for o in objects}
     if target_id is None or target_id not in by_id:
@@ -147,16 +149,21 @@ def _relations(objects: Sequence[SceneObject], params: RelationParams | None) ->
     )
 
 
-def objects_on(objects: Sequence[SceneObject], object_id: int, params: RelationParams | None = None) -> tuple[int, ...]:
+def objects_on(
+    objects: Sequence[SceneObject], object_id: int, params: RelationParams | None = None
+) -> tuple[int, ...]:
     """Ids of the objects lying on ``object_id`` (it is Below them: rule i); empty when it is not in O'."""
     if object_id not in {o.object_id for o in objects}:
         return ()
     return tuple(_relations(objects, params).objects_above(object_id))
 
 
-def topmost_above(objects: Sequence[SceneObject], object_id: int, params: RelationParams | None = None) -> int | None:
+def topmost_above(
+    objects: Sequence[SceneObject], object_id: int, params: RelationParams | None = None
+) -> int | None:
     """The object to grasp first when ``object_id`` lies below others (rule i): follow the Below links
-    up to an object with nothing on it; None when nothing lies on ``object_id``."""
+    up to an object with nothing on it; None when nothing lies on ``object_id``.
+    """
     if not objects_on(objects, object_id, params):
         return None
     return _topmost_above(_relations(objects, params), object_id)
@@ -170,7 +177,8 @@ def high_occluders(
     proximal_only: bool = False,
 ) -> tuple[int, ...]:
     """The objects High relative to ``object_id`` (the V-NBV occluders of rule iv); with
-    ``proximal_only``, only those also in Proximity (rule ii). Empty when it is not in O'."""
+    ``proximal_only``, only those also in Proximity (rule ii). Empty when it is not in O'.
+    """
     if object_id not in {o.object_id for o in objects}:
         return ()
     relations = _relations(objects, params)

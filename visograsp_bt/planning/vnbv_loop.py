@@ -20,7 +20,13 @@ from visograsp_bt.core.types import SceneObject
 from visograsp_bt.planning.relations import RelationParams
 from visograsp_bt.planning.rules import high_occluders
 from visograsp_bt.planning.velocity_field import FieldParams, Hemisphere, VelocityField
-from visograsp_bt.planning.view_motion import FieldFollower, MotionParams, ViewStep, ik_reachability, tcp_twist
+from visograsp_bt.planning.view_motion import (
+    FieldFollower,
+    MotionParams,
+    ViewStep,
+    ik_reachability,
+    tcp_twist,
+)
 
 
 def vnbv_field(
@@ -32,7 +38,8 @@ def vnbv_field(
     field_params: FieldParams | None = None,
 ) -> VelocityField | None:
     """The field on the hemisphere of radius ``radius_m`` around the focus, repelled by its High
-    occluders (rule iv); None when the focus is not in O' or nothing is High relative to it."""
+    occluders (rule iv); None when the focus is not in O' or nothing is High relative to it.
+    """
     by_id = {o.object_id: o for o in objects}
     if focus_id is None or focus_id not in by_id:
         return None
@@ -41,7 +48,10 @@ def vnbv_field(
         return None
     center = np.asarray(by_id[focus_id].box.center_world, dtype=float)
     return VelocityField.from_boxes(
-        center, occluders, Hemisphere(center_world=center, radius_m=radius_m), params=field_params or FieldParams()
+        center,
+        occluders,
+        Hemisphere(center_world=center, radius_m=radius_m),
+        params=field_params or FieldParams(),
     )
 
 
@@ -59,6 +69,7 @@ class VnbvLoop:
         field: the current field (replace it with :meth:`set_field` when O' changes).
         motion: step and reachability parameters.
         dt_s: control period (s): the twist reaches the step's pose in one period.
+
     """
 
     arm: Arm
@@ -68,7 +79,9 @@ class VnbvLoop:
 
     def __post_init__(self) -> None:
         arm = self.arm
-        reach = ik_reachability(arm.solve_ik, arm.T_tcp_camera, joint_positions=lambda: arm.joint_state().positions)
+        reach = ik_reachability(
+            arm.solve_ik, arm.T_tcp_camera, joint_positions=lambda: arm.joint_state().positions
+        )
         self.follower = FieldFollower(self.field, is_reachable=reach, params=self.motion)
         self.motion_errors: set[str] = set()
 
@@ -83,7 +96,9 @@ class VnbvLoop:
         if step.done:
             self.arm.stop()
             return step
-        state = self.arm.command_velocity(*tcp_twist(T_now, step.T_world_camera, self.arm.T_tcp_camera, self.dt_s))
+        state = self.arm.command_velocity(
+            *tcp_twist(T_now, step.T_world_camera, self.arm.T_tcp_camera, self.dt_s)
+        )
         if state.error:
             self.motion_errors.add(state.message)
         return step
