@@ -44,6 +44,8 @@ class RunResult:
         median_frame_tick_ms: median wall time of the ticks that captured and processed a frame (ms):
             the figure for the 10 Hz budget of the perception-planning-fusion loop.
         parameters: the tree's parameters as used.
+        repeated_failures: failed grasp attempts that repeated the one before (same object, region and
+            side; from the tree's ``failed_grasps`` record of the executed poses).
     """
 
     scene: str
@@ -66,6 +68,7 @@ class RunResult:
     median_tick_ms: float = 0.0
     median_frame_tick_ms: float = 0.0
     parameters: dict[str, Any] = field(default_factory=dict)
+    repeated_failures: int = 0
 
     @classmethod
     def from_outcome(cls, outcome: RunOutcome, **fields: Any) -> RunResult:

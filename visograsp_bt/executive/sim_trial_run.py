@@ -32,6 +32,7 @@ from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
 from visograsp_bt.grasping.geometric_generator import GeometricGraspGenerator
 from visograsp_bt.perception.config import PerceptionConfig, build_amov3d
+from visograsp_bt.planning.failure_memory import repeated_failures
 from visograsp_bt.scenes.schema import Scene
 
 DEFAULT_TREE = REPO_ROOT / "trees" / "viso_grasp.yaml"
@@ -223,6 +224,7 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
             vlm_calls=stats.vlm_calls,
             median_frame_tick_ms=float(np.median(stats.frame_tick_ms)) if stats.frame_tick_ms else 0.0,
             parameters=dict(tree.parameters),
+            repeated_failures=repeated_failures(outcome.blackboard.get("failed_grasps") or []),
         )
         result.wall_time_s = time.perf_counter() - t0
         if outcome.reason is EndReason.EXCEPTION:

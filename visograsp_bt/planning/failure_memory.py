@@ -108,6 +108,15 @@ def like_failed(
     return False
 
 
+def repeated_failures(failures: Sequence[FailedGrasp]) -> int:
+    """How many failed attempts repeated the one before: the same object, the same region, the same side."""
+    return sum(
+        1
+        for before, after in zip(failures, failures[1:], strict=False)
+        if like_failed([before], after.object_id, np.asarray(after.center_m), np.asarray(after.approach))
+    )
+
+
 def summary(records: Sequence[NoGraspAt], failures: Sequence[FailedGrasp]) -> str:
     """One line naming what was tried: objects without a grasp by view, and the failed grasps."""
     by_view: dict[str, list[str]] = {}
