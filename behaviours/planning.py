@@ -293,6 +293,7 @@ class MoveAlongField(Leaf):
             field_params=FieldParams(stagnation_speed=self.params.stagnation_speed),
         )
         if field is None:
+            arm.stop()
             return self.fail(ErrorCode.INVALID_INPUT, "no High occluder around the object to grasp: no field")
         if arm.motion_state().error is MotionError.COLLISION:
             return self.fail(ErrorCode.MOTION_FAILED, f"protective stop: {arm.motion_state().message}")
