@@ -369,3 +369,30 @@ def test_select_grasp_never_repeats_a_failed_grasp_and_names_blocking_neighbours
     _bb(objects=[target, wall], failed_grasps=[])
     assert _tick(select) == [Status.FAILURE]
     assert _get("approach_blockers") == {"object_id": 1, "blockers": [2]}
+
+
+def test_ask_removal_order_writes_the_ranking_as_known_ids_without_the_target() -> None:
+    from behaviours.perception import AskRemovalOrder
+    from visograsp_bt.perception.interfaces import RemovalOrder
+
+    cup = _obj(1, "red cup", (0.0, 0.0, 0.03), (0.08, 0.08, 0.06))
+    bowl = _obj(5, "green bowl", (0.2, 0.0, 0.03), (0.15, 0.15, 0.06))
+    box = _obj(6, "blue box", (-0.2, 0.0, 0.03), (0.06, 0.06, 0.06))
+
+    @dataclass
+    class RankingAmov3D(StubAmov3D):
+        labels: tuple[str, ...] = ()
+
+        def removal_order(self, target: str) -> RemovalOrder:
+            return RemovalOrder(self.labels, "stub ranking", "stub")
+
+    stub = RankingAmov3D({"red cup": cup, "green bowl": bowl, "blue box": box})
+    stub.labels = ("green bowl", "red cup", "ghost", "blue box", "green bowl")
+    _bb(target_label="red cup", vlm_log=[])
+    leaf = AskRemovalOrder("Ask")
+    leaf.setup(world=FakeWorld(), amov3d=stub, vlm_blocking=True)
+    assert _tick(leaf) == [Status.SUCCESS]
+    assert _get("removal_order") == [5, 6]  # unknown labels, the target and repeats left out
+    assert _get("vlm_log")[-1]["answer"] == list(stub.labels)
+    stub.labels = ("red cup", "ghost")
+    assert _tick(leaf) == [Status.FAILURE] and _get("error_code") is ErrorCode.NO_OCCLUDER
