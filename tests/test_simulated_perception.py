@@ -123,7 +123,8 @@ def test_vlm_reasoning_names_only_visible_objects() -> None:
     answer = vlm.find_occluder(np.zeros(1), "baseball", known)
     assert answer.occluder_label in {"cereal box", "jello box"}
     order = vlm.removal_order(np.zeros(1), "baseball", known)
-    assert "cup" not in order.labels and order.labels[-1] == answer.occluder_label
+    # a ranking of the visible candidates, the presumed occluder first (nothing rests on it)
+    assert "cup" not in order.labels and order.labels[0] == answer.occluder_label
 
 
 def test_pipeline_merges_five_views_within_the_issue_target() -> None:
