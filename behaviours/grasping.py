@@ -8,16 +8,17 @@ Services (``setup`` kwargs): ``world`` (arm, gripper), ``grasp_generator``
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
-import numpy as np
 from py_trees.common import Status
 
 from behaviours.base import ErrorCode, Leaf, Port
 from drivers.grasp_execution import GraspExecution, GraspExecutionParams, GraspOutcome, GraspPhase
 from drivers.protocols import MotionError
-from visograsp_bt.core.transforms import Mat4, rotation_angle_rad
+from visograsp_bt.core.transforms import Mat4
 from visograsp_bt.core.types import GraspPose, GraspSet, RGBDFrame, SceneObject
+from visograsp_bt.core.view_change import NEW_VIEW_DEG, NEW_VIEW_M, NewViewRule, ViewCounter
+from visograsp_bt.executive.param_types import NON_NEGATIVE, UNIT_INTERVAL
 from visograsp_bt.grasping.criteria import ExecutionCriteria, should_execute
 from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
@@ -27,31 +28,13 @@ from visograsp_bt.planning.failure_memory import FailedGrasp, like_failed
 
 MAX_RANKED_GRASPS = 20
 """Fused grasps of the current target tried, best first, before SelectGrasp gives up (IK, bins)."""
-NEW_VIEW_M = 0.01
-"""A frame is a new view when the camera moved this far since the last one used (m)..."""
-NEW_VIEW_DEG = 3.0
-"""... or turned this much (deg)."""
 
 
-class _ViewGate:
+def _view_gate(new_view_m: float, new_view_deg: float) -> ViewCounter:
     """Tells new views from repeats: a frame from (almost) the camera pose of the last accepted one, with
-    no grasp attempt since (an attempt may change the scene), repeats that observation.
+    no grasp attempt since (the attempt number is the epoch: an attempt may change the scene), repeats it.
     """
-
-    def __init__(self, new_view_m: float, new_view_deg: float) -> None:
-        self.new_view_m, self.new_view_deg = new_view_m, new_view_deg
-        self._last: tuple[Mat4, int] | None = None
-
-    def accept(self, frame: RGBDFrame, attempt: int) -> bool:
-        """True (and remembered) for a new view, False for a repeat of the last accepted one."""
-        if self._last is not None:
-            T_last, attempt_last = self._last
-            moved = np.linalg.norm(frame.T_world_camera[:3, 3] - T_last[:3, 3]) > self.new_view_m
-            turned = np.degrees(rotation_angle_rad(T_last[:3, :3], frame.T_world_camera[:3, :3]))
-            if not moved and turned <= self.new_view_deg and attempt == attempt_last:
-                return False
-        self._last = (frame.T_world_camera, attempt)
-        return True
+    return ViewCounter(NewViewRule(moved_m=new_view_m, turned_deg=new_view_deg))
 
 
 def _attempt_number(leaf: Leaf) -> int:
@@ -85,13 +68,13 @@ class GenerateGrasps(Leaf):
         """Receive the ``grasp_generator``."""
         super().setup(**kwargs)
         self.generator: GraspGenerator = self.require(kwargs, "grasp_generator")
-        self._gate = _ViewGate(self.params.new_view_m, self.params.new_view_deg)
+        self._gate = _view_gate(self.params.new_view_m, self.params.new_view_deg)
         self._grasps: GraspSet | None = None
 
     def update(self) -> Status:
         """Generate on new views."""
         frame: RGBDFrame = self.read("frame")
-        new_view = self._gate.accept(frame, _attempt_number(self))
+        new_view = self._gate.accept(frame.T_world_camera, _attempt_number(self))
         if not new_view and self._grasps is not None:
             self.write("frame_grasps", self._grasps)
             return self.succeed("same view: grasps kept")
@@ -101,7 +84,7 @@ class GenerateGrasps(Leaf):
 
 
 class FuseGrasps(Leaf):
-    """RT-UMGF update (Eqs. 7-11): fuse this frame's grasps into the buffer, age out seen-through ones,
+    """RT-UMGF update (Eqs. 8-12): fuse this frame's grasps into the buffer, age out seen-through ones,
     attribute grasps to O' and publish each object's best (q*, kappa*). SUCCESS.
 
     Evidence comes from views: a frame taken from (almost) the same camera pose as the last fused one
@@ -115,7 +98,9 @@ class FuseGrasps(Leaf):
         "frame": Port(RGBDFrame, "latest RGB-D frame (for free-space carving)"),
         "frame_grasps": Port(GraspSet, "this frame's grasps"),
         "objects": Port(list, "the object list O' (for attribution)"),
-        "grasp_attempt": Port(dict, "the latest grasp attempt (a new one re-enables fusion at the same view)"),
+        "grasp_attempt": Port(
+            dict, "the latest grasp attempt (a new one re-enables fusion at the same view)"
+        ),
     }
     WRITES = {
         "fused_grasps": Port(GraspSet, "the fused grasp buffer"),
@@ -137,7 +122,7 @@ class FuseGrasps(Leaf):
         """Receive the ``grasp_buffer``."""
         super().setup(**kwargs)
         self.buffer: GraspBuffer = self.require(kwargs, "grasp_buffer")
-        self._gate = _ViewGate(self.params.new_view_m, self.params.new_view_deg)
+        self._gate = _view_gate(self.params.new_view_m, self.params.new_view_deg)
 
     def update(self) -> Status:
         """Fuse (new views only), carve, attribute, rank."""
@@ -147,7 +132,7 @@ class FuseGrasps(Leaf):
             self.buffer.prune(float("inf"))
             stats = self.buffer.update(self.read("frame_grasps"), frame.stamp_s)
             message = f"latest frame only: {stats.size} grasps"
-        elif self._gate.accept(frame, _attempt_number(self)):
+        elif self._gate.accept(frame.T_world_camera, _attempt_number(self)):
             self.buffer.carve_free_space(frame)
             stats = self.buffer.update(self.read("frame_grasps"), frame.stamp_s)
             message = f"fused a new view: {stats.size} grasps"
@@ -182,9 +167,9 @@ class GraspCriteriaMet(Leaf):
     class Params:
         """Parameters of GraspCriteriaMet."""
 
-        q_max: float = ExecutionCriteria.q_max
+        q_max: Annotated[float, UNIT_INTERVAL] = ExecutionCriteria.q_max
         """Quality threshold q_max (criterion i)."""
-        kappa_max: float = ExecutionCriteria.kappa_max
+        kappa_max: Annotated[float, NON_NEGATIVE] = ExecutionCriteria.kappa_max
         """Baseline-precision threshold kappa_max (criterion ii)."""
         kappa_criterion: bool = True
         """False: criterion ii never holds, a grasp is executed only at a final view (w/o GF)."""
@@ -465,6 +450,13 @@ class ReleaseObject(Leaf):
         return self.succeed("object removed" if self._held else "failed attempt cleared")
 
 
-LEAVES: tuple[type[Leaf], ...] = (GenerateGrasps, FuseGrasps, GraspCriteriaMet, SelectGrasp, ExecuteGrasp, ReleaseObject)
+LEAVES: tuple[type[Leaf], ...] = (
+    GenerateGrasps,
+    FuseGrasps,
+    GraspCriteriaMet,
+    SelectGrasp,
+    ExecuteGrasp,
+    ReleaseObject,
+)
 """Leaves registered by :func:`visograsp_bt.executive.registry.default_registry`."""
 

@@ -308,7 +308,7 @@ class MoveAlongField(Leaf):
             self._stagnant_since = self.now_s()
             kind = "next-best view" if step.outcome is StepOutcome.STAGNANT else "reach-limited view"
             return self.running(f"{kind}: {step.reason}; dwelling")
-        return self.running("moving along the V-NBV field" if not step.projected else "detour around reach limit")
+        return self.running("detour around reach limit" if step.projected else "moving along the V-NBV field")
 
 
 class MoveToView(Leaf):
@@ -375,7 +375,9 @@ class MoveToView(Leaf):
             self._state = arm.move_to_joints(self._q_initial)
         else:
             center = np.asarray(self.read("view_center"), dtype=float)
-            T_world_camera = view_on_sphere(center, self.params.radius_m, TOP_DOWN_ELEVATION_DEG, INITIAL_AZIMUTH_DEG)
+            T_world_camera = view_on_sphere(
+                center, self.params.radius_m, TOP_DOWN_ELEVATION_DEG, INITIAL_AZIMUTH_DEG
+            )
             self._state = arm.move_to_pose(camera_to_tcp(T_world_camera, arm.T_tcp_camera))
 
     def update(self) -> Status:
@@ -388,9 +390,13 @@ class MoveToView(Leaf):
         if state.error is MotionError.UNREACHABLE:
             return self.fail(ErrorCode.NO_IK, f"{self.params.view} view unreachable: {state.message}")
         if state.error is not MotionError.NONE:
-            return self.fail(ErrorCode.MOTION_FAILED, f"move to {self.params.view} view failed: {state.message}")
+            return self.fail(
+                ErrorCode.MOTION_FAILED, f"move to {self.params.view} view failed: {state.message}"
+            )
         if state.active:
-            return self.running("retreating upward" if self._retreating else f"moving to the {self.params.view} view")
+            return self.running(
+                "retreating upward" if self._retreating else f"moving to the {self.params.view} view"
+            )
         self.write("at_stagnation", False)
         self.write("current_view", self.params.view)
         return self.succeed(f"at the {self.params.view} view")

@@ -24,7 +24,7 @@ from visograsp_bt import REPO_ROOT
 from visograsp_bt.executive.clock import SimClock
 from visograsp_bt.executive.loader import LoadedTree, load_tree
 from visograsp_bt.executive.registry import NodeKind, Registry, default_registry
-from visograsp_bt.executive.sim_trial_run import PROVIDED_KEYS
+from visograsp_bt.executive.run_keys import PROVIDED_KEYS
 
 TREES = REPO_ROOT / "trees"
 

@@ -13,7 +13,6 @@ from py_trees.common import Status
 
 from behaviours.base import ErrorCode, Leaf
 from behaviours.grasping import ExecuteGrasp, FuseGrasps, GenerateGrasps, GraspCriteriaMet, ReleaseObject
-from drivers.grasp_execution import GraspOutcome
 from behaviours.perception import CaptureFrame, FindOccluder
 from behaviours.planning import (
     FocusBelowObject,
@@ -26,6 +25,7 @@ from behaviours.planning import (
     TargetObjectAbove,
 )
 from drivers.fake import FakeWorld
+from drivers.grasp_execution import GraspOutcome
 from drivers.protocols import MotionError, MotionState
 from visograsp_bt.core.transforms import make_transform
 from visograsp_bt.core.types import GraspPose, GraspSet, OrientedBox, RGBDFrame, SceneObject
@@ -41,7 +41,9 @@ def clean_blackboard() -> Iterator[None]:
     Blackboard.clients.clear()
 
 
-def _obj(object_id: int, label: str, center: tuple[float, float, float], extent: tuple[float, float, float]) -> SceneObject:
+def _obj(
+    object_id: int, label: str, center: tuple[float, float, float], extent: tuple[float, float, float]
+) -> SceneObject:
     box = OrientedBox(np.array(center), np.eye(3), np.array(extent))
     return SceneObject(object_id, label, "red", "plain", "", box, np.zeros((0, 3)))
 

@@ -323,7 +323,7 @@ def test_tree_types_documents_parameters_and_ports(capsys: pytest.CaptureFixture
     args = parser.parse_args(["tree", "types", "WaitSimTime", "ErrorCodesPresent"])
     assert args.func(args) == 0
     out = capsys.readouterr().out
-    assert "duration_s: float (required) -- How long to wait (s of run time)." in out
+    assert "duration_s: float >= 0 (required) -- How long to wait (s of run time)." in out
     assert "code: ErrorCode [key error_code]" in out and "error_msg: str" in out
     args = parser.parse_args(["tree", "types", "Wait"])
     assert args.func(args) == 2 and "did you mean" in capsys.readouterr().err
@@ -382,7 +382,8 @@ def test_tree_show_knows_what_run_provides_and_prints_json(capsys: pytest.Captur
     assert recovery["type"] == "RecoveryNode" and recovery["parameters"] == {"num_retries": 12}
     fuse = next(n for p, n in by_path.items() if p.endswith("/FuseGrasps"))
     assert fuse["parameters"]["fuse"] is False
-    assert fuse["ports"]["outputs"]["grasp_quality"] == "grasp_quality" and fuse["ports"]["inputs"]["frame"] == "frame"
+    assert fuse["ports"]["outputs"]["grasp_quality"] == "grasp_quality"
+    assert fuse["ports"]["inputs"]["frame"] == "frame"
     assert fuse["where"].startswith(str(REPO_ROOT / "trees" / "common.yaml"))
 
 
