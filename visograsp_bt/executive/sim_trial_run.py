@@ -27,6 +27,7 @@ from visograsp_bt.executive.observers import Observer, TickInfo, TickLogger
 from visograsp_bt.executive.progress import ProgressPrinter
 from visograsp_bt.executive.recorder import LiveOptions
 from visograsp_bt.executive.result import RunResult
+from visograsp_bt.executive.run_keys import PROVIDED_KEYS
 from visograsp_bt.executive.runner import EndReason, run_tree
 from visograsp_bt.executive.sim_recording import execution_thresholds, trial_recorders
 from visograsp_bt.executive.trial_referee import RefereedWorld, TrialReferee
@@ -34,13 +35,12 @@ from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
 from visograsp_bt.grasping.geometric_generator import GeometricGraspGenerator
 from visograsp_bt.perception.config import PerceptionConfig, build_amov3d
+from visograsp_bt.planning.failure_memory import repeated_failures
 from visograsp_bt.scenes.schema import Scene
 
 DEFAULT_TREE = REPO_ROOT / "trees" / "viso_grasp.yaml"
 """The paper's strategy."""
 
-PROVIDED_KEYS = ("target_label", "view_center")
-"""Blackboard keys the trial writes before the first tick."""
 
 
 
@@ -242,6 +242,7 @@ def run_trial(
             vlm_calls=stats.vlm_calls,
             median_frame_tick_ms=float(np.median(stats.frame_tick_ms)) if stats.frame_tick_ms else 0.0,
             parameters=dict(tree.parameters),
+            repeated_failures=repeated_failures(outcome.blackboard.get("failed_grasps") or []),
         )
         result.wall_time_s = time.perf_counter() - t0
         if outcome.reason is EndReason.EXCEPTION:
