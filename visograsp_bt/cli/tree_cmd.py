@@ -1,5 +1,6 @@
 """``visograsp tree show FILE [--set k=v ...] [--dot out.svg] [--json]`` and
-``visograsp tree types [TYPE ...]``."""
+``visograsp tree types [TYPE ...]``.
+"""
 
 from __future__ import annotations
 

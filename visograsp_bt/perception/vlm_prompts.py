@@ -194,8 +194,8 @@ def removal_question(target_line: str, candidates_json: str) -> str:
     return (
         f"{target_line} Candidate objects (perceived): {candidates_json}. In which order should the "
         "robot remove candidates to reach the target? Rank every candidate that could be in the way, the "
-        "most important first, so the robot can go on with the next one when one cannot be grasped. Answer as "
-        '{"order": [candidate labels, first to remove first], "reason": "one sentence"}.'
+        "most important first, so the robot can go on with the next one when one cannot be grasped. "
+        'Answer as {"order": [candidate labels, first to remove first], "reason": "one sentence"}.'
     )
 
 
