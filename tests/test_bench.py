@@ -1,16 +1,27 @@
-"""``visograsp bench``: a tiny bench end to end, resume, settings checks, failed trials, the report."""
+"""``visograsp bench`` on Ray: tiny and short benches, resume, a crashed worker, the time limit, the report.
+
+One local Ray instance (2 CPUs) serves the whole module; it is shut down at the end, and no Ray process
+may be left behind.
+"""
 
 from __future__ import annotations
 
+import functools
 import json
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import ray
 
 from visograsp_bt.cli import main
 from visograsp_bt.cli.bench_cmd import TREES_DIR, expand_scenes, tree_files
 from visograsp_bt.errors import UserInputError
-from visograsp_bt.executive.bench import expand_jobs, run_bench
+from visograsp_bt.executive.bench import CRASHED_DIR, expand_jobs, run_bench, tree_sources
 from visograsp_bt.executive.bench_folder import (
     BENCH_FILE,
     TRIALS_FILE,
@@ -23,8 +34,13 @@ from visograsp_bt.executive.bench_folder import (
     tree_digests,
     trial_seed,
 )
+from visograsp_bt.executive.bench_progress import running_afsr
 from visograsp_bt.executive.bench_report import SUMMARY_FILE, TABLE_FILE, bench_tables, write_report
+from visograsp_bt.executive.bench_worker import TrialPayload, materialise, run_payload
+from visograsp_bt.executive.ray_cluster import RAY_LOG, check_address, ray_cluster
+from visograsp_bt.executive.result import RunResult
 from visograsp_bt.executive.sim_trial_run import TrialOptions
+from visograsp_bt.scenes.schema import load_scene
 
 TINY_TREE = """\
 # Succeeds after two ticks and grasps nothing (bench test tree).
@@ -32,6 +48,39 @@ root:
   StatusQueue: {name: Idle, queue: [RUNNING, RUNNING], eventually: SUCCESS}
 """
 SCENE = "paper-1-red-cup"
+ENDLESS_TREE = TINY_TREE.replace("eventually: SUCCESS", "eventually: RUNNING")
+
+# The crash-test trial functions below are defined here; Ray's workers receive them by value.
+ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
+
+def _ray_processes(temp_dir: str) -> list[int]:
+    """Processes whose command line names the Ray instance's temporary folder (its raylet, GCS, ...)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        try:
+            if entry.name.isdigit() and temp_dir in (entry / "cmdline").read_bytes().decode(errors="replace"):
+                pids.append(int(entry.name))
+        except OSError:
+            continue
+    return pids
+
+
+@pytest.fixture(scope="module")
+def local_ray(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """One local Ray instance (2 CPUs) for the module, started as ``visograsp bench`` starts it."""
+    log_dir = tmp_path_factory.mktemp("ray")
+    with ray_cluster(log_dir, workers=2, address=None) as cluster:
+        assert cluster.local and cluster.temp_dir is not None and cluster.slots() == 2
+        assert ray.cluster_resources()["CPU"] == 2
+        temp_dir = cluster.temp_dir
+        yield log_dir
+    assert not ray.is_initialized()
+    deadline = time.monotonic() + 20
+    while _ray_processes(temp_dir) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert _ray_processes(temp_dir) == [], "Ray processes left after shutdown"
+    assert not Path(temp_dir).exists()
 
 
 @pytest.fixture
@@ -46,7 +95,7 @@ def bench(*argv: str) -> int:
 
 
 def test_tiny_bench_runs_resumes_and_refuses_other_settings(
-    tiny_tree: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    local_ray: Path, tiny_tree: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "bench"
     argv = [
@@ -66,8 +115,10 @@ def test_tiny_bench_runs_resumes_and_refuses_other_settings(
     assert printed.splitlines()[0].startswith("| Scenes | Tree | AFSR (%)")
     assert "| paper (1) | tiny | 0.00 | – | – |" in printed
 
-    rows = read_trials(out)
+    rows = sorted(read_trials(out), key=lambda r: r["job"]["trial"])
     assert [(r["job"]["trial"], r["seed"], r["scene"]) for r in rows] == [(0, 0, SCENE), (1, 1, SCENE)]
+    assert all(r["job"]["attempts"] == 1 and r["job"]["worker"] for r in rows)
+    assert len({r["job"]["worker"] for r in rows}) == 2  # a fresh worker process per trial
     assert all(r["final_success"] is False and r["grasp_attempts"] == 0 for r in rows)
     for k in (0, 1):
         trial_dir = out / "runs" / "tiny" / SCENE / f"trial-{k}"
@@ -81,10 +132,13 @@ def test_tiny_bench_runs_resumes_and_refuses_other_settings(
 
     # An interrupted bench: the last trial's line is missing, so a resume runs that trial only.
     lines = (out / TRIALS_FILE).read_text(encoding="utf-8").splitlines(keepends=True)
+    kept = json.loads(lines[0])["job"]["trial"]
     (out / TRIALS_FILE).write_text(lines[0], encoding="utf-8")
     assert bench("--resume", str(out)) == 0
-    assert [r["job"]["trial"] for r in read_trials(out)] == [0, 1]
-    assert [s["trials_run"] for s in load_bench_file(out)["sessions"]] == [2, 1]
+    assert [r["job"]["trial"] for r in read_trials(out)] == [kept, 1 - kept]
+    sessions = load_bench_file(out)["sessions"]
+    assert [s["trials_run"] for s in sessions] == [2, 1]
+    assert sessions[0]["engine"] == f"ray {ray.__version__}" and sessions[0]["workers"] == 1
 
     assert bench("--resume", str(out), "--trials", "3") == 2
     err = capsys.readouterr().err
@@ -96,7 +150,9 @@ def test_tiny_bench_runs_resumes_and_refuses_other_settings(
     assert f"tree file(s) edited since the bench started: {tiny_tree}" in capsys.readouterr().err
 
 
-def test_a_failing_trial_is_recorded_and_the_bench_goes_on(tiny_tree: Path, tmp_path: Path) -> None:
+def test_a_failing_trial_is_recorded_and_the_bench_goes_on(
+    local_ray: Path, tiny_tree: Path, tmp_path: Path
+) -> None:
     missing = str(tmp_path / "no-such-scene.yaml")
     settings = BenchSettings(trees=(str(tiny_tree),), scenes=(missing, SCENE), trials=1, max_sim_time_s=1.0)
     out = tmp_path / "bench"
@@ -224,3 +280,141 @@ def test_tree_digest_covers_included_files(tmp_path: Path) -> None:
     assert tree_digests([str(tree)]) == before
     common.write_text(common.read_text(encoding="utf-8").replace("SUCCESS", "FAILURE"), encoding="utf-8")
     assert tree_digests([str(tree)]) != before
+
+
+def test_short_real_trials_on_a_paper_scene_come_back_whole(
+    local_ray: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "bench"
+    argv = ["--trees", "viso_grasp", "--scenes", "paper-2-jello-box", "--trials", "2", "--workers", "2"]
+    assert bench(*argv, "--max-sim-time", "2", "--record", "--out", str(out)) == 0
+    assert "| paper (1) | viso_grasp |" in capsys.readouterr().out
+    rows = sorted(read_trials(out), key=lambda r: r["job"]["trial"])
+    assert [r["seed"] for r in rows] == [0, 1]
+    for row in rows:
+        assert row["end_reason"] == "max sim time reached" and row["sim_time_s"] >= 2.0
+        assert row["ticks"] > 0 and row["views"] >= 1
+        assert row["tree"] == str(TREES_DIR / "viso_grasp.yaml")  # the driver's file, not the worker's copy
+        trial_dir = out / "runs" / "viso_grasp" / "paper-2-jello-box" / f"trial-{row['job']['trial']}"
+        assert RunResult.read(trial_dir).to_dict() == {k: v for k, v in row.items() if k != "job"}
+        ticks = (trial_dir / "ticks.jsonl").read_text(encoding="utf-8").splitlines()
+        assert len(ticks) >= row["ticks"]
+        assert (trial_dir / "run.mcap").read_bytes()[:8] == b"\x89MCAP0\r\n"
+        assert (trial_dir / "worker.log").is_file()
+
+
+def crash_first_attempt(
+    markers: Path, payload: TrialPayload, scratch: Path, checkpoint: bytes | None
+) -> RunResult:
+    """Kill this worker process on the first attempt of the red-cup trial and on every jello-box one."""
+    marker = markers / payload.scene.name
+    if payload.scene.name == "paper-2-jello-box" or not marker.exists():
+        marker.touch()
+        print("about to die", flush=True)
+        os._exit(3)
+    return run_payload(payload, scratch, checkpoint)
+
+
+def test_a_crashed_worker_is_retried_once_then_recorded(
+    local_ray: Path, tiny_tree: Path, tmp_path: Path
+) -> None:
+    markers = tmp_path / "markers"
+    markers.mkdir()
+    settings = BenchSettings(
+        trees=(str(tiny_tree),), scenes=(SCENE, "paper-2-jello-box"), trials=1, max_sim_time_s=1.0
+    )
+    out = tmp_path / "bench"
+    crash = functools.partial(crash_first_attempt, markers)
+    outcome = run_bench(out, settings, TrialOptions(progress=False, record=False), trial_function=crash)
+    assert (outcome.ran, outcome.retried) == (2, 2)
+    rows = {r["job"]["scene"]: r for r in read_trials(out)}
+    retried, dead = rows[SCENE], rows["paper-2-jello-box"]
+    assert retried["job"]["attempts"] == 2 and retried["end_reason"] == "root succeeded"
+    assert dead["job"]["attempts"] == 2 and dead["aborted"] is True and dead["end_reason"] == "exception"
+    died = "error: the worker process died in each of 2 attempts: WorkerCrashedError"
+    assert dead["abort_reason"].startswith(died)
+    first = out / "runs" / "tiny" / SCENE / "trial-0"
+    assert "about to die" in (first / CRASHED_DIR.format(n=1) / "worker.log").read_text(encoding="utf-8")
+    assert (first / "result.json").is_file() and (first / "ticks.jsonl").is_file()
+    assert load_bench_file(out)["sessions"][-1]["retried"] == 2
+    assert not list(Path(tempfile.gettempdir()).glob("visograsp-trial-*-tiny-*"))  # no scratch folder left
+
+
+def test_a_trial_past_the_time_limit_is_cancelled_and_recorded(
+    local_ray: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    endless = tmp_path / "endless.yaml"
+    endless.write_text(ENDLESS_TREE, encoding="utf-8")
+    out = tmp_path / "bench"
+    argv = ["--trees", str(endless), "--scenes", SCENE, "--trials", "1", "--max-sim-time", "3600"]
+    t0 = time.perf_counter()
+    assert bench(*argv, "--trial-timeout", "3", "--out", str(out)) == 0
+    assert time.perf_counter() - t0 < 120
+    (row,) = read_trials(out)
+    assert row["abort_reason"].startswith("timeout: the trial ran longer than --trial-timeout 3 s")
+    assert row["aborted"] is True and row["end_reason"] == "exception"
+    assert [e["kind"] for e in row["events"]] == []
+    trial_dir = out / "runs" / "endless" / SCENE / "trial-0"
+    assert RunResult.read(trial_dir).abort_reason == row["abort_reason"]
+    assert (trial_dir / "ticks.jsonl").is_file() and (trial_dir / "worker.log").is_file()  # kept
+    assert load_bench_file(out)["sessions"][-1]["timed_out"] == 1
+    err = capsys.readouterr().err
+    assert "0 trial(s) run again after their worker died, 1 cancelled at --trial-timeout" in err
+    assert not list(Path(tempfile.gettempdir()).glob("visograsp-trial-*-endless-*"))
+
+
+def test_engine_flags_are_checked_before_anything_starts(
+    tiny_tree: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["--trees", str(tiny_tree), "--scenes", SCENE, "--trials", "1"]
+    for flags, message in (
+        (["--trial-timeout", "0"], "--trial-timeout must be a positive number of seconds, got 0.0"),
+        (["--trial-timeout", "nan"], "--trial-timeout must be a positive number of seconds, got nan"),
+        (["--workers", "0"], "--workers must be at least 1, got 0"),
+        (["--address", "head-node"], "--address 'head-node': expected HOST:PORT"),
+    ):
+        out = tmp_path / f"bench-{len(message)}"
+        assert bench(*argv, *flags, "--out", str(out)) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err
+        assert not (out / BENCH_FILE).exists()
+    with pytest.raises(UserInputError, match="no Ray head there"):
+        check_address("127.0.0.1:1")
+
+
+def test_tree_files_travel_with_their_includes(tmp_path: Path) -> None:
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    (shared / "common.yaml").write_text(
+        "subtrees:\n  Idle:\n    StatusQueue: {name: Idle, eventually: SUCCESS}\n", encoding="utf-8"
+    )
+    tree = tmp_path / "trees" / "t.yaml"
+    tree.parent.mkdir()
+    tree.write_text("root:\n  include: {file: ../shared/common.yaml, subtree: Idle}\n", encoding="utf-8")
+    sources = tree_sources(tree)
+    assert list(sources) == [str(tree.resolve()), str((shared / "common.yaml").resolve())]
+    options = TrialOptions(tree=tree, grasp_checkpoint="/x.pt")
+    payload = TrialPayload(load_scene(SCENE), False, options, sources)
+    scratch = tmp_path / "scratch"
+    options = materialise(payload, scratch, b"weights")
+    assert options.tree != tree and options.tree.is_file() and scratch in options.tree.parents
+    assert tree_sources(options.tree) != sources  # the copy's paths, the same texts
+    assert list(tree_sources(options.tree).values()) == list(sources.values())
+    assert Path(str(options.grasp_checkpoint)).read_bytes() == b"weights"
+    assert tree_digests([str(options.tree)]) != [] and options.seed == payload.options.seed
+
+
+def test_running_afsr_per_tree() -> None:
+    rows = [
+        json.loads(result_line("a", "s1", 0, True, 1, 1)),
+        json.loads(result_line("a", "s1", 1, False, 1, 0)),
+        json.loads(result_line("a", "s2", 0, True, 1, 1)),
+        json.loads(result_line("b", "s1", 0, False, 0, 0)),
+    ]
+    assert running_afsr(rows) == {"a": 75.0, "b": 0.0}
+    assert running_afsr([]) == {}
+
+
+def test_ray_log_holds_what_ray_printed(local_ray: Path) -> None:
+    text = (local_ray / RAY_LOG).read_text(encoding="utf-8")
+    assert text.startswith("--- ") and f"ray {ray.__version__}, address local" in text

@@ -1,28 +1,28 @@
 """``visograsp bench``: every tree on every scene, several trials each, the paper's Tables I and II.
 
 ``visograsp bench [--trees FILE,...] [--scenes paper|random-pile|random-packed|NAME|PATH,...] [--trials 5]
-[--seed 0] [--workers N] [--out DIR] [--resume DIR] [--random-count 8] [--record]`` plus the trial options
-of ``visograsp run`` (``--set``, ``--perception``, ``--grasp-checkpoint``, ``--depth-noise``,
-``--max-sim-time``). ``--resume DIR`` continues a bench with its stored settings; an option given with it
-must equal the stored one.
+[--seed 0] [--workers N] [--address HOST:PORT|auto] [--trial-timeout S] [--out DIR] [--resume DIR]
+[--random-count 8] [--record]`` plus the trial options of ``visograsp run`` (``--set``, ``--perception``,
+``--grasp-checkpoint``, ``--depth-noise``, ``--max-sim-time``). ``--resume DIR`` continues a bench with its
+stored settings; an option given with it must equal the stored one. The trials run on Ray: a local
+instance started for the bench, or the cluster at ``--address``.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from visograsp_bt import REPO_ROOT
 from visograsp_bt.cli.run_cmd import LOGS_DIR, add_trial_arguments, trial_options
 from visograsp_bt.errors import UserInputError
-from visograsp_bt.executive.bench import BenchOutcome, Job, run_bench
 from visograsp_bt.executive.bench_folder import BenchSettings, load_settings, tree_digests
 from visograsp_bt.executive.bench_report import TABLE_FILE, table_two_markdown, write_report
 from visograsp_bt.executive.loader import load_tree
@@ -31,6 +31,9 @@ from visograsp_bt.executive.sim_trial_run import PROVIDED_KEYS, TrialOptions
 from visograsp_bt.scenes.random_scenes import RANDOM_SCENE_KINDS
 from visograsp_bt.scenes.resolve import resolve_scene
 from visograsp_bt.scenes.schema import bundled_scene_names
+
+if TYPE_CHECKING:
+    from visograsp_bt.executive.bench import BenchOutcome
 
 TREES_DIR = REPO_ROOT / "trees"
 DEFAULT_TREE_STEMS = ",".join(PAPER_METHOD_TREES.values())
@@ -85,7 +88,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help=f"scenes per random set, seeds SEED..SEED+COUNT-1 (default: {DEFAULT_RANDOM_COUNT})",
     )
     parser.add_argument(
-        "--workers", type=int, default=1, help="trials run in parallel processes (default: 1)"
+        "--workers",
+        type=int,
+        help="trials at a time: the CPUs of the local Ray instance (default: 1); with --address, "
+        "at most this many on the cluster (default: all its CPUs)",
+    )
+    parser.add_argument(
+        "--address",
+        metavar="HOST:PORT|auto",
+        help="run on the Ray cluster whose head is at HOST:PORT (ray start --head), or auto: the one "
+        "ray start left on this machine (default: start a local Ray instance for the bench)",
+    )
+    parser.add_argument(
+        "--trial-timeout",
+        type=float,
+        metavar="S",
+        help="cancel a trial after S seconds of wall time and record it as failed (default: no limit)",
     )
     parser.add_argument("--out", type=Path, help="bench folder (default: logs/bench-<timestamp>)")
     parser.add_argument("--resume", type=Path, metavar="DIR", help="continue the bench in DIR")
@@ -186,43 +204,36 @@ def base_options(settings: BenchSettings) -> TrialOptions:
     return options
 
 
-class _ProgressView:
-    """A rich progress bar on stderr: finished / total, elapsed, and the time left at this session's pace."""
+def _run_on_ray(
+    args: argparse.Namespace,
+    directory: Path,
+    settings: BenchSettings,
+    options: TrialOptions,
+    console: Console,
+) -> BenchOutcome:
+    """Run the bench on Ray with a progress bar (Ray is imported only when a bench runs: 0.6 s)."""
+    from visograsp_bt.executive.bench import run_bench
+    from visograsp_bt.executive.bench_progress import BenchProgress
 
-    def __init__(self, console: Console) -> None:
-        self.progress = Progress(
-            TextColumn("bench"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            TextColumn("left {task.fields[eta]}"),
-            console=console,
+    timeout = args.trial_timeout
+    if timeout is not None and not (math.isfinite(timeout) and timeout > 0):
+        raise UserInputError(f"--trial-timeout must be a positive number of seconds, got {timeout}")
+    where = "starting a local Ray instance" if args.address is None else f"joining Ray at {args.address}"
+    console.print(f"bench: {where}")
+    view = BenchProgress(console)
+    with view.progress:
+        return run_bench(
+            directory,
+            settings,
+            options,
+            workers=args.workers,
+            address=args.address,
+            resume=args.resume is not None,
+            trial_timeout_s=timeout,
+            on_start=view.start,
+            on_trial=view.trial,
+            on_poll=view.poll,
         )
-        self.task = self.progress.add_task("bench", total=None, eta="?")
-        self.t0 = time.perf_counter()
-        self.ran = 0
-        self.total = 0
-        self.done = 0
-
-    def start(self, total: int, done: int) -> None:
-        self.total, self.done = total, done
-        self.progress.update(self.task, total=total, completed=done)
-
-    def trial(self, job: Job, row: dict[str, Any]) -> None:
-        self.ran += 1
-        self.done += 1
-        outcome = "target held" if row["final_success"] else f"not held ({row['abort_reason']})"
-        self.progress.console.print(
-            f"{job.tree} {job.scene} trial {job.trial}: {outcome}, {row['grasp_successes']}/"
-            f"{row['grasp_attempts']} grasps, {row['wall_time_s']:.0f} s"
-        )
-        self.progress.update(self.task, completed=self.done)
-        self.poll()
-
-    def poll(self) -> None:
-        if self.ran:
-            left = (time.perf_counter() - self.t0) / self.ran * (self.total - self.done)
-            self.progress.update(self.task, eta=time.strftime("%H:%M:%S", time.gmtime(left)))
 
 
 def bench_command(args: argparse.Namespace) -> int:
@@ -238,18 +249,7 @@ def bench_command(args: argparse.Namespace) -> int:
             settings = bench_settings(args, None)
             directory = args.out or LOGS_DIR / f"bench-{time.strftime('%Y%m%d-%H%M%S')}"
         options = base_options(settings)
-        view = _ProgressView(console)
-        with view.progress:
-            outcome: BenchOutcome = run_bench(
-                directory,
-                settings,
-                options,
-                workers=args.workers,
-                resume=args.resume is not None,
-                on_start=view.start,
-                on_trial=view.trial,
-                on_poll=view.poll,
-            )
+        outcome = _run_on_ray(args, directory, settings, options, console)
         tables = write_report(directory)
     except UserInputError as exc:
         print(f"visograsp: {exc}", file=sys.stderr)
@@ -258,7 +258,13 @@ def bench_command(args: argparse.Namespace) -> int:
     console.print(
         f"bench folder: {directory} ({TABLE_FILE}, summary.png, trials.jsonl); "
         f"{outcome.finished}/{outcome.total} trials, this session {outcome.wall_time_s:.0f} s"
+        + (f" (and {outcome.ray_start_s:.1f} s to start Ray)" if outcome.ray_start_s else "")
     )
+    if outcome.retried or outcome.timed_out:
+        console.print(
+            f"{outcome.retried} trial(s) run again after their worker died, "
+            f"{outcome.timed_out} cancelled at --trial-timeout"
+        )
     if outcome.interrupted:
         console.print(f"interrupted: continue with  visograsp bench --resume {directory}")
         return EXIT_INTERRUPTED

@@ -101,6 +101,8 @@ class TreeFile:
         parameters: shared parameter defaults (including those of included files).
         blackboard: initial blackboard values (including those of included files).
         root: the root node definition.
+        sources: the files read (resolved): this one first, then every included one, each once (what a
+            bench ships to its workers; not part of the repr, so tree digests do not depend on it).
     """
 
     path: Path
@@ -109,6 +111,7 @@ class TreeFile:
     parameters: dict[str, Value] = field(default_factory=dict)
     blackboard: dict[str, Value] = field(default_factory=dict)
     root: NodeDef | None = None
+    sources: list[Path] = field(default_factory=list, repr=False, compare=False)
 
 
 def parse_tree_file(path: Path | str) -> TreeFile:
@@ -144,6 +147,7 @@ class _FileParser:
             text = self.path.read_text(encoding="utf-8")
         except OSError as exc:
             raise TreeFileError(f"cannot read tree file: {exc.strerror}", file=self.shown) from exc
+        self.tree.sources.append(self.path)
         self.tree.description = _header_comment(text)
         self.loader = yaml.SafeLoader(text)
         try:
@@ -292,6 +296,7 @@ class _FileParser:
             raise where.error(f"included file not found: {ref['file']} (looked in {self.path.parent})")
         parser = _FileParser(self.shown.parent / ref["file"], self.stack)
         included = parser.parse()
+        self.tree.sources += [p for p in included.sources if p not in self.tree.sources]
         for section in ("parameters", "blackboard"):
             mine = getattr(self.tree, section)
             for key, value in getattr(included, section).items():
