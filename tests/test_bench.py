@@ -385,14 +385,17 @@ def test_engine_flags_are_checked_before_anything_starts(
 def test_tree_files_travel_with_their_includes(tmp_path: Path) -> None:
     shared = tmp_path / "shared"
     shared.mkdir()
-    (shared / "common.yaml").write_text(
-        "subtrees:\n  Idle:\n    StatusQueue: {name: Idle, eventually: SUCCESS}\n", encoding="utf-8"
+    (shared / "common.yaml").write_text(  # its subtree is in a third file, included lazily
+        "subtrees:\n  Idle:\n    include: {file: deeper.yaml, subtree: Leaf}\n", encoding="utf-8"
+    )
+    (shared / "deeper.yaml").write_text(
+        "subtrees:\n  Leaf:\n    StatusQueue: {name: Idle, eventually: SUCCESS}\n", encoding="utf-8"
     )
     tree = tmp_path / "trees" / "t.yaml"
     tree.parent.mkdir()
     tree.write_text("root:\n  include: {file: ../shared/common.yaml, subtree: Idle}\n", encoding="utf-8")
     sources = tree_sources(tree)
-    assert list(sources) == [str(tree.resolve()), str((shared / "common.yaml").resolve())]
+    assert list(sources) == [str(p.resolve()) for p in (tree, shared / "common.yaml", shared / "deeper.yaml")]
     options = TrialOptions(tree=tree, grasp_checkpoint="/x.pt")
     payload = TrialPayload(load_scene(SCENE), False, options, sources)
     scratch = tmp_path / "scratch"

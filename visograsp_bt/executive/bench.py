@@ -99,9 +99,9 @@ class Job:
         """(tree, scene, trial)."""
         return (self.tree, self.scene, self.trial)
 
-    def failed(self, reason: str, detail: str = "", kind: str = "exception") -> RunResult:
+    def failed(self, reason: str) -> RunResult:
         """This trial recorded as failed (aborted, ``end_reason`` exception) with ``reason``."""
-        return failed_result(self.scene, str(self.options.tree), self.options.seed, reason, detail, kind)
+        return failed_result(self.scene, str(self.options.tree), self.options.seed, reason)
 
 
 @dataclass(frozen=True)
@@ -227,13 +227,11 @@ class _Driver:
 
     def __init__(
         self,
-        cluster: RayCluster,
         trials_file: IO[str],
         submit: Callable[[Job, str], Any],
         trial_timeout_s: float | None,
         on_trial: Reporter | None,
     ) -> None:
-        self.cluster = cluster
         self.session = uuid.uuid4().hex[:12]
         self.trials_file = trials_file
         self.submit_task = submit
@@ -274,7 +272,7 @@ class _Driver:
                         f"timeout: the trial ran longer than --trial-timeout {self.trial_timeout_s:g} s "
                         "(wall time) and was cancelled"
                     )
-                    self.finish(run, run.job.failed(reason, kind="timeout"))
+                    self.finish(run, run.job.failed(reason))
 
     def handle(self, run: _Running) -> None:
         """The next item of a ready task: its start, its output, or its error."""
@@ -453,7 +451,7 @@ def _run_jobs(
     slots = cluster.slots()
     interrupted = False
     with open(directory / TRIALS_FILE, "a", encoding="utf-8") as trials_file, ctrl_c_event() as ctrl_c:
-        driver = _Driver(cluster, trials_file, submit, trial_timeout_s, on_trial)
+        driver = _Driver(trials_file, submit, trial_timeout_s, on_trial)
         try:
             while (pending or driver.running) and not ctrl_c.is_set():
                 slots = cluster.slots()

@@ -3,13 +3,18 @@
 A bench folder ``DIR`` holds:
 
 * ``bench.json`` — ``{"settings": ..., "sessions": [...]}``: the settings (:class:`BenchSettings`) and
-  one entry per session (``started``, ``wall_time_s``, ``trials_run``, ``workers``, ``interrupted``).
-  A resume must use the same settings.
+  one entry per session (``started``, ``wall_time_s``, ``trials_run``, ``workers`` (trials at a time),
+  ``interrupted``, ``trial_timeout_s``, ``retried``, ``timed_out``, ``engine``, ``ray_address``,
+  ``ray_local``, ``ray_start_s``, ``cluster_cpus``). A resume must use the same settings.
 * ``trials.jsonl`` — one finished trial per line: its ``result.json``
-  (:class:`~visograsp_bt.executive.result.RunResult`) plus ``"job": {"tree", "scene", "trial"}``.
-  Only the bench's parent process writes it, one flushed line per trial.
+  (:class:`~visograsp_bt.executive.result.RunResult`) plus ``"job": {"tree", "scene", "trial",
+  "attempts", "worker"}`` (``worker``: ``host:pid`` of the process that ran it). Only the bench's driver
+  process writes it, one flushed line per trial.
 * ``runs/<tree>/<scene>/trial-<k>/`` — each trial's ``result.json``, ``ticks.jsonl``, ``worker.log``
-  (the trial process's stdout and stderr) and, with ``record``, ``run.mcap``.
+  (the trial's stdout and stderr) and, with ``record``, ``run.mcap``, sent back by the worker; of a
+  trial cancelled at the time limit, or of an attempt whose worker died (``crashed-attempt-<n>/``), the
+  partial files when the worker ran on the driver's machine.
+* ``ray.log`` — what Ray logged and printed during the sessions (start-up, notices of dead workers).
 """
 
 from __future__ import annotations

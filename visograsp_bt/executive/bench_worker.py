@@ -86,11 +86,9 @@ TrialFunction = Callable[[TrialPayload, Path, bytes | None], RunResult]
 """Runs one trial into a folder: :func:`run_payload` (tests pass others, e.g. one that crashes)."""
 
 
-def failed_result(
-    scene: str, tree: str, seed: int, reason: str, detail: str = "", kind: str = "exception"
-) -> RunResult:
+def failed_result(scene: str, tree: str, seed: int, reason: str, detail: str = "") -> RunResult:
     """The record of a trial that did not produce a result: aborted, with the error message."""
-    events = [{"t_s": 0.0, "kind": kind, "traceback": detail}] if detail else []
+    events = [{"t_s": 0.0, "kind": "exception", "traceback": detail}] if detail else []
     return RunResult(
         scene=scene,
         tree=tree,

@@ -147,7 +147,6 @@ class _FileParser:
             text = self.path.read_text(encoding="utf-8")
         except OSError as exc:
             raise TreeFileError(f"cannot read tree file: {exc.strerror}", file=self.shown) from exc
-        self.tree.sources.append(self.path)
         self.tree.description = _header_comment(text)
         self.loader = yaml.SafeLoader(text)
         try:
@@ -178,6 +177,7 @@ class _FileParser:
             }
         if "root" in sections:
             self.tree.root = self.node(sections["root"][1])
+        self.tree.sources.insert(0, self.path)  # before the included files parsed above
         return self.tree
 
     def mapping(self, node: yaml.Node, what: str) -> dict[str, tuple[yaml.Node, yaml.Node]]:
@@ -296,7 +296,6 @@ class _FileParser:
             raise where.error(f"included file not found: {ref['file']} (looked in {self.path.parent})")
         parser = _FileParser(self.shown.parent / ref["file"], self.stack)
         included = parser.parse()
-        self.tree.sources += [p for p in included.sources if p not in self.tree.sources]
         for section in ("parameters", "blackboard"):
             mine = getattr(self.tree, section)
             for key, value in getattr(included, section).items():
@@ -307,6 +306,7 @@ class _FileParser:
             found = included.root
         else:
             raise where.error(f"{ref['file']} has no 'root:'; name one of its subtrees with 'subtree:'")
+        self.tree.sources += [p for p in included.sources if p not in self.tree.sources]
         return _renamed(found, ref.get("name"))
 
 
