@@ -258,7 +258,7 @@ def bench_command(args: argparse.Namespace) -> int:
     console.print(
         f"bench folder: {directory} ({TABLE_FILE}, summary.png, trials.jsonl); "
         f"{outcome.finished}/{outcome.total} trials, this session {outcome.wall_time_s:.0f} s"
-        + (f" (and {outcome.ray_start_s:.1f} s to start Ray)" if outcome.ray_start_s else "")
+        + (f" (plus {outcome.ray_start_s:.1f} s to start or join Ray)" if outcome.ray_start_s else "")
     )
     if outcome.retried or outcome.timed_out:
         console.print(
