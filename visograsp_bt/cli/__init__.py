@@ -21,26 +21,46 @@ COMMAND_MODULES: tuple[str, ...] = (
     "visograsp_bt.cli.perceive_cmd",
     "visograsp_bt.cli.run_cmd",
     "visograsp_bt.cli.bench_cmd",
+    "visograsp_bt.cli.robot_cmd",
+    "visograsp_bt.cli.gripper_cmd",
+    "visograsp_bt.cli.calibrate_cmd",
 )
 """Sub-command modules, in the order ``visograsp --help`` lists them."""
+
+COMMAND_ALIASES: dict[str, str] = {
+    "scene": "visograsp_bt.cli.scenes_cmd",
+    "vlm-check": "visograsp_bt.cli.vlm_cmd",
+}
+"""Sub-commands whose module is not ``visograsp_bt.cli.<command>_cmd``."""
+
+
+def command_module(command: str) -> str | None:
+    """The module that registers ``command`` (None when unknown): a command imports only its own module,
+    so ``tree show`` loads no simulator. A test checks this against what the modules register.
+    """
+    module = COMMAND_ALIASES.get(command, f"visograsp_bt.cli.{command.replace('-', '_')}_cmd")
+    return module if module in COMMAND_MODULES else None
+
 
 EXIT_USAGE = 2
 """Exit code for bad input (a malformed file, an unknown name): the error names the problem."""
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The top-level parser with every registered sub-command."""
+def build_parser(modules: Sequence[str] = COMMAND_MODULES) -> argparse.ArgumentParser:
+    """The top-level parser with the sub-commands of ``modules`` (all by default)."""
     parser = argparse.ArgumentParser(prog="visograsp", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in COMMAND_MODULES:
+    for name in modules:
         importlib.import_module(name).register(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``visograsp`` console script."""
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    module = command_module(argv[0]) if argv else None
+    parser = build_parser((module,) if module is not None else COMMAND_MODULES)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
