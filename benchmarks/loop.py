@@ -10,6 +10,8 @@ log), exactly as ``visograsp run`` would. Prints one JSON line per scene, then o
   the same process, so the figures can be read with and without the simulated camera's cost;
 - ``rtf_paper`` / ``rtf_20``: real-time factor (sim seconds per wall second of the whole loop: tree,
   observers and physics), the minimum over the paper scenes and over the 20-object scenes;
+  ``rtf_cpu_paper`` / ``rtf_cpu_20``: the same with the process's CPU time instead of wall time, what a
+  machine with a core to itself would reach (the wall figures depend on the machine's other load);
 - ``parts_cpu_ms``: median process CPU time of each part of a frame tick (render, AMOV3D, grasp
   generation, RT-UMGF fusion) on ``PART_VIEWS`` views of ``PART_SCENE`` around its initial view. CPU
   time hardly depends on what else the machine runs, so these compare across runs on a shared machine
@@ -55,25 +57,28 @@ class _LoopTimer:
 
     frame_wall_ms: list[float] = field(default_factory=list)
     first_s: float | None = None
+    first_cpu_s: float = 0.0
+    first_sim_s: float = 0.0
     last_s: float = 0.0
+    last_cpu_s: float = 0.0
     last_sim_s: float = 0.0
 
     def on_tick(self, info: TickInfo) -> None:
         """Record the tick."""
-        now = time.perf_counter()
+        now, cpu = time.perf_counter(), time.process_time()
         if self.first_s is None:
-            self.first_s = now
+            self.first_s, self.first_cpu_s, self.first_sim_s = now, cpu, info.sim_time_s
         if "frame" in info.written:
             self.frame_wall_ms.append(info.wall_ms)
-        self.last_s, self.last_sim_s = now, info.sim_time_s
+        self.last_s, self.last_cpu_s, self.last_sim_s = now, cpu, info.sim_time_s
 
     def close(self) -> None:
         """Nothing to release."""
 
-    def real_time_factor(self) -> float:
-        """Sim seconds per wall second from the first tick to the last."""
-        wall = self.last_s - (self.first_s or self.last_s)
-        return self.last_sim_s / wall if wall > 0 else 0.0
+    def real_time_factor(self, *, cpu: bool = False) -> float:
+        """Sim seconds per wall (or process CPU) second from the first tick to the last."""
+        spent = self.last_cpu_s - self.first_cpu_s if cpu else self.last_s - (self.first_s or self.last_s)
+        return (self.last_sim_s - self.first_sim_s) / spent if spent > 0 else 0.0
 
 
 def bare_render_ms(scene_name: str) -> float:
@@ -137,6 +142,7 @@ def run_scene(scene_name: str, sim_time_s: float) -> tuple[dict[str, object], _L
         "frame_tick_p99_ms": round(float(np.percentile(ms, 99)), 1) if ms.size else None,
         "render_ms": bare_render_ms(scene_name),
         "rtf": round(timer.real_time_factor(), 2),
+        "rtf_cpu": round(timer.real_time_factor(cpu=True), 2),
         "sim_time_s": result.sim_time_s,
         "held": result.final_success,
     }
@@ -158,8 +164,8 @@ def main() -> None:
         rows.append(row)
         wall += timer.frame_wall_ms
 
-    def min_rtf(group: tuple[str, ...]) -> float | None:
-        values = [float(r["rtf"]) for r in rows if r["scene"] in group]  # type: ignore[arg-type]
+    def min_rtf(group: tuple[str, ...], key: str = "rtf") -> float | None:
+        values = [float(r[key]) for r in rows if r["scene"] in group]  # type: ignore[arg-type]
         return min(values) if values else None
 
     summary = {
@@ -168,6 +174,8 @@ def main() -> None:
         "render_ms": round(float(np.median([float(r["render_ms"]) for r in rows])), 1),  # type: ignore[arg-type]
         "rtf_paper": min_rtf(PAPER_SCENES),
         "rtf_20": min_rtf(SCENES_20),
+        "rtf_cpu_paper": min_rtf(PAPER_SCENES, "rtf_cpu"),
+        "rtf_cpu_20": min_rtf(SCENES_20, "rtf_cpu"),
         "parts_cpu_ms": parts_cpu_ms(),
         "scenes": names,
         "sim_time_s": args.sim_time,
