@@ -56,7 +56,8 @@ def test_dry_run_on_the_cell_ticks_the_tree_and_sends_no_motion(
     assert code == 1  # nothing held in a dry run
     data = json.loads((out / "result.json").read_text())
     assert data["clock"] == "wall" and data["scene"].startswith("cell:") and data["target"] == "red cup"
-    assert 1 <= data["ticks"] <= 11 and "max sim time" in data["abort_reason"]
+    # The tree ran on the wall clock until the 1 s budget or its own end (a flat fake image shows nothing)
+    assert 1 <= data["ticks"] <= 11 and data["end_reason"] in ("max sim time reached", "root failed")
     assert len(polls) == data["ticks"]  # the safety layer polled the devices before every tick
     assert not any(name in ("moveJ", "moveL", "speedL") for name, _ in robot.calls)
     assert [r for r in server.requests if r.startswith("SET")] == sets_before

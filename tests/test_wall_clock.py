@@ -29,7 +29,6 @@ from visograsp_bt.executive.clock import Clock, SimClock, WallClock
 from visograsp_bt.executive.runner import EndReason, run_tree
 from visograsp_bt.executive.sim_decorators import RateLimit, SimTimeout
 from visograsp_bt.grasping.fusion import GraspBuffer
-from visograsp_bt.planning.rules import DecisionKind, PlanningDecision
 
 
 class FakeTime:
@@ -289,12 +288,7 @@ def test_move_along_field_commands_one_twist_per_tick(slow: Slow) -> None:
     target = obj(1, [0.0, 0.0, 0.04], [0.06, 0.06, 0.08])
     occluder = obj(2, [-0.08, 0.0, 0.1], [0.04, 0.2, 0.2])
     slow.world.arm._tcp = view_on_sphere((0.0, 0.0, 0.04), 0.3, 45.0, 180.0)
-    _bb(
-        objects=[target, occluder],
-        decision=PlanningDecision(DecisionKind.VIEW_PLAN, 1, high_occluder_ids=(2,)),
-        camera_path=None,
-        at_stagnation=False,
-    )
+    _bb(objects=[target, occluder], current_target_id=1, camera_path=None, at_stagnation=False)
     leaf = MoveAlongField("Field")
     leaf.setup(world=slow.world, clock=slow.clock)
     for _ in range(5):

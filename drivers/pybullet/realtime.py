@@ -28,6 +28,7 @@ from typing import Any
 from drivers.protocols import DeviceFault, DeviceFaultError, FaultKind
 from drivers.pybullet.camera import SimCamera
 from drivers.pybullet.world import SimWorld
+from visograsp_bt.core.transforms import Mat4
 from visograsp_bt.core.types import CameraIntrinsics, InstanceSegmentation, RGBDFrame
 
 PACING_POLL_S = 0.002
@@ -167,6 +168,11 @@ class LatestFrameCamera:
             self.taken = True
         return frame
 
+    def peek(self) -> RGBDFrame | None:
+        """Return the latest frame without taking it (an observer such as the recording), or None."""
+        with self._guard:
+            return None if self._latest is None else self._latest[0]
+
     def fault(self) -> DeviceFault | None:
         """Return ``STALLED`` once the physics thread stopped rendering (it failed), else None."""
         error = self._fault()
@@ -215,6 +221,11 @@ class RealtimeSimWorld:
         self._wall0_s = self._sim0_s = 0.0
         self._dropped_s = 0.0
         self._physics_cpu_s = 0.0
+
+    @property
+    def T_world_base(self) -> Mat4:
+        """Pose of the robot base in the world (a constant of the cell)."""
+        return self._world.T_world_base.copy()
 
     @property
     def physics_dt_s(self) -> float:

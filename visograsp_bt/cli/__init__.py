@@ -45,6 +45,9 @@ def command_module(command: str) -> str | None:
 EXIT_USAGE = 2
 """Exit code for bad input (a malformed file, an unknown name): the error names the problem."""
 
+EXIT_INTERRUPTED = 130
+"""Exit code after Ctrl-C (128 + SIGINT); ``visograsp run`` exits 143 (128 + SIGTERM) after SIGTERM."""
+
 
 def build_parser(modules: Sequence[str] = COMMAND_MODULES) -> argparse.ArgumentParser:
     """The top-level parser with the sub-commands of ``modules`` (all by default)."""
@@ -58,15 +61,15 @@ def build_parser(modules: Sequence[str] = COMMAND_MODULES) -> argparse.ArgumentP
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``visograsp`` console script."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    module = command_module(argv[0]) if argv else None
-    parser = build_parser((module,) if module is not None else COMMAND_MODULES)
-    args = parser.parse_args(argv)
-    try:
+    try:  # Ctrl-C while the sub-commands are imported (seconds: torch, open3d) gives a message too
+        argv = list(sys.argv[1:] if argv is None else argv)
+        module = command_module(argv[0]) if argv else None
+        parser = build_parser((module,) if module is not None else COMMAND_MODULES)
+        args = parser.parse_args(argv)
         return int(args.func(args))
     except KeyboardInterrupt:
         print("visograsp: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

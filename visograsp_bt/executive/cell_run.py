@@ -28,8 +28,9 @@ from visograsp_bt.executive.observers import Observer, TickLogger
 from visograsp_bt.executive.progress import ProgressPrinter
 from visograsp_bt.executive.recorder import McapRecorder
 from visograsp_bt.executive.result import RunResult
+from visograsp_bt.executive.run_keys import PROVIDED_KEYS
 from visograsp_bt.executive.runner import EndReason, run_tree
-from visograsp_bt.executive.sim_trial_run import PROVIDED_KEYS, TrialOptions
+from visograsp_bt.executive.sim_trial_run import TrialOptions
 from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
 from visograsp_bt.grasping.geometric_generator import GeometricGraspGenerator

@@ -44,6 +44,8 @@ class RunResult:
         median_frame_tick_ms: median wall time of the ticks that captured and processed a frame (ms):
             the figure for the 10 Hz budget of the perception-planning-fusion loop.
         parameters: the tree's parameters as used.
+        repeated_failures: failed grasp attempts that repeated the one before (same object, region and
+            side; from the tree's ``failed_grasps`` record of the executed poses).
         clock: "sim" (physics stepped between ticks) or "wall" (the world moved by itself in real time).
         tick_overruns: wall clock only: ticks that ended after their 100 ms deadline.
         realtime: wall clock only: the real-time simulator's ``real_time_factor``, ``lag_s``,
@@ -71,6 +73,7 @@ class RunResult:
     median_tick_ms: float = 0.0
     median_frame_tick_ms: float = 0.0
     parameters: dict[str, Any] = field(default_factory=dict)
+    repeated_failures: int = 0
     clock: str = "sim"
     tick_overruns: int = 0
     realtime: dict[str, float] = field(default_factory=dict)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,21 +35,22 @@ from visograsp_bt.executive.clock import Clock, SimClock, WallClock
 from visograsp_bt.executive.loader import LoadedTree, load_tree
 from visograsp_bt.executive.observers import Observer, TickInfo, TickLogger
 from visograsp_bt.executive.progress import ProgressPrinter
-from visograsp_bt.executive.recorder import McapRecorder
+from visograsp_bt.executive.recorder import LiveOptions
 from visograsp_bt.executive.result import RunResult
+from visograsp_bt.executive.run_keys import PROVIDED_KEYS
 from visograsp_bt.executive.runner import EndReason, run_tree
+from visograsp_bt.executive.sim_recording import execution_thresholds, trial_recorders
 from visograsp_bt.executive.trial_referee import RefereedWorld, TrialReferee
 from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
 from visograsp_bt.grasping.geometric_generator import GeometricGraspGenerator
 from visograsp_bt.perception.config import PerceptionConfig, build_amov3d
+from visograsp_bt.planning.failure_memory import repeated_failures
 from visograsp_bt.scenes.schema import Scene
 
 DEFAULT_TREE = REPO_ROOT / "trees" / "viso_grasp.yaml"
 """The paper's strategy."""
 
-PROVIDED_KEYS = ("target_label", "view_center")
-"""Blackboard keys the trial writes before the first tick."""
 
 
 
@@ -67,6 +68,7 @@ class TrialOptions:
         max_sim_time_s: sim-time budget of the trial (s).
         progress: print progress lines to stderr.
         record: write ``run.mcap``.
+        live: also serve the recording's channels live (foxglove-sdk WebSocket server).
         clock: "sim" (the runner steps physics between ticks) or "wall" (the world moves by itself in
             real time; the budget is then wall seconds).
         dry_run: print the commands that would move the arm or gripper instead of sending them.
@@ -84,6 +86,7 @@ class TrialOptions:
     max_sim_time_s: float = 240.0
     progress: bool = True
     record: bool = True
+    live: LiveOptions | None = None
     clock: str = "sim"
     dry_run: bool = False
     clock_rate: float = 1.0
@@ -236,7 +239,12 @@ def build_services(trial: SimTrial, options: TrialOptions, camera: Any = None) -
 
 
 def run_trial(
-    scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidden_target: bool = False
+    scene: Scene,
+    options: TrialOptions,
+    out_dir: Path | None,
+    *,
+    hidden_target: bool = False,
+    observers: Sequence[Observer] = (),
 ) -> RunResult:
     """Run one trial and write its files to ``out_dir`` (nothing written when None).
 
@@ -245,6 +253,7 @@ def run_trial(
         options: tree, seed, backends and budgets.
         out_dir: where ``result.json``, ``ticks.jsonl`` and ``run.mcap`` go.
         hidden_target: choose the target after settling (generated random scenes).
+        observers: more observers to attach after the trial's own (e.g. a benchmark's timer).
 
     Returns:
         The run's result (also written as ``out_dir/result.json``).
@@ -272,13 +281,21 @@ def run_trial(
         world = RefereedWorld(realtime or trial.world, trial.referee)
         supervisor = TrialReferee(world, referee)
         stats = _RunStats()
-        observers: list[Observer] = [stats, supervisor]
+        attached: list[Observer] = [stats, supervisor]
+        if (out_dir is not None and options.record) or options.live is not None:
+            attached += trial_recorders(
+                realtime or trial.world,  # type: ignore[arg-type]  # the real-time world serialises pybullet
+                referee,
+                supervisor,
+                out_dir if options.record else None,
+                thresholds=execution_thresholds(tree.parameters),
+                live=options.live,
+            )
         if out_dir is not None:
-            observers.append(TickLogger(out_dir, tree.name))
-            if options.record:
-                observers.append(McapRecorder(out_dir))
+            attached.insert(2, TickLogger(out_dir, tree.name))
+        attached += observers
         if options.progress:
-            observers.append(_ProgressWithLabels(stats))
+            attached.append(_ProgressWithLabels(stats))
         services = build_services(trial, options, camera=realtime.camera if realtime else None)
         privileged = privileged_services(trial, tree)
         driven: World = world  # type: ignore[assignment]
@@ -293,7 +310,7 @@ def run_trial(
             driven,
             clock=clock,
             stop_when=supervisor.stop_condition,
-            observers=observers,
+            observers=attached,
             max_sim_time_s=options.max_sim_time_s,
             initial_blackboard={"target_label": scene.target, "view_center": trial.workspace_center_world},
             services=services,
@@ -319,6 +336,7 @@ def run_trial(
             vlm_calls=stats.vlm_calls,
             median_frame_tick_ms=float(np.median(stats.frame_tick_ms)) if stats.frame_tick_ms else 0.0,
             parameters=dict(tree.parameters),
+            repeated_failures=repeated_failures(outcome.blackboard.get("failed_grasps") or []),
             realtime={**realtime.stats().to_dict(), "clock_rate": options.clock_rate} if realtime else {},
         )
         result.wall_time_s = time.perf_counter() - t0

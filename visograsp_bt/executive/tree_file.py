@@ -111,6 +111,8 @@ class TreeFile:
         parameters: shared parameter defaults (including those of included files).
         blackboard: initial blackboard values (including those of included files).
         root: the root node definition.
+        sources: the files read (resolved): this one first, then every included one, each once (what a
+            bench ships to its workers; not part of the repr, so tree digests do not depend on it).
     """
 
     path: Path
@@ -119,6 +121,7 @@ class TreeFile:
     parameters: dict[str, Value] = field(default_factory=dict)
     blackboard: dict[str, Value] = field(default_factory=dict)
     root: NodeDef | None = None
+    sources: list[Path] = field(default_factory=list, repr=False, compare=False)
 
 
 def parse_tree_file(path: Path | str) -> TreeFile:
@@ -184,6 +187,7 @@ class _FileParser:
             }
         if "root" in sections:
             self.tree.root = self.node(sections["root"][1])
+        self.tree.sources.insert(0, self.path)  # before the included files parsed above
         return self.tree
 
     def mapping(self, node: yaml.Node, what: str) -> dict[str, tuple[yaml.Node, yaml.Node]]:
@@ -312,6 +316,7 @@ class _FileParser:
             found = included.root
         else:
             raise where.error(f"{ref['file']} has no 'root:'; name one of its subtrees with 'subtree:'")
+        self.tree.sources += [p for p in included.sources if p not in self.tree.sources]
         return _renamed(found, ref.get("name"))
 
 
