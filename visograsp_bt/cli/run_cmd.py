@@ -171,6 +171,18 @@ def check_sources(args: argparse.Namespace) -> None:
         raise UserInputError("--clock sim applies to simulation only: a robot runs on the wall clock")
 
 
+def summary(result: RunResult) -> dict[str, object]:
+    """Return the JSON line ``run`` prints (the wall clock adds overruns and real-time figures)."""
+    keys = ("scene", "target", "final_success", "grasp_attempts", "grasp_successes", "abort_reason",
+            "sim_time_s", "wall_time_s", "median_tick_ms", "median_frame_tick_ms", "clock")
+    line: dict[str, object] = {k: getattr(result, k) for k in keys}
+    if result.clock == "wall":
+        line["tick_overruns"] = result.tick_overruns
+        if result.realtime:
+            line["realtime"] = result.realtime
+    return line
+
+
 def default_run_folder(args: argparse.Namespace, name: str) -> Path:
     """Return ``logs/<time>-<scene or cell>-<tree>[-s<seed>]``."""
     seed = "" if args.cell is not None else f"-s{args.seed}"
@@ -236,16 +248,7 @@ def _run(args: argparse.Namespace, stop: SignalState) -> int:
             shutil.rmtree(out, ignore_errors=True)
         print(f"visograsp: {stop.name} before the run started; nothing ran", file=sys.stderr)
         return stop.exit_code
-    summary = {
-        k: getattr(result, k)
-        for k in ("scene", "target", "final_success", "grasp_attempts", "grasp_successes", "abort_reason",
-                  "sim_time_s", "wall_time_s", "median_tick_ms", "median_frame_tick_ms", "clock")
-    }
-    if result.clock == "wall":
-        summary["tick_overruns"] = result.tick_overruns
-        if result.realtime:
-            summary["realtime"] = result.realtime
-    print(json.dumps(summary, default=str))
+    print(json.dumps(summary(result), default=str))
     print(f"run folder: {out}", file=sys.stderr)
     if result.end_reason == EndReason.INTERRUPTED.value:
         print(f"visograsp: stopped by {stop.name}; the arm was stopped and the logs closed", file=sys.stderr)
