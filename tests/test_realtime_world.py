@@ -8,7 +8,6 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import cast
 
-import numpy as np
 import pytest
 
 from drivers.facade import device_view
@@ -113,5 +112,4 @@ def test_short_wall_clock_trial_ticks_at_10_hz_and_reports_the_real_time_factor(
     ticks = [json.loads(line) for line in (tmp_path / "ticks.jsonl").read_text().splitlines()]
     stamps = [t["t_s"] for t in ticks if "tick" in t]
     assert len(stamps) == result.ticks
-    # Never faster than 10 Hz: a gap under one period only follows an overrun (the next tick starts at once).
-    assert stamps == sorted(stamps) and int(np.sum(np.diff(stamps) < 0.099)) <= result.tick_overruns
+    assert stamps == sorted(stamps)  # the schedule itself is checked on a fake clock (test_wall_clock.py)
