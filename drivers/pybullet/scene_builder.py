@@ -8,6 +8,7 @@ configured workspace.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +36,20 @@ WORKSPACE_CENTER_HEIGHT_M = 0.05
 
 PARKING_POSITION_M = (0.0, 0.0, -50.0)
 """Where bodies are moved while another object's unoccluded silhouette is rendered (far below the table)."""
+
+MAX_SPAWN_PENETRATION_M = 0.010
+"""Deepest overlap of two solids (or a solid and the table) a scene file may have at spawn (m).
+
+Physics pushes small overlaps apart in the first steps; deeper ones are two solids in the same place.
+10 mm because the frozen paper scenes overlap by up to 9.7 mm (paper-4: tea box and yellow box;
+paper-5: brown box and white bowl 6.5 mm). Generated scenes are held to :data:`GENERATED_PENETRATION_M`.
+An object resting inside a container touches none of its convex parts, so it does not count."""
+
+GENERATED_PENETRATION_M = 0.001
+"""Deepest overlap at spawn that the scene generators accept for their own draws (m)."""
+
+TABLE_LABEL = "table"
+"""How the table is named in interpenetration messages."""
 
 
 @dataclass(frozen=True)
@@ -75,6 +90,57 @@ class SpawnedScene:
     def target_body_id(self) -> int:
         """Body id of the scene's target."""
         return self.body_ids[self.scene.target]
+
+
+@dataclass(frozen=True)
+class Penetration:
+    """Two bodies that overlap at spawn.
+
+    Attributes:
+        first: label of one object.
+        second: label of the other (or ``"table"``).
+        depth_m: how deep they overlap (m, positive).
+
+    """
+
+    first: str
+    second: str
+    depth_m: float
+
+
+def spawn_penetrations(
+    client_id: int, spawned: SpawnedScene, *, min_depth_m: float = 1e-4
+) -> list[Penetration]:
+    """Pairs of spawned bodies (objects, table) overlapping by more than ``min_depth_m``, deepest first.
+
+    Uses PyBullet's narrow phase (``getClosestPoints`` with zero distance) on the bodies as spawned,
+    before any physics step; compounds (cups, bowls) are tested part by part.
+    """
+    bodies = [*spawned.body_ids.items(), (TABLE_LABEL, spawned.table_id)]
+    out = []
+    for i, (label_a, a) in enumerate(bodies):
+        for label_b, b in bodies[i + 1 :]:
+            points = pb.getClosestPoints(a, b, 0.0, physicsClientId=client_id)
+            depth = -min((float(p[8]) for p in points), default=0.0)
+            if depth > min_depth_m:
+                out.append(Penetration(label_a, label_b, depth))
+    return sorted(out, key=lambda p: -p.depth_m)
+
+
+def check_spawn_penetration(client_id: int, spawned: SpawnedScene, tolerance_m: float) -> None:
+    """Refuse a scene whose bodies overlap at spawn by more than ``tolerance_m``.
+
+    Raises:
+        UserInputError: naming the scene, both objects and the depth.
+
+    """
+    bad = [p for p in spawn_penetrations(client_id, spawned) if p.depth_m > tolerance_m]
+    if bad:
+        pairs = "; ".join(f"'{p.first}' and '{p.second}' by {1000.0 * p.depth_m:.1f} mm" for p in bad)
+        raise UserInputError(
+            f"scene '{spawned.scene.name}': objects interpenetrate at spawn ({pairs}; tolerance "
+            f"{1000.0 * tolerance_m:.1f} mm); move them apart (field 'position' or 'size')"
+        )
 
 
 @dataclass(frozen=True)
@@ -120,6 +186,7 @@ def spawn_scene(
     *,
     contact: ContactSettings | None = None,
     shape: ShapeSettings | None = None,
+    max_penetration_m: float | None = MAX_SPAWN_PENETRATION_M,
 ) -> SpawnedScene:
     """Create the table and every object of ``scene`` at its file pose (not yet settled).
 
@@ -128,16 +195,24 @@ def spawn_scene(
         scene: the validated scene.
         contact: friction settings (defaults of :class:`ContactSettings`).
         shape: geometry settings (defaults of :class:`ShapeSettings`).
+        max_penetration_m: refuse overlaps deeper than this (see :func:`check_spawn_penetration`);
+            None skips the check.
 
     Returns:
         The spawned bodies.
+
+    Raises:
+        UserInputError: two bodies interpenetrate beyond ``max_penetration_m``.
 
     """
     contact = contact or ContactSettings()
     shape = shape or ShapeSettings()
     table = create_table(client_id, contact=contact, shape=shape)
     bodies = {obj.label: create_object(client_id, obj, contact=contact, shape=shape) for obj in scene.objects}
-    return SpawnedScene(scene=scene, table_id=table, body_ids=bodies)
+    spawned = SpawnedScene(scene=scene, table_id=table, body_ids=bodies)
+    if max_penetration_m is not None:
+        check_spawn_penetration(client_id, spawned, max_penetration_m)
+    return spawned
 
 
 def off_table_labels(client_id: int, spawned: SpawnedScene, margin_m: float) -> list[str]:
@@ -254,8 +329,9 @@ def visibility(
     T_world_camera: Mat4,
     intrinsics: CameraIntrinsics,
     render_settings: RenderSettings | None = None,
+    labels: Collection[str] | None = None,
 ) -> dict[str, Visibility]:
-    """Visible and unoccluded pixel counts of every object from one camera pose (ground truth).
+    """Visible and unoccluded pixel counts of objects from one camera pose (ground truth).
 
     The unoccluded count is rendered with the other objects parked far away; every pose and velocity
     is restored afterwards, so the physics state is unchanged.
@@ -266,6 +342,7 @@ def visibility(
         T_world_camera: optical-frame camera pose.
         intrinsics: camera model (a low resolution is enough).
         render_settings: renderer and clipping planes.
+        labels: the objects to measure (one render each); None: every object.
 
     Returns:
         Label -> visibility.
@@ -285,6 +362,8 @@ def visibility(
         for b in states:
             pb.resetBasePositionAndOrientation(b, PARKING_POSITION_M, (0, 0, 0, 1), physicsClientId=client_id)
         for label, body in spawned.body_ids.items():
+            if labels is not None and label not in labels:
+                continue
             (pos, quat), _ = states[body]
             pb.resetBasePositionAndOrientation(body, pos, quat, physicsClientId=client_id)
             _, _, alone = render(client_id, T_world_camera, intrinsics, settings)

@@ -15,6 +15,7 @@ import numpy as np
 from drivers.pybullet.referee import Referee, RefereeConfig
 from drivers.pybullet.scene_builder import (
     INITIAL_VIEW_RADIUS_M,
+    MAX_SPAWN_PENETRATION_M,
     SettleReport,
     SettleSettings,
     SpawnedScene,
@@ -50,11 +51,20 @@ class InitialViewSettings:
 
 @dataclass(frozen=True)
 class TrialSettings:
-    """Everything :meth:`SimTrial.create` needs besides the scene and the seed."""
+    """Everything :meth:`SimTrial.create` needs besides the scene and the seed.
+
+    Attributes:
+        view: the initial view.
+        settle: when the scene counts as at rest.
+        referee: the referee's thresholds.
+        max_penetration_m: deepest overlap of two bodies at spawn before the scene is refused (m).
+
+    """
 
     view: InitialViewSettings = field(default_factory=InitialViewSettings)
     settle: SettleSettings = field(default_factory=SettleSettings)
     referee: RefereeConfig = field(default_factory=RefereeConfig)
+    max_penetration_m: float = MAX_SPAWN_PENETRATION_M
 
 
 @dataclass
@@ -101,7 +111,8 @@ class SimTrial:
             The trial; call ``trial.world.close()`` when done.
 
         Raises:
-            UserInputError: an object fell off the table while settling, or the initial view is out of reach.
+            UserInputError: objects interpenetrate at spawn, an object fell off the table while settling,
+                or the initial view is out of reach.
 
         """
         settings = settings or TrialSettings()
@@ -112,7 +123,7 @@ class SimTrial:
             if q is None:
                 raise UserInputError(f"scene '{scene.name}': the initial view is out of the arm's reach")
             world.teleport_to_joints(q)
-            spawned = spawn_scene(world.client_id, scene)
+            spawned = spawn_scene(world.client_id, scene, max_penetration_m=settings.max_penetration_m)
             report = settle(world.client_id, spawned, settings=settings.settle)
             if hidden_target:
                 label = choose_hidden_target(

@@ -1,13 +1,22 @@
 """``visograsp scenes`` and ``visograsp scene show|generate``: list, look at and generate scene files.
 
-SCENE arguments accept a bundled name (``paper-1-red-cup``), a path to a scene file, or a random scene
+SCENE arguments accept a bundled name (``paper-1-red-cup``), a path to a scene file, a random scene
 ``random-pile:SEED[:N]`` / ``random-packed:SEED[:N]`` (its target: the object least visible from the
-initial view).
+initial view), or a generated hidden-target scene ``occluded:KIND:SEED``.
+
+``scene show SCENE --json`` prints one JSON object (a contract)::
+
+    {"scene": NAME, "target": LABEL,
+     "objects": [{"label", "shape", "visible_px", "visible_percent", "target": bool}, ...]}
+
+``visible_px`` counts the object's pixels in the initial view's segmentation, ``visible_percent`` is
+100 * visible / unoccluded pixels (its silhouette with every other object removed).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -18,7 +27,8 @@ from rich.console import Console
 from rich.table import Table
 
 from visograsp_bt.errors import UserInputError
-from visograsp_bt.scenes.resolve import resolve_scene
+from visograsp_bt.scenes.occluded import OCCLUDED_KINDS
+from visograsp_bt.scenes.resolve import SCENE_HELP, resolve_scene
 from visograsp_bt.scenes.schema import bundled_scene_names, load_scene
 
 SHOW_WIDTH_PX = 640
@@ -42,20 +52,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     show = sub.add_parser(
         "show", help="settle a scene and write the initial wrist view (color, depth, segmentation)"
     )
+    show.add_argument("scene", help=SCENE_HELP)
     show.add_argument(
-        "scene", help="bundled name, scene file, or random-pile:SEED[:N] / random-packed:SEED[:N]"
+        "--out", type=Path, help="directory for color.png, depth.png, segmentation.png (none written without)"
     )
-    show.add_argument(
-        "--out", type=Path, required=True, help="directory for color.png, depth.png, segmentation.png"
-    )
+    show.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     show.add_argument("--seed", type=int, default=0, help="trial seed (initial-view jitter)")
     show.add_argument("--width", type=int, default=SHOW_WIDTH_PX, help="image width (px)")
     show.add_argument("--height", type=int, default=SHOW_HEIGHT_PX, help="image height (px)")
     show.set_defaults(func=show_scene)
-    gen = sub.add_parser("generate", help="write a random scene file (target: the least visible object)")
-    gen.add_argument("kind", choices=["pile", "packed"], help="clutter type (VGN)")
+    gen = sub.add_parser(
+        "generate",
+        help="write a generated scene file: a random pile/packed scene (target: the least visible object) "
+        "or a hidden-target scene (occluded --kind KIND)",
+    )
+    gen.add_argument("kind", choices=["pile", "packed", "occluded"], help="clutter type (VGN) or occluded")
+    gen.add_argument(
+        "--kind", dest="occluded_kind", choices=OCCLUDED_KINDS, help="occluded: how the target is hidden"
+    )
     gen.add_argument("--seed", type=int, default=0, help="random seed")
-    gen.add_argument("--objects", type=int, default=6, help="number of objects")
+    gen.add_argument("--objects", type=int, help="number of objects (pile/packed; default 6)")
     gen.add_argument("--out", type=Path, required=True, help="scene file to write (YAML)")
     gen.set_defaults(func=generate_scene)
 
@@ -124,14 +140,28 @@ def show_scene(args: argparse.Namespace) -> int:
         seg = camera.last_segmentation()
         vis = visibility(trial.world.client_id, trial.spawned, frame.T_world_camera, camera.intrinsics)
         pixels = trial.referee.visible_pixels(seg.instance_ids)
-        args.out.mkdir(parents=True, exist_ok=True)
-        cv2.imwrite(str(args.out / "color.png"), cv2.cvtColor(frame.color, cv2.COLOR_RGB2BGR))
-        cv2.imwrite(str(args.out / "depth.png"), depth_image(frame.depth_m))
-        cv2.imwrite(str(args.out / "segmentation.png"), segmentation_image(seg.instance_ids))
+        if args.out is not None:
+            args.out.mkdir(parents=True, exist_ok=True)
+            cv2.imwrite(str(args.out / "color.png"), cv2.cvtColor(frame.color, cv2.COLOR_RGB2BGR))
+            cv2.imwrite(str(args.out / "depth.png"), depth_image(frame.depth_m))
+            cv2.imwrite(str(args.out / "segmentation.png"), segmentation_image(seg.instance_ids))
         boxes = trial.referee.ground_truth_boxes()
     finally:
         trial.world.close()
     scene = trial.scene
+    if args.json:
+        objects = [
+            {
+                "label": obj.label,
+                "shape": obj.shape,
+                "visible_px": pixels[obj.label],
+                "visible_percent": round(100.0 * vis[obj.label].fraction, 1),
+                "target": obj.label == scene.target,
+            }
+            for obj in scene.objects
+        ]
+        print(json.dumps({"scene": scene.name, "target": scene.target, "objects": objects}))
+        return 0
     print(f"{scene.name}: {scene.description}")
     table = Table(title=f"target: '{scene.target}'")
     for col in ("label", "shape", "colour", "centre x y z (m)", "visible px", "visible %"):
@@ -149,31 +179,43 @@ def show_scene(args: argparse.Namespace) -> int:
         )
     _console().print(table)
     report = trial.settle_report
-    print(
-        f"settled in {report.sim_time_s:.2f} s sim time (at rest: {report.at_rest}); "
-        f"images {args.width}x{args.height} written to {args.out}"
+    written = (
+        f"images {args.width}x{args.height} written to {args.out}" if args.out else "no images (no --out)"
     )
+    print(f"settled in {report.sim_time_s:.2f} s sim time (at rest: {report.at_rest}); {written}")
     return 0
 
 
 def generate_scene(args: argparse.Namespace) -> int:
-    """Generate a random scene, choose its hidden target by rendering, write it as a scene file."""
+    """Generate a scene (random: hidden target chosen by rendering; occluded: checked), write it as a file."""
     from drivers.pybullet.trial import SimTrial
 
     try:
-        if args.objects < 1:
-            raise UserInputError(f"--objects: need at least one object, got {args.objects}")
-        scene, _ = resolve_scene(f"random-{args.kind}:{args.seed}:{args.objects}")
-        trial = SimTrial.create(scene, seed=args.seed, hidden_target=True)
+        if args.kind == "occluded":
+            if args.occluded_kind is None:
+                raise UserInputError(f"occluded: --kind is required ({', '.join(OCCLUDED_KINDS)})")
+            if args.objects is not None:
+                raise UserInputError("--objects: occluded scenes choose their own count (4-12)")
+            scene, _ = resolve_scene(f"occluded:{args.occluded_kind}:{args.seed}")
+            header = f"# Generated hidden-target scene (kind {args.occluded_kind}, seed {args.seed}).\n"
+        else:
+            if args.occluded_kind is not None:
+                raise UserInputError(f"--kind is for occluded scenes, not {args.kind}")
+            objects = 6 if args.objects is None else args.objects
+            if objects < 1:
+                raise UserInputError(f"--objects: need at least one object, got {objects}")
+            scene, _ = resolve_scene(f"random-{args.kind}:{args.seed}:{objects}")
+            trial = SimTrial.create(scene, seed=args.seed, hidden_target=True)
+            trial.world.close()
+            scene = trial.scene
+            header = (
+                f"# Random {args.kind} scene (seed {args.seed}); "
+                "target: the object least visible from the initial view.\n"
+            )
     except UserInputError as exc:
         print(f"visograsp: {exc}", file=sys.stderr)
         return 2
-    trial.world.close()
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    header = (
-        f"# Random {args.kind} scene (seed {args.seed}); "
-        "target: the object least visible from the initial view.\n"
-    )
-    args.out.write_text(header + trial.scene.to_yaml(), encoding="utf-8")
-    print(f"wrote {args.out} (target '{trial.scene.target}', {len(trial.scene.objects)} objects)")
+    args.out.write_text(header + scene.to_yaml(), encoding="utf-8")
+    print(f"wrote {args.out} (target '{scene.target}', {len(scene.objects)} objects)")
     return 0

@@ -8,11 +8,14 @@ The generators are pure Python/numpy and return a :class:`~visograsp_bt.scenes.s
 ``target`` is a placeholder (the first object): the real target, the object least visible from the
 initial view, needs rendering and is chosen on the simulator side
 (:func:`drivers.pybullet.scene_builder.choose_hidden_target`, ``SimTrial.create(..., hidden_target=True)``).
-Every object fits an 85 mm parallel gripper (one extent at most 80 mm).
+Every object fits an 85 mm parallel gripper (one extent at most 80 mm). Both generators take up to
+:data:`MAX_RANDOM_OBJECTS` objects; larger piles drop from several columns into a larger box, and the
+packed region grows with the count, so every count up to the limit loads and settles.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,11 +77,18 @@ class RandomSceneSettings:
     """Layout parameters of random scenes.
 
     Attributes:
-        pile_radius_m: objects of a pile drop from within this radius of the origin (m).
-        pile_box_m: side of the temporary box the pile settles in (m), see ``Scene.drop_box_m``.
+        pile_radius_m: objects of a pile drop from within this radius of a column's centre (m).
+        pile_box_m: side of the temporary box the pile settles in (m), see ``Scene.drop_box_m``; at least
+            ``pile_column_pitch_m`` times the columns per side.
         pile_drop_gap_m: vertical gap between stacked drop positions (m).
         pile_first_height_m: lowest drop height above the table of the first object's bottom (m).
-        packed_region_m: packed objects stay inside a square of this side around the origin (m).
+        pile_single_column_objects: piles of up to this many objects drop from one column (as before
+            larger piles were possible, so their scenes are unchanged).
+        pile_column_objects: objects per drop column of a larger pile, which drops from a grid of columns.
+        pile_column_pitch_m: distance between neighbouring drop columns (m).
+        packed_region_m: packed objects stay inside a square of this side around the origin (m), or of
+            ``packed_pitch_m`` times the square root of the count when that is larger.
+        packed_pitch_m: region side per square root of the object count (m).
         packed_gap_m: gap between neighbouring packed footprints (m).
         packed_tries: placement attempts per packed object before the region counts as full.
         density_kg_m3: density for the objects' masses (m^3 of their bounding box, times a fill factor).
@@ -89,16 +99,33 @@ class RandomSceneSettings:
     pile_box_m: float = 0.22
     pile_drop_gap_m: float = 0.01
     pile_first_height_m: float = 0.01
+    pile_single_column_objects: int = 6
+    pile_column_objects: int = 4
+    pile_column_pitch_m: float = 0.12
     packed_region_m: float = 0.35
+    packed_pitch_m: float = 0.12
     packed_gap_m: float = 0.004
     packed_tries: int = 200
     density_kg_m3: float = 300.0
 
 
+MAX_RANDOM_OBJECTS = 40
+"""The most objects a random scene may have (the table holds no more as a pile or packed)."""
+
+
+def _check_count(kind: str, n_objects: int) -> None:
+    if not 1 <= n_objects <= MAX_RANDOM_OBJECTS:
+        raise UserInputError(
+            f"{kind}: {n_objects} objects asked for; a random scene holds 1 to {MAX_RANDOM_OBJECTS}"
+        )
+
+
 def _sample_object(
     rng: np.random.Generator, prototypes: list[Prototype], used: set[str]
 ) -> tuple[Prototype, str, str, list[float]]:
-    proto = prototypes[int(rng.integers(len(prototypes)))]
+    """A prototype whose noun still has a free colour word, its label, colour and extents."""
+    free = [p for p in prototypes if any(f"{w} {p.noun}" not in used for w in COLOR_WORDS)]
+    proto = free[int(rng.integers(len(free)))]
     words = [w for w in COLOR_WORDS if f"{w} {proto.noun}" not in used]
     word = words[int(rng.integers(len(words)))]
     size = rng.uniform(proto.size_min, proto.size_max)
@@ -113,33 +140,61 @@ def _mass(size: list[float], settings: RandomSceneSettings) -> float:
     return round(float(settings.density_kg_m3 * np.prod(size) * 0.5), 4)
 
 
-def random_pile_scene(seed: int, n_objects: int = 6, *, settings: RandomSceneSettings | None = None) -> Scene:
+def _rng(seed: int, attempt: int) -> np.random.Generator:
+    """Draw 0 from the seed alone (the scenes of earlier benches), later draws from (seed, attempt)."""
+    return np.random.default_rng(seed if attempt == 0 else [seed, attempt])
+
+
+def random_pile_scene(
+    seed: int, n_objects: int = 6, *, settings: RandomSceneSettings | None = None, attempt: int = 0
+) -> Scene:
     """Objects in random orientations, stacked above a small region, to be dropped into a pile.
 
     Args:
         seed: random seed (the same seed gives the same scene).
         n_objects: number of objects.
         settings: layout parameters.
+        attempt: the draw for this seed (a pile that loses an object over the table's edge is drawn
+            again, see :func:`drivers.pybullet.random_check.checked_random_scene`).
 
     Returns:
         The scene (target: a placeholder, see the module docstring).
 
     """
+    _check_count("random-pile", n_objects)
     settings = settings or RandomSceneSettings()
-    rng = np.random.default_rng(seed)
+    rng = _rng(seed, attempt)
     used: set[str] = set()
     objects = []
-    bottom = settings.pile_first_height_m
-    for _ in range(n_objects):
+    n_columns = (
+        1
+        if n_objects <= settings.pile_single_column_objects
+        else -(-n_objects // settings.pile_column_objects)
+    )
+    per_side = int(np.ceil(np.sqrt(n_columns)))
+    pitch = settings.pile_column_pitch_m
+    grid = [
+        ((i % per_side - (per_side - 1) / 2.0) * pitch, (i // per_side - (per_side - 1) / 2.0) * pitch)
+        for i in range(n_columns)
+    ]
+    bottoms = [settings.pile_first_height_m] * n_columns
+    spheres: list[tuple[float, float, float, float]] = []  # x, y, z, radius of every drop position
+    for index in range(n_objects):
         proto, label, color, size = _sample_object(rng, list(PROTOTYPES), used)
         used.add(label)
         radius = 0.5 * float(np.linalg.norm(size))  # bounding sphere: any orientation fits the drop slot
         r, phi = settings.pile_radius_m * np.sqrt(rng.uniform()), rng.uniform(0.0, 2.0 * np.pi)
-        position = [
-            round(float(r * np.cos(phi)), 4),
-            round(float(r * np.sin(phi)), 4),
-            round(bottom + radius, 4),
-        ]
+        column = index % n_columns
+        x, y = grid[column][0] + r * np.cos(phi), grid[column][1] + r * np.sin(phi)
+        z = bottoms[column] + radius
+        for sx, sy, sz, sr in spheres:  # clear of the spheres of neighbouring columns, too
+            reach = sr + radius + settings.pile_drop_gap_m
+            horizontal = float(np.hypot(x - sx, y - sy))
+            if horizontal < reach:
+                z = max(z, sz + float(np.sqrt(reach**2 - horizontal**2)))
+        spheres.append((float(x), float(y), z, radius))
+        bottoms[column] = z + radius + settings.pile_drop_gap_m
+        position = [round(float(x), 4), round(float(y), 4), round(z, 4)]
         rpy = [round(float(a), 1) for a in rng.uniform(-180.0, 180.0, size=3)]
         objects.append(
             ObjectSpec(
@@ -152,18 +207,17 @@ def random_pile_scene(seed: int, n_objects: int = 6, *, settings: RandomSceneSet
                 mass=_mass(size, settings),
             )
         )
-        bottom += 2.0 * radius + settings.pile_drop_gap_m
     return Scene(
         name=f"random-pile-{seed}-{n_objects}",
         description=f"Random pile of {n_objects} objects (seed {seed}), dropped VGN-style",
         target=objects[0].label,
         objects=objects,
-        drop_box_m=settings.pile_box_m,
+        drop_box_m=max(settings.pile_box_m, per_side * pitch),
     )
 
 
 def random_packed_scene(
-    seed: int, n_objects: int = 6, *, settings: RandomSceneSettings | None = None
+    seed: int, n_objects: int = 6, *, settings: RandomSceneSettings | None = None, attempt: int = 0
 ) -> Scene:
     """Upright objects packed next to each other around the origin.
 
@@ -174,18 +228,20 @@ def random_packed_scene(
         seed: random seed.
         n_objects: number of objects wanted.
         settings: layout parameters.
+        attempt: the draw for this seed (see :func:`random_pile_scene`).
 
     Returns:
         The scene (target: a placeholder, see the module docstring).
 
     """
+    _check_count("random-packed", n_objects)
     settings = settings or RandomSceneSettings()
-    rng = np.random.default_rng(seed)
+    rng = _rng(seed, attempt)
     prototypes = [p for p in PROTOTYPES if p.shape in PACKED_SHAPES]
     used: set[str] = set()
     objects: list[ObjectSpec] = []
     centres: list[tuple[np.ndarray, float]] = []
-    half_region = settings.packed_region_m / 2.0
+    half_region = max(settings.packed_region_m, settings.packed_pitch_m * np.sqrt(n_objects)) / 2.0
     for _ in range(n_objects):
         proto, label, color, size = _sample_object(rng, prototypes, used)
         radius = 0.5 * (size[0] if proto.round_xy else float(np.hypot(size[0], size[1])))
@@ -229,21 +285,22 @@ def random_packed_scene(
     )
 
 
-RANDOM_SCENE_KINDS = {"random-pile": random_pile_scene, "random-packed": random_packed_scene}
+RandomGenerator = Callable[..., Scene]
+RANDOM_SCENE_KINDS: dict[str, RandomGenerator] = {
+    "random-pile": random_pile_scene,
+    "random-packed": random_packed_scene,
+}
 """Name prefix -> generator, for scene names such as ``random-pile:3`` or ``random-packed:7:8``."""
 
 DEFAULT_RANDOM_OBJECTS = 6
 """Objects in a random scene named without a count."""
 
 
-def random_scene_from_name(name: str) -> Scene | None:
-    """The random scene a name ``random-pile:SEED[:N]`` or ``random-packed:SEED[:N]`` asks for.
-
-    Returns:
-        The generated scene, or None when ``name`` is no random-scene name.
+def parse_random_name(name: str) -> tuple[str, int, int] | None:
+    """(kind, seed, count) of ``random-pile:SEED[:N]`` or ``random-packed:SEED[:N]``; None for other names.
 
     Raises:
-        UserInputError: the prefix matches but the seed or count is not a non-negative integer.
+        UserInputError: the prefix matches but the seed or count is not an integer, or N is out of range.
 
     """
     kind, _, rest = name.partition(":")
@@ -252,7 +309,26 @@ def random_scene_from_name(name: str) -> Scene | None:
     parts = rest.split(":")
     if len(parts) > 2 or not all(p.isdigit() for p in parts) or (len(parts) == 2 and int(parts[1]) < 1):
         raise UserInputError(
-            f"random scene '{name}': expected {kind}:SEED or {kind}:SEED:N_OBJECTS (integers, N >= 1)"
+            f"random scene '{name}': expected {kind}:SEED or {kind}:SEED:N_OBJECTS "
+            f"(integers, 1 <= N <= {MAX_RANDOM_OBJECTS})"
         )
     n = int(parts[1]) if len(parts) == 2 else DEFAULT_RANDOM_OBJECTS
-    return RANDOM_SCENE_KINDS[kind](int(parts[0]), n)
+    _check_count(name, n)
+    return kind, int(parts[0]), n
+
+
+def random_scene_from_name(name: str, attempt: int = 0) -> Scene | None:
+    """Draw ``attempt`` of the scene a name ``random-pile:SEED[:N]`` / ``random-packed:SEED[:N]`` asks for.
+
+    Returns:
+        The generated scene, or None when ``name`` is no random-scene name.
+
+    Raises:
+        UserInputError: see :func:`parse_random_name`.
+
+    """
+    parsed = parse_random_name(name)
+    if parsed is None:
+        return None
+    kind, seed, n = parsed
+    return RANDOM_SCENE_KINDS[kind](seed, n, attempt=attempt)

@@ -26,7 +26,8 @@ SPHERE_EXTENT_TOLERANCE_M = 1e-3
 
 Shape = Literal["cup", "bowl", "box", "cylinder", "sphere", "ellipsoid"]
 Pattern = Literal["plain", "striped", "dotted", "checkered"]
-StrictFloat = Annotated[float, Field(strict=True)]
+StrictFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+"""A number written as a number, finite (NaN and infinity are refused with the field named)."""
 Vec3Field = Annotated[list[StrictFloat], Field(min_length=3, max_length=3)]
 
 CONTAINER_SHAPES: frozenset[str] = frozenset({"cup", "bowl"})
@@ -47,7 +48,7 @@ class ObjectSpec(BaseModel):
     pattern: Pattern = "plain"
     position: Vec3Field
     rpy_deg: Vec3Field = Field(default_factory=lambda: [0.0, 0.0, 0.0])
-    mass: Annotated[float, Field(strict=True, gt=0.0)] | None = None
+    mass: Annotated[float, Field(strict=True, gt=0.0, allow_inf_nan=False)] | None = None
 
     @field_validator("size")
     @classmethod
@@ -109,7 +110,9 @@ class Scene(BaseModel):
     description: Annotated[str, Field(strict=True)] = ""
     target: Annotated[str, Field(strict=True, min_length=1)]
     objects: Annotated[list[ObjectSpec], Field(min_length=1)]
-    drop_box_m: Annotated[float, Field(strict=True, gt=0.0, le=min(TABLE_SIZE_M))] | None = None
+    drop_box_m: (
+        Annotated[float, Field(strict=True, gt=0.0, le=min(TABLE_SIZE_M), allow_inf_nan=False)] | None
+    ) = None
     """Optional: side of a temporary square box, centred on the origin, in which the objects settle
     before it is removed (VGN-style piles); None (default) settles without a box."""
 
