@@ -6,17 +6,13 @@ import numpy as np
 import pytest
 from synthetic_rgbd import Prim, render
 
+from drivers.pybullet.depth_noise import EdgeArtifactParams, add_edge_artifacts
 from visograsp_bt.core.types import CameraIntrinsics, InstanceSegmentation
 from visograsp_bt.core.views import view_on_sphere
 from visograsp_bt.perception.amov3d import Amov3D, SkipReason
 from visograsp_bt.perception.box_metrics import box_iou
 from visograsp_bt.perception.interfaces import Detection2D, InstanceMask, KnownObject, ObjectDescription
-from visograsp_bt.perception.simulated import (
-    EdgeArtifactParams,
-    SimulatedParams,
-    add_edge_artifacts,
-    simulated_backends,
-)
+from visograsp_bt.perception.simulated import SimulatedParams, simulated_backends
 
 INTR = CameraIntrinsics.femto_mega(320, 240)
 CAN = Prim("pringles can", (200, 20, 20), (0.10, 0.08, 0.0), radius=0.037, size=(0, 0, 0.2), color_name="red")

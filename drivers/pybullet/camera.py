@@ -8,7 +8,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as pb
 
-from drivers.pybullet.depth_noise import DepthNoiseParams, apply_depth_noise
+from drivers.pybullet.depth_noise import (
+    DepthNoiseParams,
+    EdgeArtifactParams,
+    apply_depth_noise,
+    edge_artifacts,
+)
 from drivers.pybullet.rendering import Renderer, RenderSettings, render
 from visograsp_bt.core.transforms import Mat4, from_pos_quat
 from visograsp_bt.core.types import CameraIntrinsics, InstanceSegmentation, RGBDFrame
@@ -31,6 +36,8 @@ class SimCameraConfig:
             library, and gives the same pixels on every machine.
         depth_noise: add the VGN-style depth noise (off by default for determinism of tests).
         noise: the noise parameters.
+        edges: flying pixels and dropouts added after the noise (None: none; see
+            :func:`drivers.pybullet.depth_noise.edge_artifacts`).
 
     """
 
@@ -41,6 +48,7 @@ class SimCameraConfig:
     renderer: Renderer = "tiny"
     depth_noise: bool = False
     noise: DepthNoiseParams = field(default_factory=DepthNoiseParams)
+    edges: EdgeArtifactParams | None = None
 
 
 class SimCamera:
@@ -105,6 +113,8 @@ class SimCamera:
         color, depth_m, body_ids = render(self._client, T_world_camera, self._intrinsics, self._settings)
         if self._config.depth_noise:
             depth_m = apply_depth_noise(depth_m, self._rng, params=self._config.noise)
+        if self._config.edges is not None:
+            depth_m = edge_artifacts(depth_m, self._rng, params=self._config.edges)
         self._seq += 1
         known = np.isin(body_ids, np.fromiter(self._metadata, dtype=np.int32, count=len(self._metadata)))
         ids = np.where(known, body_ids, NO_INSTANCE).astype(np.int32, copy=False)

@@ -1,10 +1,11 @@
 """``visograsp bench``: every tree on every scene, several trials each, the paper's Tables I and II.
 
-``visograsp bench [--trees FILE,...] [--scenes paper|random-pile|random-packed|NAME|PATH,...] [--trials 5]
-[--seed 0] [--workers N] [--out DIR] [--resume DIR] [--random-count 8] [--record]`` plus the trial options
-of ``visograsp run`` (``--set``, ``--perception``, ``--grasp-checkpoint``, ``--depth-noise``,
-``--max-sim-time``). ``--resume DIR`` continues a bench with its stored settings; an option given with it
-must equal the stored one.
+``visograsp bench [--trees FILE,...] [--suite paper|occluded-dev|occluded-test|random |
+--scenes paper|random-pile|random-packed|NAME|PATH,...] [--trials 5] [--seed 0] [--rearrange on|off]
+[--workers N] [--out DIR] [--resume DIR] [--random-count 8] [--record]`` plus the trial options of
+``visograsp run`` (``--set``, ``--perception``, ``--perception-profile``, ``--grasp-checkpoint``,
+``--depth-noise``, ``--max-sim-time``). ``--resume DIR`` continues a bench with its stored settings; an
+option given with it must equal the stored one.
 """
 
 from __future__ import annotations
@@ -24,13 +25,14 @@ from visograsp_bt.cli.run_cmd import LOGS_DIR, add_trial_arguments, trial_option
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.bench import BenchOutcome, Job, run_bench
 from visograsp_bt.executive.bench_folder import BenchSettings, load_settings, tree_digests
-from visograsp_bt.executive.bench_report import TABLE_FILE, table_two_markdown, write_report
+from visograsp_bt.executive.bench_report import TABLE_FILE, conditions_line, table_two_markdown, write_report
 from visograsp_bt.executive.loader import load_tree
 from visograsp_bt.executive.paper_figures import PAPER_METHOD_TREES
 from visograsp_bt.executive.sim_trial_run import PROVIDED_KEYS, TrialOptions
 from visograsp_bt.scenes.random_scenes import RANDOM_SCENE_KINDS
-from visograsp_bt.scenes.resolve import resolve_scene
+from visograsp_bt.scenes.resolve import check_scene_name
 from visograsp_bt.scenes.schema import bundled_scene_names
+from visograsp_bt.scenes.suites import SUITE_NAMES, suite_scenes
 
 TREES_DIR = REPO_ROOT / "trees"
 DEFAULT_TREE_STEMS = ",".join(PAPER_METHOD_TREES.values())
@@ -51,6 +53,9 @@ SETTING_ARGS = (
     "perception",
     "grasp_checkpoint",
     "depth_noise",
+    "perception_profile",
+    "rearrange",
+    "suite",
     "max_sim_time",
     "record",
 )
@@ -74,7 +79,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "scenes each), a bundled name, random-pile:SEED[:N], or a scene file (default: paper)",
     )
     parser.add_argument(
+        "--suite",
+        choices=SUITE_NAMES,
+        help="a named suite instead of --scenes: paper, occluded-dev / occluded-test (every kind, disjoint "
+        "seeds: tune on dev, report test), random",
+    )
+    parser.add_argument(
         "--trials", type=int, help=f"trials per scene and tree (default: {BenchSettings.trials})"
+    )
+    parser.add_argument(
+        "--rearrange",
+        choices=("on", "off"),
+        help="trial k > 0 re-arranges each scene as a person would (default: on)",
     )
     parser.add_argument(
         "--seed", type=int, help=f"bench seed (default: {DEFAULT_SEED}); trial k uses seed*1000+k"
@@ -129,7 +145,7 @@ def expand_scenes(text: str, *, seed: int, random_count: int) -> tuple[str, ...]
         elif item in RANDOM_SCENE_KINDS:
             scenes += [f"{item}:{seed + i}" for i in range(random_count)]
         else:
-            resolve_scene(item)
+            check_scene_name(item)
             is_file = item not in bundled_scene_names() and Path(item).is_file()
             scenes.append(str(Path(item).resolve()) if is_file else item)
     return tuple(dict.fromkeys(scenes))
@@ -148,15 +164,23 @@ def bench_settings(args: argparse.Namespace, stored: BenchSettings | None) -> Be
         fields["trees"] = tree_files(given["trees"]) if "trees" in given else default_trees()
         if not fields["trees"]:
             raise UserInputError(f"no tree files found in {TREES_DIR}; name them with --trees")
-    if "scenes" in given or stored is None:
+    if "suite" in given:
+        if "scenes" in given or "random_count" in given:
+            raise UserInputError("--suite names the scenes; give --suite or --scenes/--random-count")
+        fields["scenes"], fields["suite"] = suite_scenes(given["suite"]), given["suite"]
+    elif "scenes" in given or stored is None:
         count = given.get("random_count", DEFAULT_RANDOM_COUNT)
         fields["scenes"] = expand_scenes(given.get("scenes", DEFAULT_SCENES), seed=seed, random_count=count)
+        fields["suite"] = None
     elif "random_count" in given:
         raise UserInputError("--random-count on a resume needs --scenes as well")
+    if "rearrange" in given or stored is None:
+        fields["rearrange"] = given.get("rearrange", "on") == "on"
     simple = {
         "trials": "trials",
         "grasp_checkpoint": "grasp_checkpoint",
         "depth_noise": "depth_noise",
+        "perception_profile": "perception_profile",
         "max_sim_time": "max_sim_time_s",
         "record": "record",
     }
@@ -176,6 +200,7 @@ def base_options(settings: BenchSettings) -> TrialOptions:
         perception=Path(settings.perception) if settings.perception else None,
         grasp_checkpoint=settings.grasp_checkpoint,
         depth_noise=settings.depth_noise,
+        perception_profile=settings.perception_profile,
         max_sim_time=settings.max_sim_time_s,
     )
     options = trial_options(
@@ -255,6 +280,7 @@ def bench_command(args: argparse.Namespace) -> int:
         print(f"visograsp: {exc}", file=sys.stderr)
         return 2
     print(table_two_markdown(tables))
+    console.print(conditions_line(tables.settings))
     console.print(
         f"bench folder: {directory} ({TABLE_FILE}, summary.png, trials.jsonl); "
         f"{outcome.finished}/{outcome.total} trials, this session {outcome.wall_time_s:.0f} s"

@@ -20,6 +20,7 @@ import numpy as np
 
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.planning.velocity_field import DEFAULT_RADIUS_M
+from visograsp_bt.scenes.resolve import SCENE_HELP
 
 DEFAULT_SEED = 0
 """Trial seed (initial-view jitter, depth noise) when ``--seed`` is not given."""
@@ -31,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sub = parser.add_subparsers(dest="field_command", metavar="ACTION")
     sub.required = True
     plot = sub.add_parser("plot", help="draw the field, occluders and trajectories (paper Fig. 3) into a PNG")
-    plot.add_argument("--scene", required=True, help="bundled scene name or scene file path")
+    plot.add_argument("--scene", required=True, help=SCENE_HELP)
     plot.add_argument("--out", required=True, help="output PNG path")
     plot.add_argument("--seed", type=int, default=DEFAULT_SEED, help="trial seed (settling)")
     plot.add_argument(
@@ -39,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     plot.set_defaults(func=_plot)
     ev = sub.add_parser("eval", help="follow the field with the simulated arm; print the scores as JSON")
-    ev.add_argument("--scene", required=True, help="bundled scene name or scene file path")
+    ev.add_argument("--scene", required=True, help=SCENE_HELP)
     ev.add_argument("--seed", type=int, default=DEFAULT_SEED, help="trial seed (initial-view jitter, noise)")
     ev.add_argument(
         "--boxes",
@@ -71,11 +72,12 @@ def _plot(args: argparse.Namespace) -> int:
         from visograsp_bt.core.types import SceneObject
         from visograsp_bt.planning.rules import decide
         from visograsp_bt.planning.velocity_field import Hemisphere, VelocityField
-        from visograsp_bt.scenes.schema import load_scene
+        from visograsp_bt.scenes.resolve import resolve_scene
 
-        scene = load_scene(args.scene)
+        scene, hidden = resolve_scene(args.scene)
         radius_m = _radius(args)
-        trial = SimTrial.create(scene, seed=args.seed)
+        trial = SimTrial.create(scene, seed=args.seed, hidden_target=hidden)
+        scene = trial.scene
         try:
             boxes = trial.referee.ground_truth_boxes()
         finally:
@@ -134,9 +136,14 @@ def _eval(args: argparse.Namespace) -> int:
         from dataclasses import replace
 
         from visograsp_bt.cli.field_eval import EvalSettings, run_field_eval
-        from visograsp_bt.scenes.schema import load_scene
+        from visograsp_bt.scenes.resolve import resolve_scene
 
-        scene = load_scene(args.scene)
+        scene, hidden = resolve_scene(args.scene)
+        if hidden:
+            raise UserInputError(
+                f"field eval: '{args.scene}' chooses its target after settling; write it to a file with "
+                "`visograsp scene generate` and pass the file"
+            )
         settings = replace(EvalSettings(), radius_m=_radius(args))
         if args.max_ticks is not None:
             if args.max_ticks < 1:

@@ -25,6 +25,8 @@ import numpy as np
 
 from visograsp_bt.core.views import INITIAL_AZIMUTH_DEG, INITIAL_ELEVATION_DEG, view_on_sphere
 from visograsp_bt.errors import UserInputError
+from visograsp_bt.perception.profiles import DEFAULT_PROFILE, PROFILES
+from visograsp_bt.scenes.resolve import SCENE_HELP
 
 PATH_ELEVATION_DEG = 60.0
 """Elevation of the views after the initial one (deg)."""
@@ -40,13 +42,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="run AMOV3D (simulated backends) over N views and score boxes against ground truth",
         description=__doc__.splitlines()[0],
     )
-    p.add_argument(
-        "--scene", required=True, help="bundled scene name (see `visograsp scenes`) or a scene file"
-    )
+    p.add_argument("--scene", required=True, help=SCENE_HELP)
     p.add_argument("--views", type=int, default=5, help="number of views along the fixed path (default 5)")
     p.add_argument("--seed", type=int, default=0, help="trial seed (initial-view jitter, noise)")
     p.add_argument(
-        "--noise", action="store_true", help="camera depth noise plus flying pixels at object edges"
+        "--noise", action="store_true", help="camera depth noise (VGN model) plus flying pixels at edges"
+    )
+    p.add_argument(
+        "--perception-profile",
+        choices=tuple(PROFILES),
+        default=DEFAULT_PROFILE,
+        help="ideal (default) or realistic: Femto Mega-class depth noise, missed small masks, eroded masks, "
+        "look-alike confusions (docs/scenes.md)",
     )
     p.add_argument(
         "--box-fit", choices=("upright", "pca"), default="upright", help="oriented-box fit (default upright)"
@@ -83,15 +90,16 @@ def view_path(center: np.ndarray, n_views: int, radius_m: float) -> list[np.ndar
 
 def evaluate(args: argparse.Namespace) -> dict[str, Any]:
     """Run the views and score the object list; returns the JSON report."""
-    from drivers.pybullet.camera import SimCameraConfig
+    from drivers.pybullet.depth_noise import EdgeArtifactParams, add_edge_artifacts
     from drivers.pybullet.scene_builder import INITIAL_VIEW_RADIUS_M, workspace_center
     from drivers.pybullet.trial import SimTrial
     from drivers.pybullet.world import SimWorldConfig
+    from visograsp_bt.executive.sim_trial_run import TrialOptions, camera_config
     from visograsp_bt.perception.config import PerceptionConfig, build_amov3d
     from visograsp_bt.perception.lifting import LiftingParams
     from visograsp_bt.perception.object_list import ObjectListParams
-    from visograsp_bt.perception.simulated import EdgeArtifactParams, add_edge_artifacts
-    from visograsp_bt.scenes.schema import load_scene
+    from visograsp_bt.perception.profiles import apply_profile, perception_profile
+    from visograsp_bt.scenes.resolve import resolve_scene
 
     if args.views < 1:
         raise UserInputError(f"--views {args.views}: must be at least 1")
@@ -100,9 +108,11 @@ def evaluate(args: argparse.Namespace) -> dict[str, Any]:
     confusions = _parse_confusions(args.confuse)
     if not 0.0 <= args.confusion_probability <= 1.0:
         raise UserInputError(f"--confusion-probability {args.confusion_probability}: must be in [0, 1]")
-    scene = load_scene(args.scene)
-    world_config = SimWorldConfig(camera=SimCameraConfig(depth_noise=args.noise))
-    trial = SimTrial.create(scene, seed=args.seed, world_config=world_config)
+    scene, hidden = resolve_scene(args.scene)
+    options = TrialOptions(seed=args.seed, depth_noise=args.noise, perception_profile=args.perception_profile)
+    world_config = SimWorldConfig(camera=camera_config(options))
+    trial = SimTrial.create(scene, seed=args.seed, world_config=world_config, hidden_target=hidden)
+    scene = trial.scene
     try:
         lifting = LiftingParams(box_fit=args.box_fit, extent_percentile=args.extent_percentile)
         config = PerceptionConfig()
@@ -117,6 +127,7 @@ def evaluate(args: argparse.Namespace) -> dict[str, Any]:
             simulated=simulated,
             amov3d=replace(config.amov3d, lifting=lifting, object_list=ObjectListParams(lifting=lifting)),
         )
+        config = apply_profile(config, perception_profile(args.perception_profile), args.seed)
         amov = build_amov3d(config, segmentation_source=trial.world.camera.last_segmentation)
         min_px = config.simulated.min_visible_px
         rng = np.random.default_rng(args.seed)
@@ -146,6 +157,7 @@ def evaluate(args: argparse.Namespace) -> dict[str, Any]:
         "views": args.views,
         "unreachable_views": unreachable,
         "noise": bool(args.noise),
+        "perception_profile": args.perception_profile,
         "box_fit": args.box_fit,
         "extent_percentile": args.extent_percentile,
         "mean_update_s": float(np.mean(seconds)) if seconds else None,

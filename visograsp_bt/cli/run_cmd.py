@@ -15,7 +15,8 @@ from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.loader import parse_set_args
 from visograsp_bt.executive.sim_trial_run import DEFAULT_TREE, TrialOptions, run_trial
 from visograsp_bt.perception.config import PerceptionConfig
-from visograsp_bt.scenes.resolve import resolve_scene
+from visograsp_bt.perception.profiles import DEFAULT_PROFILE, PROFILES
+from visograsp_bt.scenes.resolve import SCENE_HELP, resolve_scene
 
 LOGS_DIR = REPO_ROOT / "logs"
 """Default parent of run folders."""
@@ -32,19 +33,28 @@ def add_trial_arguments(parser: argparse.ArgumentParser) -> None:
         help="YAML with AMOV3D backends: vlm, detector, segmenter, grounding_dino_dir, sam2_dir, http_vlm",
     )
     parser.add_argument("--grasp-checkpoint", metavar="PATH", help="learned grasp generator checkpoint (local file)")
-    parser.add_argument("--depth-noise", action="store_true", help="simulate depth-sensor noise")
+    parser.add_argument("--depth-noise", action="store_true", help="depth-sensor noise (VGN's model)")
+    parser.add_argument(
+        "--perception-profile", choices=tuple(PROFILES),
+        help="ideal (default: noise-free depth, perfect simulated models) or realistic (Femto Mega-class "
+        "depth noise, missed small masks, eroded masks, look-alike confusions; docs/scenes.md)",
+    )
     parser.add_argument("--max-sim-time", type=float, default=TrialOptions.max_sim_time_s, help="sim-time budget (s)")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add ``run``."""
     parser = subparsers.add_parser("run", help="run one trial of a tree on a scene in simulation")
-    parser.add_argument("--scene", required=True, help="bundled name, scene file, or random-pile:SEED / random-packed:SEED")
+    parser.add_argument("--scene", required=True, help=SCENE_HELP)
     parser.add_argument("--tree", type=Path, default=DEFAULT_TREE, help="tree file (default: trees/viso_grasp.yaml)")
     parser.add_argument("--seed", type=int, default=0, help="trial seed")
     parser.add_argument("--out", type=Path, help="output folder (default: a new folder under logs/)")
     parser.add_argument("--no-record", action="store_true", help="skip the MCAP recording")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    parser.add_argument(
+        "--rearrange", type=int, metavar="SEED",
+        help="re-arrange the scene with this seed first, as bench trials k > 0 are (default: as written)",
+    )
     add_trial_arguments(parser)
     parser.set_defaults(func=run_command)
 
@@ -71,6 +81,8 @@ def trial_options(args: argparse.Namespace, *, tree: Path, seed: int, progress: 
         perception=perception_config(args.perception),
         grasp_checkpoint=args.grasp_checkpoint,
         depth_noise=args.depth_noise,
+        perception_profile=args.perception_profile or DEFAULT_PROFILE,
+        rearrange_seed=getattr(args, "rearrange", None),
         max_sim_time_s=args.max_sim_time,
         progress=progress,
         record=record,

@@ -101,7 +101,9 @@ def expand_jobs(settings: BenchSettings, base: TrialOptions, directory: Path) ->
     for tree_file, tree in zip(settings.trees, tree_names(settings.trees), strict=True):
         for scene_arg, scene in zip(settings.scenes, scene_keys(settings.scenes), strict=True):
             for k in range(settings.trials):
-                options = dataclasses.replace(base, tree=Path(tree_file), seed=trial_seed(settings.seed, k))
+                seed = trial_seed(settings.seed, k)
+                rearrange = seed if settings.rearrange and k > 0 else None
+                options = dataclasses.replace(base, tree=Path(tree_file), seed=seed, rearrange_seed=rearrange)
                 out = directory / RUNS_DIR / tree / scene / f"trial-{k}"
                 jobs.append(Job(tree, scene, k, scene_arg, options, out))
     return jobs

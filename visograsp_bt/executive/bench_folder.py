@@ -25,6 +25,7 @@ from typing import Any
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.sim_trial_run import TrialOptions
 from visograsp_bt.executive.tree_file import parse_tree_file
+from visograsp_bt.scenes.occluded import OCCLUDED_PREFIX
 from visograsp_bt.scenes.random_scenes import RANDOM_SCENE_KINDS
 from visograsp_bt.scenes.schema import bundled_scene_names
 
@@ -55,6 +56,9 @@ class BenchSettings:
         perception: AMOV3D backends file (absolute path), None for the simulated defaults.
         grasp_checkpoint: learned grasp generator checkpoint, None for the geometric generator.
         depth_noise: simulated depth-sensor noise on.
+        perception_profile: ``ideal`` or ``realistic`` (:mod:`visograsp_bt.perception.profiles`).
+        rearrange: trial k > 0 re-arranges each scene with the trial's seed (off in folders from before).
+        suite: the named suite the scenes came from (``--suite``), None for a list of scenes.
         max_sim_time_s: sim-time budget per trial (s).
         record: write each trial's ``run.mcap``.
         tree_sha256: SHA-256 of each expanded tree (:func:`tree_digests`: the file and those it includes),
@@ -70,6 +74,9 @@ class BenchSettings:
     perception: str | None = None
     grasp_checkpoint: str | None = None
     depth_noise: bool = False
+    perception_profile: str = "ideal"
+    rearrange: bool = False
+    suite: str | None = None
     max_sim_time_s: float = TrialOptions.max_sim_time_s
     record: bool = False
     tree_sha256: tuple[str, ...] = ()
@@ -142,10 +149,11 @@ def tree_names(trees: Sequence[str]) -> list[str]:
 def scene_key(scene_arg: str) -> str:
     """A scene's name in a bench (folder name and table row).
 
-    Bundled names stay as they are, ``random-pile:3`` becomes ``random-pile-3``, a file its stem.
+    Bundled names stay as they are, ``random-pile:3`` becomes ``random-pile-3`` (``occluded:behind:3``
+    ``occluded-behind-3``), a file its stem.
     """
     kind = scene_arg.partition(":")[0]
-    if kind in RANDOM_SCENE_KINDS:
+    if kind in RANDOM_SCENE_KINDS or kind == OCCLUDED_PREFIX:
         return scene_arg.replace(":", "-")
     return scene_arg if scene_arg in bundled_scene_names() else Path(scene_arg).stem
 

@@ -28,6 +28,7 @@ from visograsp_bt.executive.bench_folder import (
 from visograsp_bt.executive.metrics import SceneMetrics, TreeMetrics, scene_metrics, tree_metrics
 from visograsp_bt.executive.paper_figures import PAPER_TRIALS, paper_method_for_tree, paper_scene_index
 from visograsp_bt.executive.runner import EndReason
+from visograsp_bt.scenes.occluded import OCCLUDED_KINDS, OCCLUDED_PREFIX
 
 TABLE_FILE = "table.md"
 SUMMARY_FILE = "summary.png"
@@ -79,9 +80,12 @@ class BenchTables:
 
 
 def suite_of(scene: str) -> str:
-    """The suite of a bench scene: ``paper``, ``random-pile``, ``random-packed`` or ``custom``."""
+    """The suite of a bench scene: paper, random-pile, random-packed, occluded-KIND or custom."""
     if paper_scene_index(scene) is not None:
         return PAPER_SUITE
+    kind = scene.split("-")[1] if scene.startswith(OCCLUDED_PREFIX + "-") and scene.count("-") == 2 else ""
+    if kind in OCCLUDED_KINDS:
+        return f"{OCCLUDED_PREFIX}-{kind}"
     return next((s for s in RANDOM_SUITES if scene.startswith(s + "-")), CUSTOM_SUITE)
 
 
@@ -200,6 +204,16 @@ def machine() -> str:
     return f"{platform.platform()}, {platform.machine()}, Python {platform.python_version()}"
 
 
+def conditions_line(settings: dict[str, Any]) -> str:
+    """Suite, perception profile and trial arrangement of a bench (stated with every table)."""
+    rearranged = "re-arranged for trials k > 0" if settings.get("rearrange") else "as written in every trial"
+    depth = ", VGN depth noise" if settings.get("depth_noise") else ""
+    return (
+        f"suite: {settings.get('suite') or 'custom'}; perception profile: "
+        f"{settings.get('perception_profile', 'ideal')}{depth}; scenes {rearranged}"
+    )
+
+
 def report_markdown(tables: BenchTables) -> str:
     """The whole ``table.md``."""
     s = tables.settings
@@ -213,6 +227,7 @@ def report_markdown(tables: BenchTables) -> str:
             f"- trials: {tables.finished} of {tables.total} finished ({tables.failed} failed with an error), "
             f"{s['trials']} per scene and tree, seed {s['seed']}, sim-time budget {s['max_sim_time_s']:g} s",
             f"- total wall time: {tables.wall_time_s:.0f} s",
+            f"- {conditions_line(s)}",
             "",
             "FS: trials whose target was finally grasped; #GA: mean grasp attempts of the successful trials "
             f"({DASH} when none); GSR: successful grasps of any object / all grasp attempts. "

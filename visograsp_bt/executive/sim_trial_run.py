@@ -17,10 +17,12 @@ from typing import Any
 import numpy as np
 
 from drivers.pybullet.camera import SimCameraConfig
+from drivers.pybullet.depth_noise import FEMTO_MEGA_EDGES, FEMTO_MEGA_NOISE
 from drivers.pybullet.trial import SimTrial
 from drivers.pybullet.world import SimWorldConfig
 from visograsp_bt import REPO_ROOT
 from visograsp_bt.core.types import OrientedBox
+from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.loader import load_tree
 from visograsp_bt.executive.observers import Observer, TickInfo, TickLogger
 from visograsp_bt.executive.progress import ProgressPrinter
@@ -32,6 +34,8 @@ from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
 from visograsp_bt.grasping.geometric_generator import GeometricGraspGenerator
 from visograsp_bt.perception.config import PerceptionConfig, build_amov3d
+from visograsp_bt.perception.profiles import DEFAULT_PROFILE, apply_profile, perception_profile
+from visograsp_bt.scenes.rearrange import rearrange_scene
 from visograsp_bt.scenes.schema import Scene
 
 DEFAULT_TREE = REPO_ROOT / "trees" / "viso_grasp.yaml"
@@ -54,7 +58,10 @@ class TrialOptions:
         overrides: ``--set`` parameter overrides of the tree.
         perception: AMOV3D backends.
         grasp_checkpoint: a learned grasp generator's checkpoint (local path); the geometric one when None.
-        depth_noise: switch the simulated depth noise on.
+        depth_noise: switch the simulated depth noise on (VGN's model).
+        perception_profile: ``ideal`` or ``realistic`` (:mod:`visograsp_bt.perception.profiles`).
+        rearrange_seed: re-arrange the scene with this seed before the trial
+            (:func:`visograsp_bt.scenes.rearrange.rearrange_scene`); None: the scene as written.
         max_sim_time_s: sim-time budget of the trial (s).
         progress: print progress lines to stderr.
         record: write ``run.mcap``.
@@ -66,6 +73,8 @@ class TrialOptions:
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     grasp_checkpoint: str | None = None
     depth_noise: bool = False
+    perception_profile: str = DEFAULT_PROFILE
+    rearrange_seed: int | None = None
     max_sim_time_s: float = 240.0
     progress: bool = True
     record: bool = True
@@ -141,9 +150,28 @@ def privileged_target_boxes(trial: SimTrial, *, radius_m: float = PRIVILEGED_NEI
     return {label: box for label, box in boxes.items() if gap_m(box) <= radius_m}
 
 
+def camera_config(options: TrialOptions) -> SimCameraConfig:
+    """The wrist camera of a trial: VGN's depth noise (``depth_noise``) or the profile's sensor noise.
+
+    Raises:
+        UserInputError: an unknown profile, or ``depth_noise`` together with a noisy profile.
+
+    """
+    profile = perception_profile(options.perception_profile)
+    if profile.sensor_noise and options.depth_noise:
+        raise UserInputError(
+            f"--depth-noise and --perception-profile {profile.name} both set the depth noise; give one"
+        )
+    if profile.sensor_noise:
+        return SimCameraConfig(depth_noise=True, noise=FEMTO_MEGA_NOISE, edges=FEMTO_MEGA_EDGES)
+    return SimCameraConfig(depth_noise=options.depth_noise)
+
+
 def build_services(trial: SimTrial, options: TrialOptions) -> dict[str, Any]:
     """The services the leaves receive in ``setup`` (perception, grasp generation and fusion)."""
-    amov3d = build_amov3d(options.perception, segmentation_source=trial.world.camera.last_segmentation)
+    profile = perception_profile(options.perception_profile)
+    perception = apply_profile(options.perception, profile, options.seed)
+    amov3d = build_amov3d(perception, segmentation_source=trial.world.camera.last_segmentation)
     generator: GraspGenerator
     if options.grasp_checkpoint:
         from visograsp_bt.grasping.learned_generator import LearnedGraspGenerator
@@ -177,7 +205,9 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
     """
     t0 = time.perf_counter()
     tree = load_tree(options.tree, overrides=options.overrides, provided_keys=PROVIDED_KEYS)
-    world_config = SimWorldConfig(camera=SimCameraConfig(depth_noise=options.depth_noise))
+    world_config = SimWorldConfig(camera=camera_config(options))
+    if options.rearrange_seed is not None:
+        scene = rearrange_scene(scene, options.rearrange_seed)
     trial = SimTrial.create(scene, seed=options.seed, world_config=world_config, hidden_target=hidden_target)
     scene = trial.scene
     try:

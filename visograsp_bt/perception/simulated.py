@@ -8,13 +8,16 @@ detector agree on the same confusion in a frame, and runs repeat exactly:
 
 * label confusion: ``label_confusions`` maps a true label to what the VLM says instead ("pringles can"
   -> "red can"), with ``confusion_probability`` per instance and frame;
+* look-alike confusion: with ``lookalike_probability`` per instance and frame, an instance is named
+  (label and colour) as another visible instance of the same noun (the last word: "red cup" for a
+  "blue cup");
 * missed small masks: the detector misses instances under ``small_mask_px`` pixels with
   ``miss_small_probability``;
 * eroded masks: the segmenter erodes every mask by ``erode_px``.
 
 The VLM's reasoning answers come from :mod:`~visograsp_bt.perception.occlusion_reasoning` over the
-object list it is given, restricted to objects visible now. :func:`add_edge_artifacts` adds the
-flying pixels of real depth sensors at object edges.
+object list it is given, restricted to objects visible now. The depth sensor's own errors (noise,
+flying pixels at object edges) belong to the simulated camera (:mod:`drivers.pybullet.depth_noise`).
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from visograsp_bt.core.types import InstanceSegmentation, RGBDFrame
+from visograsp_bt.core.types import InstanceSegmentation
 from visograsp_bt.perception.box_metrics import box_iou_2d
 from visograsp_bt.perception.interfaces import (
     Detection2D,
@@ -59,6 +62,8 @@ class SimulatedParams:
         erode_px: erosion of the segmenter's masks (px).
         label_confusions: true label -> the label the VLM says instead.
         confusion_probability: probability that a confusable instance is misnamed in a frame.
+        lookalike_probability: probability that an instance is named as a visible look-alike (same
+            noun) in a frame, when there is one.
         match_min_similarity: detector: minimum label similarity between a prompt and an instance.
         box_min_iou: segmenter: minimum 2D box IoU between a detection and an instance.
         seed: RNG seed of all degradations.
@@ -72,6 +77,7 @@ class SimulatedParams:
     erode_px: int = 0
     label_confusions: Mapping[str, str] = field(default_factory=dict)
     confusion_probability: float = 0.0
+    lookalike_probability: float = 0.0
     match_min_similarity: float = 0.55
     box_min_iou: float = 0.5
     seed: int = 0
@@ -151,6 +157,18 @@ def _neighbour(instance: _InstanceGeometry, instances: Sequence[_InstanceGeometr
     return best[0] if best[1] > 0 else None
 
 
+def _lookalike(instance_id: int, labels: Mapping[int, str], seq: int, params: SimulatedParams) -> int | None:
+    """The visible instance this one is mistaken for in frame ``seq`` (same noun), or None."""
+    noun = labels[instance_id].rsplit(" ", 1)[-1]
+    alikes = sorted(
+        j for j, label in labels.items() if j != instance_id and label.rsplit(" ", 1)[-1] == noun
+    )
+    rng = _rng(params, seq, instance_id, 2)
+    if not alikes or rng.random() >= params.lookalike_probability:
+        return None
+    return alikes[int(rng.integers(len(alikes)))]
+
+
 def visible_instances(
     seg: InstanceSegmentation, params: SimulatedParams, *, relations: bool = False
 ) -> list[VisibleInstance]:
@@ -169,6 +187,10 @@ def visible_instances(
         wrong = params.label_confusions.get(said)
         if wrong is not None and _rng(params, seg.seq, i, 0).random() < params.confusion_probability:
             said = wrong
+        elif params.lookalike_probability > 0.0:
+            alike = _lookalike(i, labels, seg.seq, params)
+            if alike is not None:
+                meta, said = seg.metadata[alike], labels[alike]
         nb = _neighbour(g, instances) if relations else None
         rel = f"next to {labels[nb]}" if nb is not None else ""
         desc = ObjectDescription(said, meta.get("color", "unknown"), meta.get("pattern", "plain"), rel)
@@ -280,7 +302,7 @@ class SimulatedSegmenter:
     def segment(self, image: NDArray[np.uint8], detections: Sequence[Detection2D]) -> list[InstanceMask]:
         """One mask per detection (empty when no visible instance matches the box)."""
         seg = self.source()
-        pool = visible_instances(seg, replace(self.params, label_confusions={}))
+        pool = visible_instances(seg, replace(self.params, label_confusions={}, lookalike_probability=0.0))
         out = []
         for det in detections:
             scored = [(box_iou_2d(det.box_xyxy, v.box_xyxy), v) for v in pool]
@@ -305,35 +327,3 @@ def simulated_backends(
         SimulatedDetector(source, params=p),
         SimulatedSegmenter(source, params=p),
     )
-
-
-@dataclass(frozen=True)
-class EdgeArtifactParams:
-    """Depth artefacts at object edges that a renderer does not produce (sensor noise is the camera's).
-
-    Attributes:
-        edge_jump_m: pixels whose 3x3 neighbourhood spans more depth than this are edge pixels (m).
-        flying_pixel_probability: an edge pixel takes a random depth between its neighbours' min and max.
-        dropout_probability: fraction of all valid pixels that read invalid (0).
-
-    """
-
-    edge_jump_m: float = 0.02
-    flying_pixel_probability: float = 0.5
-    dropout_probability: float = 0.01
-
-
-def add_edge_artifacts(
-    frame: RGBDFrame, *, params: EdgeArtifactParams, rng: np.random.Generator
-) -> RGBDFrame:
-    """A copy of ``frame`` with flying pixels at depth edges (mixed foreground/background) and dropouts."""
-    d = frame.depth_m.astype(np.float64)
-    valid = np.isfinite(d) & (d > 0)
-    lo = ndimage.minimum_filter(np.where(valid, d, np.inf), size=3)
-    hi = ndimage.maximum_filter(np.where(valid, d, 0.0), size=3)
-    edge = valid & (hi - lo > params.edge_jump_m)
-    fly = edge & (rng.random(d.shape) < params.flying_pixel_probability)
-    out = d.copy()
-    out[fly] = lo[fly] + rng.random(int(fly.sum())) * (hi[fly] - lo[fly])
-    out[~valid | (rng.random(d.shape) < params.dropout_probability)] = 0.0
-    return replace(frame, depth_m=out.astype(np.float32))

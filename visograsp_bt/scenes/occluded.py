@@ -234,10 +234,11 @@ def _core_inside(rng: np.random.Generator, namer: _Namer, s: OccludedSettings) -
     )
     bowl = namer.name("bowl")
     g.objects.append(_spec(bowl, "bowl", (d, d, h), (0.0, 0.0, h / 2 + s.spawn_gap_m), s))
-    lx, ly, lz = _u(rng, 0.055, 0.075), d + _u(rng, 0.03, 0.05), _u(rng, 0.015, 0.025)
+    # the flat box lies along the view (x), so it covers the target from every 45 deg line of sight
+    lx, ly, lz = d + _u(rng, 0.03, 0.05), _u(rng, max(0.06, size[1] + 0.015), 0.075), _u(rng, 0.015, 0.025)
     lid = namer.name("box")
     z = h + 2 * s.spawn_gap_m + lz / 2
-    g.objects.append(_spec(lid, "box", (lx, ly, lz), (-_u(rng, 0.0, 0.012), 0.0, z), s))
+    g.objects.append(_spec(lid, "box", (lx, ly, lz), (0.0, 0.0, z), s))
     g.radius = max(d / 2, float(np.hypot(lx, ly)) / 2)
     g.height, g.target_top = z + lz / 2, CONTAINER_BASE_M + size[2]
     return g, "in a bowl under a flat box"
