@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pybullet as pb
 import pytest
 
@@ -78,6 +79,11 @@ def test_contract_example_is_accepted() -> None:
             "description: two objects\nlights: on\n",
             ["'lights'", "unknown field"],
         ),
+        ("size: [0.05, 0.05, 0.05]", "size: [0.05, .nan, 0.05]", ["object 1 ('blue box')", "'size'", "finite"]),
+        ("position: [0.1, 0.1, 0.026]", "position: [.inf, 0.1, 0.026]", ["object 1", "'position'", "finite"]),
+        ("rpy_deg: [0, 0, 0]", "rpy_deg: [0, -.inf, 0]", ["object 0 ('red cup')", "'rpy_deg'", "finite"]),
+        ("mass: 0.1", "mass: .nan", ["object 0 ('red cup')", "'mass'", "finite"]),
+        ("color: [0.1, 0.2, 0.9]", "color: [0.1, .nan, 0.9]", ["object 1 ('blue box')", "'color", "finite"]),
     ],
 )
 def test_bad_scene_files_name_file_object_and_field(
@@ -181,3 +187,57 @@ def test_patterns_show_in_the_rendered_image() -> None:
             pb.disconnect(client)
 
     assert spread_of_box("checkered") > 2.0 * spread_of_box("plain")
+
+
+def _spawn(scene_text: str) -> None:
+    client = pb.connect(pb.DIRECT)
+    try:
+        spawn_scene(client, parse_scene(scene_text, "overlap.yaml"))
+    finally:
+        pb.disconnect(client)
+
+
+def test_interpenetrating_objects_are_refused_naming_both_and_the_depth() -> None:
+    inside_cup = GOOD.replace("position: [0.1, 0.1, 0.026]", "position: [0.0, 0.03, 0.05]")
+    with pytest.raises(UserInputError, match=r"'red cup' and 'blue box' by \d+\.\d mm") as info:
+        _spawn(inside_cup)
+    assert "tolerance 10.0 mm" in str(info.value)
+    sunk = GOOD.replace("position: [0.1, 0.1, 0.026]", "position: [0.1, 0.1, 0.0]")
+    with pytest.raises(UserInputError, match=r"'blue box' and 'table' by 25\.0 mm"):
+        _spawn(sunk)
+
+
+def test_an_object_resting_inside_a_container_is_no_interpenetration() -> None:
+    small = GOOD.replace("size: [0.05, 0.05, 0.05]", "size: [0.04, 0.04, 0.04]")
+    _spawn(small.replace("position: [0.1, 0.1, 0.026]", "position: [0.0, 0.0, 0.028]"))
+
+
+def test_random_scene_counts_up_to_40_and_a_clear_error_above() -> None:
+    with pytest.raises(UserInputError, match="1 to 40"):
+        random_scene_from_name("random-pile:0:41")
+    with pytest.raises(UserInputError, match="1 to 40"):
+        random_packed_scene(0, 60)
+    for seed in range(3):
+        pile = random_pile_scene(seed, 40)
+        assert len({o.label for o in pile.objects}) == 40
+        assert pile.drop_box_m is not None and pile.drop_box_m <= 0.8
+        drops = [(np.array(o.position), 0.5 * np.linalg.norm(o.size)) for o in pile.objects]
+        for i, (p, r) in enumerate(drops):
+            assert abs(p[0]) + 0.06 <= pile.drop_box_m / 2 + r and abs(p[1]) <= pile.drop_box_m / 2 + r
+            for q, rq in drops[:i]:
+                assert np.linalg.norm(p - q) >= r + rq - 1e-3
+        assert len(random_packed_scene(seed, 40).objects) >= 30
+    assert random_pile_scene(3, 6) == random_scene_from_name("random-pile:3")  # earlier scenes unchanged
+
+
+def test_a_pile_that_loses_an_object_is_drawn_again(monkeypatch: pytest.MonkeyPatch) -> None:
+    from drivers.pybullet import random_check
+
+    assert random_check.checked_random_scene("random-packed:2:4") == random_packed_scene(2, 4)  # real check
+    first = random_pile_scene(5, 8)
+    monkeypatch.setattr(random_check, "_loads", lambda scene: "fell off the table" if scene == first else "")
+    again = random_check.checked_random_scene.__wrapped__("random-pile:5:8")
+    assert again == random_pile_scene(5, 8, attempt=1) != first
+    monkeypatch.setattr(random_check, "_loads", lambda scene: "fell off the table")
+    with pytest.raises(UserInputError, match="none of 20 draws"):
+        random_check.checked_random_scene.__wrapped__("random-pile:5:8")

@@ -12,8 +12,9 @@
   :attr:`DrawCheckSettings.min_unoccluded_px`) but at most :attr:`DrawCheckSettings.max_visible_fraction`
   of it, rendered with the other objects in place.
 
-An invalid draw is never returned. The referee's ground truth is used here only to accept or refuse a
-draw; the scene that comes out is an ordinary scene file.
+A candidate with too few objects (the table region filled up) or without a look-alike of the target
+is refused before any simulation. An invalid draw is never returned. The referee's ground truth is
+used here only to accept or refuse a draw; the scene that comes out is an ordinary scene file.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from dataclasses import dataclass
 from drivers.pybullet.scene_builder import GENERATED_PENETRATION_M, visibility
 from drivers.pybullet.trial import SimTrial, TrialSettings
 from visograsp_bt.errors import UserInputError
-from visograsp_bt.scenes.occluded import draw_occluded_scene
+from visograsp_bt.scenes.occluded import draw_occluded_scene, layout_problem
 from visograsp_bt.scenes.schema import Scene
 
 
@@ -95,6 +96,9 @@ class GeneratedScene:
 
 def check_draw(scene: Scene, attempt: int, settings: DrawCheckSettings) -> DrawVerdict:
     """Set the candidate up as trial 0 does and check it (see the module docstring)."""
+    problem = layout_problem(scene)
+    if problem:
+        return DrawVerdict(attempt, problem, None)
     try:
         trial = SimTrial.create(
             scene, seed=0, settings=TrialSettings(max_penetration_m=GENERATED_PENETRATION_M)

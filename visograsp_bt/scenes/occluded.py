@@ -330,6 +330,9 @@ def _distractor(
 ) -> tuple[str, Shape, tuple[float, float, float], float]:
     """(noun, shape, size, footprint radius) of an ordinary object standing upright."""
     nouns = ["cup", "bowl", "box", "can", "ball", "fruit"]
+    if noun == "block":  # a look-alike of a small block
+        side = _u(rng, 0.03, 0.045)
+        return noun, "box", (side, side, _u(rng, 0.03, side)), side / np.sqrt(2.0)
     noun = noun if noun in nouns else nouns[int(rng.integers(len(nouns)))]
     if noun == "cup":
         d = _u(rng, 0.065, 0.08)
@@ -350,24 +353,47 @@ def _distractor(
     return "fruit", "ellipsoid", (d, d * _u(rng, 0.85, 1.0), _u(rng, 0.06, 0.1)), d / 2
 
 
+def _free_spot(
+    rng: np.random.Generator, g: _Group, s: OccludedSettings, r: float
+) -> tuple[float, float] | None:
+    """A random spot for a footprint of radius ``r``, ``finger_clearance_m`` from everything placed."""
+    half = s.distractor_region_m / 2
+    for _ in range(s.place_tries):
+        x, y = _u(rng, -half + r, half - r), _u(rng, -half + r, half - r)
+        if all(np.hypot(x - cx, y - cy) >= r + cr + s.finger_clearance_m for cx, cy, cr in g.circles):
+            return x, y
+    return None
+
+
 def _add_distractors(
     rng: np.random.Generator, namer: _Namer, g: _Group, s: OccludedSettings, count: int, lookalike: str
 ) -> None:
-    half = s.distractor_region_m / 2
-    for i in range(count):
-        noun, shape, size, r = _distractor(rng, lookalike if i == 0 else None)
-        for _ in range(s.place_tries):
-            x, y = _u(rng, -half + r, half - r), _u(rng, -half + r, half - r)
-            if np.hypot(x, y) < g.radius + r + s.finger_clearance_m:
-                continue
-            if all(np.hypot(x - cx, y - cy) >= r + cr + s.finger_clearance_m for cx, cy, cr in g.circles):
-                break
-        else:
+    """Up to ``count`` upright distractors, the first a look-alike of the target (same noun)."""
+    placed, need_lookalike = 0, True
+    for _ in range(4 * count):
+        if placed == count:
+            break
+        noun, shape, size, r = _distractor(rng, lookalike if need_lookalike else None)
+        spot = _free_spot(rng, g, s, r)
+        if spot is None:
             continue
         label = namer.name(noun)
         yaw = _u(rng, -180.0, 180.0)
-        g.objects.append(_spec(label, shape, size, (x, y, size[2] / 2 + s.spawn_gap_m), s, (0.0, 0.0, yaw)))
-        g.circles.append((x, y, r))
+        xyz = (spot[0], spot[1], size[2] / 2 + s.spawn_gap_m)
+        g.objects.append(_spec(label, shape, size, xyz, s, (0.0, 0.0, yaw)))
+        g.circles.append((spot[0], spot[1], r))
+        placed, need_lookalike = placed + 1, False
+
+
+def layout_problem(scene: Scene, settings: OccludedSettings | None = None) -> str:
+    """Why a candidate breaks the generator's rules (object count, a look-alike); empty when it does not."""
+    s = settings or OccludedSettings()
+    if not s.min_objects <= len(scene.objects) <= s.max_objects:
+        return f"{len(scene.objects)} objects (not {s.min_objects}-{s.max_objects})"
+    noun = scene.target.rsplit(" ", 1)[-1]
+    if not any(o.label != scene.target and o.label.rsplit(" ", 1)[-1] == noun for o in scene.objects):
+        return "no look-alike of the target"
+    return ""
 
 
 _CORES = {"single": _core_single, "under": _core_under, "inside": _core_inside, "stacked": _core_stacked}
