@@ -79,7 +79,11 @@ def test_contract_example_is_accepted() -> None:
             "description: two objects\nlights: on\n",
             ["'lights'", "unknown field"],
         ),
-        ("size: [0.05, 0.05, 0.05]", "size: [0.05, .nan, 0.05]", ["object 1 ('blue box')", "'size'", "finite"]),
+        (
+            "size: [0.05, 0.05, 0.05]",
+            "size: [0.05, .nan, 0.05]",
+            ["object 1 ('blue box')", "'size'", "finite"],
+        ),
         ("position: [0.1, 0.1, 0.026]", "position: [.inf, 0.1, 0.026]", ["object 1", "'position'", "finite"]),
         ("rpy_deg: [0, 0, 0]", "rpy_deg: [0, -.inf, 0]", ["object 0 ('red cup')", "'rpy_deg'", "finite"]),
         ("mass: 0.1", "mass: .nan", ["object 0 ('red cup')", "'mass'", "finite"]),
