@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as pb
 
+from drivers.protocols import DeviceFault
 from drivers.pybullet.depth_noise import (
     DepthNoiseParams,
     EdgeArtifactParams,
@@ -123,6 +124,10 @@ class SimCamera:
             ids, {i: dict(self._metadata[i]) for i in present}, seq=self._seq
         )
         return RGBDFrame(color, depth_m, self._intrinsics, T_world_camera, self._clock(), self._seq)
+
+    def fault(self) -> DeviceFault | None:
+        """Return None: the simulated camera never stalls."""
+        return None
 
     def last_segmentation(self) -> InstanceSegmentation:
         """Instance ids of registered scene objects in the frame just captured (simulated detector only)."""
