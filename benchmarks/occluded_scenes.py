@@ -1,6 +1,7 @@
 """Validity and cost of the hidden-target scene generator (prints one JSON object).
 
-Run: ``.venv/bin/python -m benchmarks.occluded_scenes [--per-kind 84] [--first-seed 100] [--lines FILE]``.
+Run: ``.venv/bin/python -m benchmarks.occluded_scenes [--per-kind 84] [--first-seed 100] [--lines FILE]``
+(``--summarize FILE...`` summarises earlier ``--lines`` files).
 For every kind and seed it generates ``occluded:KIND:SEED`` as the commands do (candidate draws checked
 in simulation, :func:`drivers.pybullet.occluded_check.generate_occluded_scene`) and reports per kind:
 scenes generated, candidate draws tried, the share of candidates that load and settle (spawn without
@@ -74,13 +75,21 @@ def main() -> None:
     parser.add_argument("--first-seed", type=int, default=100)
     parser.add_argument("--kinds", default=",".join(OCCLUDED_KINDS))
     parser.add_argument("--lines", type=Path, help="append one JSON line per scene here as it finishes")
+    parser.add_argument(
+        "--summarize", type=Path, nargs="+", metavar="LINES", help="only summarise earlier --lines files"
+    )
     args = parser.parse_args()
+    if args.summarize:
+        done = [json.loads(line) for path in args.summarize for line in path.read_text().splitlines()]
+        kinds = list(dict.fromkeys(r["kind"] for r in done))
+        summary = {k: _summary([r for r in done if r["kind"] == k]) for k in kinds} | {"all": _summary(done)}
+        print(json.dumps(summary, indent=1))
+        return
     settings = DrawCheckSettings()
-    rows: dict[str, list[dict[str, Any]]] = {}
+    rows: dict[str, list[dict[str, Any]]] = {kind: [] for kind in args.kinds.split(",")}
     t0 = time.perf_counter()
-    for kind in args.kinds.split(","):
-        rows[kind] = []
-        for seed in range(args.first_seed, args.first_seed + args.per_kind):
+    for seed in range(args.first_seed, args.first_seed + args.per_kind):  # kinds interleaved
+        for kind in rows:
             row: dict[str, Any] = {"kind": kind, "seed": seed}
             try:
                 g = generate_occluded_scene(kind, seed, settings=settings)
