@@ -110,7 +110,7 @@ def main() -> None:
             if args.lines is not None:
                 with args.lines.open("a", encoding="utf-8") as f:
                     f.write(json.dumps(row) + "\n")
-    out = {kind: _summary(r) for kind, r in rows.items()}
+    out: dict[str, Any] = {kind: _summary(r) for kind, r in rows.items()}
     out["all"] = _summary([r for rs in rows.values() for r in rs])
     out["wall_s"] = round(time.perf_counter() - t0, 1)
     print(json.dumps(out, indent=1))

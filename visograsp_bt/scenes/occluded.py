@@ -75,6 +75,8 @@ class OccludedSettings:
 CONTAINER_WALL_M = 0.004
 CONTAINER_BASE_M = 0.006
 BOWL_BASE_RATIO = 0.55
+INSIDE_CLEARANCE_M = 0.02
+"""Room beside a target inside a bowl, at its equator, for a finger (12 mm) plus margin (m)."""
 """Wall and base thickness and the flare of the simulated cups and bowls
 (:class:`drivers.pybullet.objects.ShapeSettings` defaults), for the fit of what goes inside."""
 
@@ -225,8 +227,10 @@ def _core_inside(rng: np.random.Generator, namer: _Namer, s: OccludedSettings) -
         noun, shape, size = _small_solid(rng, 0.06)
         z_eq = CONTAINER_BASE_M + size[2] / 2
         wall = base + (rim - base) * z_eq / h - CONTAINER_WALL_M / 2
-        if size[2] + CONTAINER_BASE_M + 0.005 <= h and wall - size[0] / 2 >= s.finger_clearance_m * 0.8:
+        if size[2] + CONTAINER_BASE_M + 0.005 <= h and wall - size[0] / 2 >= INSIDE_CLEARANCE_M:
             break
+    else:  # the smallest block always fits
+        noun, shape, size = "block", "box", (0.03, 0.03, 0.03)
     target = namer.name(noun)
     g = _Group()
     g.objects.append(
