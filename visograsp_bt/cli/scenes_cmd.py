@@ -89,7 +89,8 @@ def list_scenes(args: argparse.Namespace) -> int:
         print(f"visograsp: {exc}", file=sys.stderr)
         return 2
     _console().print(table)
-    print("Random scenes: random-pile:SEED[:N], random-packed:SEED[:N]")
+    print("Random scenes: random-pile:SEED[:N], random-packed:SEED[:N] (N <= 40)")
+    print(f"Hidden-target scenes: occluded:KIND:SEED, KIND one of {', '.join(OCCLUDED_KINDS)}")
     return 0
 
 
