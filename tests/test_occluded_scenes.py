@@ -198,3 +198,19 @@ def test_lookalike_confusion_names_another_visible_instance_of_the_same_noun() -
         "blue cup",
         "green box",
     }
+
+
+def test_a_rearrangement_that_exposes_the_target_is_tried_again() -> None:
+    from drivers.pybullet.occluded_check import hidden_rearrangement
+
+    scene, _ = resolve_scene("occluded:packed:0")
+    exposing = rearrange_scene(scene, 2)  # turns the ring's front neighbour out of the line of sight
+    chosen, attempt = hidden_rearrangement(scene, 2, trial_seed=2)
+    assert attempt is not None and attempt >= 1 and chosen != exposing
+    trial = SimTrial.create(chosen, seed=2)
+    try:
+        camera = trial.world.camera
+        vis = visibility(trial.world.client_id, trial.spawned, camera.pose(), camera.intrinsics)
+        assert vis[scene.target].fraction <= MAX_TARGET_VISIBLE_FRACTION
+    finally:
+        trial.world.close()

@@ -25,8 +25,10 @@ from dataclasses import dataclass
 
 from drivers.pybullet.scene_builder import GENERATED_PENETRATION_M, visibility
 from drivers.pybullet.trial import SimTrial, TrialSettings
+from drivers.pybullet.world import SimWorldConfig
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.scenes.occluded import draw_occluded_scene, layout_problem
+from visograsp_bt.scenes.rearrange import rearrange_scene
 from visograsp_bt.scenes.schema import Scene
 
 
@@ -155,3 +157,55 @@ def generate_occluded_scene(
 def occluded_scene(kind: str, seed: int) -> Scene:
     """:func:`generate_occluded_scene` with the default checks, remembered within the process."""
     return generate_occluded_scene(kind, seed).scene
+
+
+MAX_REARRANGEMENTS = 8
+"""Arrangements tried for one trial before the scene is used as written."""
+
+
+def hidden_rearrangement(
+    scene: Scene,
+    seed: int,
+    *,
+    trial_seed: int,
+    world_config: SimWorldConfig | None = None,
+    max_visible_fraction: float = DrawCheckSettings.max_visible_fraction,
+) -> tuple[Scene, int | None]:
+    """The first re-arrangement of ``scene`` that still hides its target, as the experimenter checks by eye.
+
+    Each candidate (:func:`visograsp_bt.scenes.rearrange.rearrange_scene`, attempts 0, 1, ...) is set up
+    as the trial will be (``trial_seed``: the same start-view jitter) and kept when it loads and the
+    target's visible share from the start view is at most ``max_visible_fraction`` (or no more than in
+    the scene as written, for scenes that show more).
+
+    Returns:
+        The scene to use and the attempt taken; ``(scene, None)`` when no arrangement passes.
+
+    """
+
+    def shown(candidate: Scene) -> float | None:
+        try:
+            trial = SimTrial.create(candidate, seed=trial_seed, world_config=world_config)
+        except UserInputError:
+            return None
+        try:
+            camera = trial.world.camera
+            vis = visibility(
+                trial.world.client_id, trial.spawned, camera.pose(), camera.intrinsics, labels=[scene.target]
+            )
+            return vis[scene.target].fraction
+        finally:
+            trial.world.close()
+
+    limit = max_visible_fraction
+    for attempt in range(MAX_REARRANGEMENTS):
+        candidate = rearrange_scene(scene, seed, attempt=attempt)
+        fraction = shown(candidate)
+        if fraction is None:
+            continue
+        if attempt == 0 and fraction > limit:
+            written = shown(scene)
+            limit = max(limit, written if written is not None else limit)
+        if fraction <= limit:
+            return candidate, attempt
+    return scene, None

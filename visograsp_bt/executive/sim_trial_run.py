@@ -18,6 +18,7 @@ import numpy as np
 
 from drivers.pybullet.camera import SimCameraConfig
 from drivers.pybullet.depth_noise import FEMTO_MEGA_EDGES, FEMTO_MEGA_NOISE
+from drivers.pybullet.occluded_check import hidden_rearrangement
 from drivers.pybullet.trial import SimTrial
 from drivers.pybullet.world import SimWorldConfig
 from visograsp_bt import REPO_ROOT
@@ -150,6 +151,23 @@ def privileged_target_boxes(trial: SimTrial, *, radius_m: float = PRIVILEGED_NEI
     return {label: box for label, box in boxes.items() if gap_m(box) <= radius_m}
 
 
+def rearranged(
+    scene: Scene, options: TrialOptions, world_config: SimWorldConfig, *, hidden_target: bool
+) -> Scene:
+    """The scene re-arranged with ``options.rearrange_seed`` so that its target stays hidden.
+
+    Scenes whose target is chosen after settling (random piles) take the first arrangement; others
+    the first that still hides the target from this trial's start view
+    (:func:`drivers.pybullet.occluded_check.hidden_rearrangement`), or the scene as written.
+    """
+    assert options.rearrange_seed is not None
+    if hidden_target:
+        return rearrange_scene(scene, options.rearrange_seed)
+    return hidden_rearrangement(
+        scene, options.rearrange_seed, trial_seed=options.seed, world_config=world_config
+    )[0]
+
+
 def camera_config(options: TrialOptions) -> SimCameraConfig:
     """The wrist camera of a trial: VGN's depth noise (``depth_noise``) or the profile's sensor noise.
 
@@ -207,7 +225,7 @@ def run_trial(scene: Scene, options: TrialOptions, out_dir: Path | None, *, hidd
     tree = load_tree(options.tree, overrides=options.overrides, provided_keys=PROVIDED_KEYS)
     world_config = SimWorldConfig(camera=camera_config(options))
     if options.rearrange_seed is not None:
-        scene = rearrange_scene(scene, options.rearrange_seed)
+        scene = rearranged(scene, options, world_config, hidden_target=hidden_target)
     trial = SimTrial.create(scene, seed=options.seed, world_config=world_config, hidden_target=hidden_target)
     scene = trial.scene
     try:

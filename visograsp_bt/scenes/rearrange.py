@@ -139,10 +139,16 @@ def _on_table(objects: list[ObjectSpec], margin: float) -> bool:
     return all(np.all(np.abs(_footprint(o)) <= half) for o in objects)
 
 
-def rearrange_scene(scene: Scene, seed: int, settings: RearrangeSettings | None = None) -> Scene:
-    """The scene re-arranged for one trial (deterministic in ``seed``; see the module docstring)."""
+def rearrange_scene(
+    scene: Scene, seed: int, settings: RearrangeSettings | None = None, *, attempt: int = 0
+) -> Scene:
+    """The scene re-arranged for one trial (deterministic in ``seed`` and ``attempt``; module docstring).
+
+    ``attempt`` > 0 gives other arrangements for the same seed (the experimenter tries again when an
+    arrangement exposes the target, :func:`drivers.pybullet.occluded_check.hidden_rearrangement`).
+    """
     s = settings or RearrangeSettings()
-    rng = np.random.default_rng([seed, 14])
+    rng = np.random.default_rng([seed, 14] if attempt == 0 else [seed, 14, attempt])
     if scene.drop_box_m is not None:
         quarter = float(np.pi / 2.0 * int(rng.integers(1, 4)))
         objects = [_turned(o, quarter, np.zeros(2), np.zeros(2)) for o in scene.objects]
