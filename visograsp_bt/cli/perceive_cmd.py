@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from visograsp_bt.cli.checks import seed_arg
 from visograsp_bt.core.views import INITIAL_AZIMUTH_DEG, INITIAL_ELEVATION_DEG, view_on_sphere
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.perception.profiles import DEFAULT_PROFILE, PROFILES
@@ -44,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--scene", required=True, help=SCENE_HELP)
     p.add_argument("--views", type=int, default=5, help="number of views along the fixed path (default 5)")
-    p.add_argument("--seed", type=int, default=0, help="trial seed (initial-view jitter, noise)")
+    p.add_argument("--seed", type=seed_arg, default=0, help="trial seed (initial-view jitter, noise)")
     p.add_argument(
         "--noise", action="store_true", help="camera depth noise (VGN model) plus flying pixels at edges"
     )

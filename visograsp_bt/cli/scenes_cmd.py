@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from rich.console import Console
 from rich.table import Table
 
+from visograsp_bt.cli.checks import seed_arg
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.scenes.occluded import OCCLUDED_KINDS
 from visograsp_bt.scenes.resolve import SCENE_HELP, resolve_scene
@@ -57,7 +58,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "--out", type=Path, help="directory for color.png, depth.png, segmentation.png (none written without)"
     )
     show.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
-    show.add_argument("--seed", type=int, default=0, help="trial seed (initial-view jitter)")
+    show.add_argument("--seed", type=seed_arg, default=0, help="trial seed (initial-view jitter)")
     show.add_argument("--width", type=int, default=SHOW_WIDTH_PX, help="image width (px)")
     show.add_argument("--height", type=int, default=SHOW_HEIGHT_PX, help="image height (px)")
     show.set_defaults(func=show_scene)
@@ -70,7 +71,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     gen.add_argument(
         "--kind", dest="occluded_kind", choices=OCCLUDED_KINDS, help="occluded: how the target is hidden"
     )
-    gen.add_argument("--seed", type=int, default=0, help="random seed")
+    gen.add_argument("--seed", type=seed_arg, default=0, help="random seed")
     gen.add_argument("--objects", type=int, help="number of objects (pile/packed; default 6)")
     gen.add_argument("--out", type=Path, required=True, help="scene file to write (YAML)")
     gen.set_defaults(func=generate_scene)
