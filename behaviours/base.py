@@ -65,6 +65,8 @@ class ErrorCode(enum.IntEnum):
     """A motion ended with an error (collision, joint limit, trajectory)."""
     NO_OCCLUDER = 130
     """Occlusion reasoning found no plausible occluder."""
+    NOTHING_LEFT = 140
+    """Every recovery was tried (what, in the message): the tree stops instead of repeating itself."""
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""``visograsp run --scene SCENE [--tree FILE] [--seed N] [--out DIR] [--set k=v ...]``: one trial."""
+"""``visograsp run --scene SCENE [--tree FILE] [--seed N] [--out DIR] [--set k=v ...] [--live [PORT]]``."""
 
 from __future__ import annotations
 
@@ -19,8 +19,12 @@ from visograsp_bt.cli.checks import (
     positive_seconds_arg,
     seed_arg,
 )
+from visograsp_bt.cli.interrupt import SignalState, stop_on_signals
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.loader import parse_set_args
+from visograsp_bt.executive.observers import TICKS_FILE
+from visograsp_bt.executive.recorder import LiveOptions
+from visograsp_bt.executive.runner import EndReason
 from visograsp_bt.executive.sim_trial_run import DEFAULT_TREE, TrialOptions, run_trial
 from visograsp_bt.perception.config import PerceptionConfig
 from visograsp_bt.perception.profiles import DEFAULT_PROFILE, PROFILES
@@ -57,7 +61,11 @@ def add_trial_arguments(parser: argparse.ArgumentParser) -> None:
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add ``run``."""
-    parser = subparsers.add_parser("run", help="run one trial of a tree on a scene in simulation")
+    parser = subparsers.add_parser(
+        "run", help="run one trial of a tree on a scene in simulation",
+        epilog="exit codes: 0 target held, 1 not held, 2 bad input, 130 Ctrl-C, 143 SIGTERM "
+        "(after either, the arm is stopped and result.json and run.mcap are written)",
+    )
     parser.add_argument("--scene", required=True, help=SCENE_HELP)
     parser.add_argument(
         "--tree", type=Path, default=DEFAULT_TREE, help="tree file (default: trees/viso_grasp.yaml)"
@@ -71,8 +79,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "--rearrange", type=seed_arg, metavar="SEED",
         help="re-arrange the scene with this seed first, as bench trials k > 0 are (default: as written)",
     )
+    parser.add_argument(
+        "--live", nargs="?", const=str(LiveOptions.port), type=live_options, metavar="[HOST:]PORT",
+        help=f"serve the recording live to Foxglove (default {LiveOptions.host}:{LiveOptions.port})",
+    )
     add_trial_arguments(parser)
     parser.set_defaults(func=run_command)
+
+
+def live_options(text: str) -> LiveOptions:
+    """``PORT`` or ``HOST:PORT`` of ``--live``."""
+    host, _, port = text.rpartition(":")
+    try:
+        number = int(port)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected PORT or HOST:PORT, got '{text}'") from None
+    if not 0 <= number <= 65535:
+        raise argparse.ArgumentTypeError(f"port {number} outside 0..65535")
+    return LiveOptions(host=host or LiveOptions.host, port=number)
 
 
 def perception_config(path: Path | None) -> PerceptionConfig:
@@ -104,15 +128,23 @@ def trial_options(
         max_sim_time_s=args.max_sim_time,
         progress=progress,
         record=record,
+        live=getattr(args, "live", None),
     )
 
 
 def run_command(args: argparse.Namespace) -> int:
-    """Run the trial; exit 0 when the target was held, 1 when not, 2 on bad input.
+    """Run the trial; exit 0 when the target was held, 1 when not, 2 on bad input, 130/143 when interrupted.
 
     Bad input found once the run folder exists (the tree, the perception backends) removes the folder
-    again when this command created it.
+    again when this command created it. SIGTERM is handled like Ctrl-C (see
+    :mod:`visograsp_bt.cli.interrupt`): the arm is stopped and ``result.json``, ``ticks.jsonl`` and
+    ``run.mcap`` are written and closed.
     """
+    with stop_on_signals() as stop:
+        return _run(args, stop)
+
+
+def _run(args: argparse.Namespace, stop: SignalState) -> int:
     created = False
     try:
         if args.out is not None:
@@ -134,6 +166,12 @@ def run_command(args: argparse.Namespace) -> int:
             shutil.rmtree(out, ignore_errors=True)
         print(f"visograsp: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        ticks = out / TICKS_FILE
+        if created and not (ticks.is_file() and ticks.stat().st_size):  # no tick ran: nothing to keep
+            shutil.rmtree(out, ignore_errors=True)
+        print(f"visograsp: {stop.name} before the run started; nothing ran", file=sys.stderr)
+        return stop.exit_code
     summary = {
         k: getattr(result, k)
         for k in ("scene", "target", "final_success", "grasp_attempts", "grasp_successes", "abort_reason",
@@ -141,4 +179,7 @@ def run_command(args: argparse.Namespace) -> int:
     }
     print(json.dumps(summary, default=str))
     print(f"run folder: {out}", file=sys.stderr)
+    if result.end_reason == EndReason.INTERRUPTED.value:
+        print(f"visograsp: stopped by {stop.name}; the arm was stopped and the logs closed", file=sys.stderr)
+        return stop.exit_code
     return 0 if result.final_success else 1

@@ -51,6 +51,7 @@ class LeafInfo:
         writes: output port -> blackboard key (error ports included).
         params: the leaf's Params instance.
         where: position in the tree file.
+
     """
 
     path: str
@@ -75,6 +76,8 @@ class LoadedTree:
         initial_blackboard: values to write before the first tick.
         leaves: every leaf, in tree order.
         node_types: node path -> the type name used in the file (logs show these, not py_trees classes).
+        node_params: node path -> the node's validated Params instance (every node, in tree order).
+
     """
 
     path: Path
@@ -86,6 +89,7 @@ class LoadedTree:
     initial_blackboard: dict[str, Any]
     leaves: list[LeafInfo]
     node_types: dict[str, str]
+    node_params: dict[str, Any] = dataclasses.field(default_factory=dict)
 
 
 def parse_set_args(items: Sequence[str]) -> dict[str, str]:
@@ -123,6 +127,7 @@ def load_tree(
     Raises:
         TreeFileError: anything wrong with the file, with file and line.
         UserInputError: an override names an unknown parameter or has the wrong type.
+
     """
     tree_file = parse_tree_file(path)
     registry = registry or default_registry()
@@ -149,6 +154,7 @@ def load_tree(
         initial_blackboard=initial,
         leaves=builder.leaves,
         node_types=builder.node_types,
+        node_params=builder.node_params,
     )
 
 
@@ -197,6 +203,7 @@ class _Builder:
         self.overridden = set(overridden)
         self.leaves: list[LeafInfo] = []
         self.node_types: dict[str, str] = {}
+        self.node_params: dict[str, Any] = {}
         self.reads: list[_Read] = []
         self.written: set[str] = set()
 
@@ -267,6 +274,7 @@ class _Builder:
         self.node_types[path] = node.type
         label = f"{node.type} '{name}'"
         params = self.params(node, node_type, label)
+        self.node_params[path] = params
         self._check_shape(node, node_type, label)
         try:
             if node_type.kind is NodeKind.LEAF:
