@@ -117,6 +117,7 @@ def test_ctrl_c_during_start_up_gives_a_message_and_its_exit_code(tmp_path: Path
 
 def test_a_second_signal_while_stopping_is_reported_not_raised() -> None:
     stream = io.StringIO()
+    before = signal.getsignal(signal.SIGTERM)  # not SIG_DFL after another test started Ray in-process
     with stop_on_signals(stream) as state:
         with pytest.raises(StopSignal) as first:
             os.kill(os.getpid(), signal.SIGTERM)
@@ -125,4 +126,4 @@ def test_a_second_signal_while_stopping_is_reported_not_raised() -> None:
         time.sleep(0.05)
     assert str(first.value) == "SIGTERM" and state.exit_code == EXIT_TERMINATED
     assert "SIGINT again: still stopping" in stream.getvalue()
-    assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL  # restored on exit
+    assert signal.getsignal(signal.SIGTERM) == before  # restored on exit
