@@ -36,7 +36,8 @@ from visograsp_bt.executive.result import RunResult
 from visograsp_bt.executive.runner import EndReason
 from visograsp_bt.executive.sim_trial_run import CLOCKS, DEFAULT_TREE, TrialOptions, run_trial
 from visograsp_bt.perception.config import PerceptionConfig
-from visograsp_bt.scenes.resolve import resolve_scene
+from visograsp_bt.perception.profiles import DEFAULT_PROFILE, PROFILES
+from visograsp_bt.scenes.resolve import SCENE_HELP, resolve_scene
 
 LOGS_DIR = REPO_ROOT / "logs"
 """Default parent of run folders."""
@@ -55,7 +56,12 @@ def add_trial_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--grasp-checkpoint", metavar="PATH", help="learned grasp generator checkpoint (local file)"
     )
-    parser.add_argument("--depth-noise", action="store_true", help="simulate depth-sensor noise")
+    parser.add_argument("--depth-noise", action="store_true", help="depth-sensor noise (VGN's model)")
+    parser.add_argument(
+        "--perception-profile", choices=tuple(PROFILES),
+        help="ideal (default: noise-free depth, perfect simulated models) or realistic (Femto Mega-class "
+        "depth noise, missed small masks, eroded masks, look-alike confusions; docs/scenes.md)",
+    )
     parser.add_argument(
         "--max-sim-time", type=positive_seconds_arg, default=TrialOptions.max_sim_time_s,
         help="sim-time budget (s)",
@@ -69,9 +75,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         epilog="exit codes: 0 target held, 1 not held, 2 bad input, 130 Ctrl-C, 143 SIGTERM "
         "(after either, the arm is stopped and result.json and run.mcap are written)",
     )
-    parser.add_argument(
-        "--scene", help="bundled name, scene file, or random-pile:SEED / random-packed:SEED"
-    )
+    parser.add_argument("--scene", help=SCENE_HELP)
     parser.add_argument(
         "--cell", type=Path, metavar="FILE", help="run on the robot cell of this cell file (with --target)"
     )
@@ -98,6 +102,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     parser.add_argument("--overwrite", action="store_true", help="replace the finished run in --out")
     parser.add_argument("--no-record", action="store_true", help="skip the MCAP recording")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    parser.add_argument(
+        "--rearrange", type=seed_arg, metavar="SEED",
+        help="re-arrange the scene with this seed first, as bench trials k > 0 are (default: as written)",
+    )
     parser.add_argument(
         "--live", nargs="?", const=str(LiveOptions.port), type=live_options, metavar="[HOST:]PORT",
         help=f"serve the recording live to Foxglove (default {LiveOptions.host}:{LiveOptions.port})",
@@ -142,6 +150,8 @@ def trial_options(
         perception=perception_config(args.perception),
         grasp_checkpoint=args.grasp_checkpoint,
         depth_noise=args.depth_noise,
+        perception_profile=args.perception_profile or DEFAULT_PROFILE,
+        rearrange_seed=getattr(args, "rearrange", None),
         max_sim_time_s=args.max_sim_time,
         progress=progress,
         record=record,

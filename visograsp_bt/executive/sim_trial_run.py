@@ -24,6 +24,8 @@ import numpy as np
 
 from drivers.protocols import Arm, Camera, Gripper, World
 from drivers.pybullet.camera import SimCameraConfig
+from drivers.pybullet.depth_noise import FEMTO_MEGA_EDGES, FEMTO_MEGA_NOISE
+from drivers.pybullet.occluded_check import hidden_rearrangement
 from drivers.pybullet.realtime import RealtimeSimWorld
 from drivers.pybullet.trial import SimTrial
 from drivers.pybullet.world import SimWorldConfig
@@ -31,6 +33,7 @@ from drivers.safety import DryRunGripper, SafeArm, SafetyLimits
 from visograsp_bt import REPO_ROOT
 from visograsp_bt.core.types import OrientedBox
 from visograsp_bt.core.view_change import ViewCounter
+from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.clock import Clock, SimClock, WallClock
 from visograsp_bt.executive.loader import LoadedTree, load_tree
 from visograsp_bt.executive.observers import Observer, TickInfo, TickLogger
@@ -45,7 +48,9 @@ from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
 from visograsp_bt.grasping.geometric_generator import GeometricGraspGenerator
 from visograsp_bt.perception.config import PerceptionConfig, build_amov3d
+from visograsp_bt.perception.profiles import DEFAULT_PROFILE, apply_profile, perception_profile
 from visograsp_bt.planning.failure_memory import repeated_failures
+from visograsp_bt.scenes.rearrange import rearrange_scene
 from visograsp_bt.scenes.schema import Scene
 
 DEFAULT_TREE = REPO_ROOT / "trees" / "viso_grasp.yaml"
@@ -64,7 +69,10 @@ class TrialOptions:
         overrides: ``--set`` parameter overrides of the tree.
         perception: AMOV3D backends.
         grasp_checkpoint: a learned grasp generator's checkpoint (local path); the geometric one when None.
-        depth_noise: switch the simulated depth noise on.
+        depth_noise: switch the simulated depth noise on (VGN's model).
+        perception_profile: ``ideal`` or ``realistic`` (:mod:`visograsp_bt.perception.profiles`).
+        rearrange_seed: re-arrange the scene with this seed before the trial
+            (:func:`visograsp_bt.scenes.rearrange.rearrange_scene`); None: the scene as written.
         max_sim_time_s: sim-time budget of the trial (s).
         progress: print progress lines to stderr.
         record: write ``run.mcap``.
@@ -83,6 +91,8 @@ class TrialOptions:
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     grasp_checkpoint: str | None = None
     depth_noise: bool = False
+    perception_profile: str = DEFAULT_PROFILE
+    rearrange_seed: int | None = None
     max_sim_time_s: float = 240.0
     progress: bool = True
     record: bool = True
@@ -211,18 +221,54 @@ def privileged_services(trial: SimTrial, tree: LoadedTree) -> dict[str, Any]:
     return {"privileged_target_boxes": privileged_target_boxes(trial)}
 
 
+def rearranged(
+    scene: Scene, options: TrialOptions, world_config: SimWorldConfig, *, hidden_target: bool
+) -> Scene:
+    """The scene re-arranged with ``options.rearrange_seed`` so that its target stays hidden.
+
+    Scenes whose target is chosen after settling (random piles) take the first arrangement; others
+    the first that still hides the target from this trial's start view
+    (:func:`drivers.pybullet.occluded_check.hidden_rearrangement`), or the scene as written.
+    """
+    assert options.rearrange_seed is not None
+    if hidden_target:
+        return rearrange_scene(scene, options.rearrange_seed)
+    return hidden_rearrangement(
+        scene, options.rearrange_seed, trial_seed=options.seed, world_config=world_config
+    )[0]
+
+
+def camera_config(options: TrialOptions) -> SimCameraConfig:
+    """The wrist camera of a trial: VGN's depth noise (``depth_noise``) or the profile's sensor noise.
+
+    Raises:
+        UserInputError: an unknown profile, or ``depth_noise`` together with a noisy profile.
+
+    """
+    profile = perception_profile(options.perception_profile)
+    if profile.sensor_noise and options.depth_noise:
+        raise UserInputError(
+            f"--depth-noise and --perception-profile {profile.name} both set the depth noise; give one"
+        )
+    if profile.sensor_noise:
+        return SimCameraConfig(depth_noise=True, noise=FEMTO_MEGA_NOISE, edges=FEMTO_MEGA_EDGES)
+    return SimCameraConfig(depth_noise=options.depth_noise)
+
+
 def build_services(trial: SimTrial, options: TrialOptions, camera: Any = None) -> dict[str, Any]:
     """Build the services the leaves receive in ``setup`` (perception, grasp generation and fusion).
 
     Args:
         trial: the trial.
-        options: backends.
+        options: backends and perception profile.
         camera: the camera whose frames the simulated detector explains (the real-time world's
             streaming camera; the trial's camera when None).
 
     """
+    profile = perception_profile(options.perception_profile)
+    perception = apply_profile(options.perception, profile, options.seed)
     source = (camera or trial.world.camera).last_segmentation
-    amov3d = build_amov3d(options.perception, segmentation_source=source)
+    amov3d = build_amov3d(perception, segmentation_source=source)
     generator: GraspGenerator
     if options.grasp_checkpoint:
         from visograsp_bt.grasping.learned_generator import LearnedGraspGenerator
@@ -236,6 +282,19 @@ def build_services(trial: SimTrial, options: TrialOptions, camera: Any = None) -
         "grasp_buffer": GraspBuffer(generator.num_bins),
         "vlm_blocking": options.perception.vlm != "http",
     }
+
+
+def trial_clock(trial: SimTrial, options: TrialOptions) -> tuple[Clock, RealtimeSimWorld | None, Any]:
+    """Return the run's clock, the real-time world (wall clock only) and the referee for the tick thread.
+
+    On the sim clock the trial's world and referee are used as they are; on the wall clock the world
+    steps itself on its thread and the referee is called through the world's lock.
+    """
+    if options.clock == "sim":
+        return SimClock(trial.world.now_s()), None, trial.referee
+    wall = WallClock(rate=options.clock_rate)
+    realtime = RealtimeSimWorld(trial.world, wall.now_s)
+    return wall, realtime, realtime.serialised(trial.referee)
 
 
 def run_trial(
@@ -266,18 +325,13 @@ def run_trial(
     if options.clock not in CLOCKS:
         raise ValueError(f"clock must be one of {CLOCKS}, not {options.clock!r}")
     tree = load_tree(options.tree, overrides=options.overrides, provided_keys=PROVIDED_KEYS)
-    world_config = SimWorldConfig(camera=SimCameraConfig(depth_noise=options.depth_noise))
+    world_config = SimWorldConfig(camera=camera_config(options))
+    if options.rearrange_seed is not None:
+        scene = rearranged(scene, options, world_config, hidden_target=hidden_target)
     trial = SimTrial.create(scene, seed=options.seed, world_config=world_config, hidden_target=hidden_target)
     scene = trial.scene
-    realtime: RealtimeSimWorld | None = None
+    clock, realtime, referee = trial_clock(trial, options)
     try:
-        clock: Clock = SimClock(trial.world.now_s())
-        referee: Any = trial.referee
-        if options.clock == "wall":
-            wall = WallClock(rate=options.clock_rate)
-            clock = wall
-            realtime = RealtimeSimWorld(trial.world, wall.now_s)
-            referee = realtime.serialised(trial.referee)
         world = RefereedWorld(realtime or trial.world, trial.referee)
         supervisor = TrialReferee(world, referee)
         stats = _RunStats()
