@@ -26,11 +26,13 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from benchmarks.timing import median_ms
 from drivers.pybullet.trial import SimTrial
 from visograsp_bt.core.views import view_on_sphere
 from visograsp_bt.executive.observers import TickInfo
+from visograsp_bt.executive.runner import BLAS_THREADS
 from visograsp_bt.executive.sim_trial_run import TrialOptions, build_services, run_trial
 from visograsp_bt.scenes.resolve import resolve_scene
 
@@ -102,6 +104,7 @@ def parts_cpu_ms(scene_name: str = PART_SCENE) -> dict[str, float]:
         center = T0[:3, 3] + 0.5 * T0[:3, 2]
         cpu: dict[str, list[float]] = {"render": [], "amov3d": [], "generate": [], "fuse": []}
         frames = []
+        limit = threadpool_limits(limits=BLAS_THREADS, user_api="blas")  # as run_tree does
         for azimuth in np.linspace(150.0, 210.0, PART_VIEWS):
             T_world_camera = view_on_sphere(center, 0.45, 50.0, float(azimuth))
             q = world.arm.solve_ik(world.camera_pose_to_tcp(T_world_camera))
@@ -122,6 +125,7 @@ def parts_cpu_ms(scene_name: str = PART_SCENE) -> dict[str, float]:
             cpu["amov3d"].append(t1 - t0)
             cpu["generate"].append(t2 - t1)
             cpu["fuse"].append(t3 - t2)
+        limit.restore_original_limits()
         return {part: round(1e3 * float(np.median(v)), 1) for part, v in cpu.items()}
     finally:
         trial.world.close()

@@ -28,6 +28,7 @@ import py_trees
 from py_trees.behaviour import Behaviour
 from py_trees.blackboard import ActivityType, Blackboard
 from py_trees.common import Status
+from threadpoolctl import threadpool_limits
 
 from drivers.facade import device_view
 from drivers.protocols import World
@@ -48,6 +49,12 @@ SIM_TIME_DECIMALS = 9
 
 ACTIVITY_STREAM_SIZE = 100_000
 """Blackboard activity items kept per tick (the stream is cleared after every tick)."""
+
+BLAS_THREADS = 1
+"""BLAS threads while the tree runs. A tick's matrices are small (thousands of points, tens of grasps):
+a second OpenBLAS thread gains nothing on them and spins between calls on the core that physics, the
+camera or the VLM worker needs (``python -m benchmarks.loop``: grasp generation 78 against 120 ms CPU and
+AMOV3D 44 against 87 ms per frame on paper-3 with two threads; docs/performance.md)."""
 
 WRITE_ACTIVITIES = (ActivityType.WRITE.value, ActivityType.INITIALISED.value)
 """Activity items store the type's value (a string), not the enum."""
@@ -166,7 +173,10 @@ def run_tree(
         common = {**(services or {}), "world": device_view(world), "clock": clock}
         _setup_nodes(root, common, privileged_services)
         types = tree.node_types if isinstance(tree, LoadedTree) else {}
-        _loop(bt, types, world, clock, period_s, stop_when, observers, max_sim_time_s, outcome, before_tick)
+        with threadpool_limits(limits=BLAS_THREADS, user_api="blas"):
+            _loop(
+                bt, types, world, clock, period_s, stop_when, observers, max_sim_time_s, outcome, before_tick
+            )
     except KeyboardInterrupt as exc:  # also SIGTERM, see visograsp_bt.cli.interrupt
         outcome.reason, outcome.detail = EndReason.INTERRUPTED, str(exc) or "KeyboardInterrupt"
     except Exception as exc:  # noqa: BLE001 - any failure must end the run cleanly and be reported
