@@ -65,7 +65,26 @@ class CaptureFrame(Leaf):
         return self.succeed("frame captured")
 
 
-class UpdateObjectList(Leaf):
+class _CancelsBackgroundCall(Leaf):
+    """A leaf whose work runs as ``self._call`` on the worker thread: cancelled when the leaf is
+    pre-empted or the run ends, so no question or update outlives its leaf.
+    """
+
+    _call: BackgroundCall[Any] | None = None
+
+    def terminate(self, new_status: Status) -> None:
+        """Cancel the unfinished call when pre-empted."""
+        if new_status == Status.INVALID and self._call is not None:
+            self._call.cancel()
+        super().terminate(new_status)
+
+    def shutdown(self) -> None:
+        """Cancel the unfinished call (the run ends; also when setup never ran)."""
+        if self._call is not None:
+            self._call.cancel()
+
+
+class UpdateObjectList(_CancelsBackgroundCall):
     """AMOV3D on the latest frame: describe, detect, segment, lift and merge into O' (§IV-B). SUCCESS.
 
     RUNNING while the update (the VLM's description) runs off the tick thread. FAILURE
@@ -127,24 +146,9 @@ class UpdateObjectList(Leaf):
             "target known, not in view" if result.target_id is not None else "target not found yet"
         )
 
-    def terminate(self, new_status: Status) -> None:
-        """Cancel an unfinished update when pre-empted."""
-        _cancel_if_preempted(self._call, new_status)
-        super().terminate(new_status)
-
-    def shutdown(self) -> None:
-        """Cancel an unfinished update (the run ends)."""
-        call = getattr(self, "_call", None)  # None also when setup never ran
-        if call is not None:
-            call.cancel()
 
 
-def _cancel_if_preempted(call: BackgroundCall[Any] | None, new_status: Status) -> None:
-    if new_status == Status.INVALID and call is not None:
-        call.cancel()
-
-
-class _AskVlm(Leaf):
+class _AskVlm(_CancelsBackgroundCall):
     """Shared mechanics of the VLM questions: ask once per activation, RUNNING until answered."""
 
     READS = {"target_label": Port(str, "the prompt: label of the object to fetch")}
@@ -181,18 +185,6 @@ class _AskVlm(Leaf):
         except Exception as exc:  # noqa: BLE001 - a VLM fault is an error port, never a crash
             return self.fail(ErrorCode.SERVICE_UNAVAILABLE, f"VLM failed: {type(exc).__name__}: {exc}")
         return self.answered(answer, self.now_s() - self._asked_s)
-
-    def terminate(self, new_status: Status) -> None:
-        """Cancel an unanswered question when pre-empted."""
-        _cancel_if_preempted(self._call, new_status)
-        super().terminate(new_status)
-
-    def shutdown(self) -> None:
-        """Cancel an unanswered question (the run ends)."""
-        call = getattr(self, "_call", None)  # None also when setup never ran
-        if call is not None:
-            call.cancel()
-
 
 class FindOccluder(_AskVlm):
     """Ask which known object most likely hides the target (VICL + MoRE, §IV-B3); that object becomes
