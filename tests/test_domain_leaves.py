@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import pytest
 from py_trees.blackboard import Blackboard
 from py_trees.common import Status
 
@@ -31,14 +29,6 @@ from visograsp_bt.core.transforms import make_transform
 from visograsp_bt.core.types import GraspPose, GraspSet, OrientedBox, RGBDFrame, SceneObject
 from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.perception.interfaces import OccluderAnswer
-
-
-@pytest.fixture(autouse=True)
-def clean_blackboard() -> Iterator[None]:
-    Blackboard.storage.clear()
-    yield
-    Blackboard.storage.clear()
-    Blackboard.clients.clear()
 
 
 def _obj(

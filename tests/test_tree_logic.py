@@ -8,7 +8,6 @@ motion.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from types import SimpleNamespace
 from typing import Any
 
@@ -34,14 +33,6 @@ PLAIN: dict[str, Any] = {
     "CriteriaHoldAlready": "FAILURE",
     "ViewFinal": "FAILURE",
 }
-
-
-@pytest.fixture(autouse=True)
-def clean_blackboard() -> Iterator[None]:
-    Blackboard.storage.clear()
-    yield
-    Blackboard.storage.clear()
-    Blackboard.clients.clear()
 
 
 def _held(leaf: Leaf) -> Status:
