@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -62,9 +63,12 @@ def test_loss_terms_are_finite_and_backpropagate() -> None:
     out = net(pts, nrm)
     targets = {
         "baseline": torch.nn.functional.normalize(torch.randn(2, 50, 3), dim=-1),
-        "bin": torch.randint(0, 7, (2, 50)),
         "width": torch.rand(2, 50) * 0.08,
+        "grasp_w": (torch.rand(2, 50) > 0.5).float(),
+        "bins": (torch.rand(2, 50, 7) > 0.5).float(),
+        "bins_w": torch.rand(2, 50, 7),
         "graspable": (torch.rand(2, 50) > 0.5).float(),
+        "graspable_w": torch.ones(2, 50),
     }
     losses = vmf_contact_loss(out, targets)
     assert set(losses) == {"baseline_nll", "approach_ce", "width", "graspness", "total"}
@@ -76,7 +80,7 @@ def test_loss_terms_are_finite_and_backpropagate() -> None:
     assert torch.all((out["width"] > 0) & (out["width"] < net.config.max_width_m))
 
 
-def test_checkpoint_round_trip_and_inference(tmp_path) -> None:
+def test_checkpoint_round_trip_and_inference(tmp_path: Path) -> None:
     torch.manual_seed(1)
     net = VMFContactNet(NetConfig(num_bins=19, hidden=32, global_dim=64))
     path = tmp_path / "vmf_contact.pt"
@@ -96,15 +100,35 @@ def test_checkpoint_round_trip_and_inference(tmp_path) -> None:
     g = gen.generate(frame)
     assert gen.num_bins == 19 and len(g) == 64
     np.testing.assert_allclose(np.linalg.norm(g.baseline_mu, axis=1), 1.0, rtol=1e-5)
-    np.testing.assert_allclose(g.approach_scores.sum(axis=1), 1.0, rtol=1e-5)
+    assert np.all((g.approach_scores > 0.0) & (g.approach_scores < 1.0))  # per-bin probabilities
     assert np.all((g.quality >= 0.0) & (g.quality <= 1.0))
 
 
-def test_missing_or_malformed_checkpoint_names_the_file(tmp_path) -> None:
+def test_missing_or_malformed_checkpoint_names_the_file(tmp_path: Path) -> None:
     missing = tmp_path / "nope.pt"
     with pytest.raises(UserInputError, match="nope.pt"):
         LearnedGraspGenerator(str(missing))
     bad = tmp_path / "bad.pt"
     torch.save({"weights": 1}, bad)
-    with pytest.raises(UserInputError, match="bad.pt"):
+    with pytest.raises(UserInputError, match="bad.pt.*format 'none'"):
         LearnedGraspGenerator(str(bad))
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint")
+    with pytest.raises(UserInputError, match="junk.pt.*not a torch checkpoint"):
+        LearnedGraspGenerator(str(junk))
+
+
+def test_checkpoint_of_another_architecture_is_refused(tmp_path: Path) -> None:
+    """Weights of a differently sized net, stored under a config that does not match them."""
+    small = VMFContactNet(NetConfig(hidden=16, global_dim=32))
+    path = tmp_path / "mismatch.pt"
+    save_checkpoint(small, path)
+    data = torch.load(path, weights_only=True)
+    data["config"]["hidden"] = 32
+    torch.save(data, path)
+    with pytest.raises(UserInputError, match="mismatch.pt.*do not fit the architecture"):
+        LearnedGraspGenerator(str(path))
+    data["config"] = {"num_bins": 19, "channels": 3}
+    torch.save(data, path)
+    with pytest.raises(UserInputError, match="mismatch.pt.*do not fit"):
+        LearnedGraspGenerator(str(path))

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 from rich.console import Console
 
 from visograsp_bt import REPO_ROOT
+from visograsp_bt.cli.generator_arg import grasp_checkpoint_of
 from visograsp_bt.cli.run_cmd import LOGS_DIR, add_trial_arguments, trial_options
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.bench_folder import BenchSettings, load_settings, tree_digests
@@ -265,6 +266,7 @@ def bench_command(args: argparse.Namespace) -> int:
     """Run or resume the bench, write the report, print Table II; 130 when interrupted, 2 on bad input."""
     console = Console(stderr=True)
     try:
+        args.grasp_checkpoint = grasp_checkpoint_of(args)
         if args.resume is not None:
             if args.out is not None and args.out.resolve() != args.resume.resolve():
                 raise UserInputError("--out and --resume name different folders; give only --resume DIR")

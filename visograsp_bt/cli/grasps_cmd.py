@@ -1,7 +1,11 @@
 """``visograsp grasps eval``: grasp success per shape/size class in simulation, from one or more views.
 
+(``grasps data`` and ``grasps train`` live in :mod:`visograsp_bt.cli.grasps_data` and
+:mod:`visograsp_bt.cli.grasps_train`.)
+
 Each class is placed alone and next to a neighbour. Per trial the wrist camera takes the initial view
-(and, for the multi-view rows, up to two more views a little to either side), the geometric generator's
+(and, for the multi-view rows, up to two more views a little to either side), the generator's
+(``--generator geometric`` by default, or ``learned``)
 grasps are fused with RT-UMGF, attributed to the objects seen by the simulated detector, and the best
 reachable grasp on the target is executed with the grasp primitive; the referee says whether the
 target was picked up cleanly.
@@ -20,11 +24,13 @@ from drivers.grasp_execution import GraspExecution, GraspExecutionParams, GraspP
 from drivers.pybullet.scene_builder import INITIAL_VIEW_RADIUS_M, workspace_center
 from drivers.pybullet.trial import SimTrial
 from visograsp_bt.cli.checks import seed_arg
+from visograsp_bt.cli.generator_arg import add_generator_arguments, grasp_checkpoint_of
 from visograsp_bt.core.transforms import make_transform
 from visograsp_bt.core.types import OrientedBox, RGBDFrame, SceneObject, backproject_pixels
 from visograsp_bt.core.views import INITIAL_AZIMUTH_DEG, INITIAL_ELEVATION_DEG, view_on_sphere
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.grasping.fusion import UNATTRIBUTED, GraspBuffer
+from visograsp_bt.grasping.generator import GraspGenerator
 from visograsp_bt.grasping.geometric_generator import GeometricGraspGenerator
 from visograsp_bt.grasping.poses import Reachable, select_pose
 from visograsp_bt.scenes.schema import ObjectSpec, Scene, Shape
@@ -103,7 +109,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     ev.add_argument("--classes", nargs="+", default=list(CLASSES), help="classes to run (default all)")
     ev.add_argument("--seed", type=seed_arg, default=0, help="first trial seed")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
+    add_generator_arguments(ev)
     ev.set_defaults(func=run_eval)
+    from visograsp_bt.cli import grasps_data, grasps_train
+
+    grasps_data.add_parser(sub)
+    grasps_train.add_parser(sub)
 
 
 def make_scene(cls: str, layout: str, trial: int, rng: np.random.Generator) -> Scene:
@@ -165,7 +176,7 @@ def _reachable(trial: SimTrial, backoff_m: float) -> Reachable:
 
 
 def run_trial(
-    scene: Scene, seed: int, n_views: int, gen: GeometricGraspGenerator
+    scene: Scene, seed: int, n_views: int, gen: GraspGenerator
 ) -> tuple[bool | None, float, float]:
     """Fuse ``n_views`` views, execute the best reachable target grasp; (success or None, q*, kappa*)."""
     trial = SimTrial.create(scene, seed=seed)
@@ -220,9 +231,11 @@ def run_trial(
         trial.world.close()
 
 
-def evaluate(classes: list[str], trials: int, views: list[int], seed: int) -> dict[str, object]:
-    """Run every class x layout x view count; the per-class and overall figures."""
-    gen = GeometricGraspGenerator()
+def evaluate(
+    classes: list[str], trials: int, views: list[int], seed: int, gen: GraspGenerator | None = None
+) -> dict[str, object]:
+    """Run every class x layout x view count with ``gen`` (default geometric); the figures."""
+    gen = gen or GeometricGraspGenerator()
     results: dict[str, dict[str, ClassResult]] = {}
     records: list[dict[str, object]] = []
     for cls in classes:
@@ -277,7 +290,14 @@ def run_eval(args: argparse.Namespace) -> int:
             raise UserInputError(f"--classes: unknown class(es) {unknown}; known: {list(CLASSES)}")
         if args.trials < 1 or any(v < 1 for v in args.views):
             raise UserInputError("--trials and --views must be at least 1")
-        result = evaluate(args.classes, args.trials, args.views, args.seed)
+        checkpoint = grasp_checkpoint_of(args)
+        gen: GraspGenerator = GeometricGraspGenerator()
+        if checkpoint:
+            from visograsp_bt.grasping.learned_generator import LearnedGraspGenerator
+
+            gen = LearnedGraspGenerator(checkpoint)
+        result = evaluate(args.classes, args.trials, args.views, args.seed, gen)
+        result["generator"] = {"name": "learned" if checkpoint else "geometric", "checkpoint": checkpoint}
     except UserInputError as err:
         print(f"visograsp: {err}", file=sys.stderr)
         return 2

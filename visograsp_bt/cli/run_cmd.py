@@ -27,6 +27,7 @@ from visograsp_bt.cli.checks import (
     positive_seconds_arg,
     seed_arg,
 )
+from visograsp_bt.cli.generator_arg import add_generator_arguments, grasp_checkpoint_of
 from visograsp_bt.cli.interrupt import SignalState, stop_on_signals
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.executive.loader import parse_set_args
@@ -53,9 +54,7 @@ def add_trial_arguments(parser: argparse.ArgumentParser) -> None:
         "--perception", type=Path, metavar="FILE",
         help="YAML with AMOV3D backends: vlm, detector, segmenter, grounding_dino_dir, sam2_dir, http_vlm",
     )
-    parser.add_argument(
-        "--grasp-checkpoint", metavar="PATH", help="learned grasp generator checkpoint (local file)"
-    )
+    add_generator_arguments(parser)
     parser.add_argument("--depth-noise", action="store_true", help="depth-sensor noise (VGN's model)")
     parser.add_argument(
         "--perception-profile", choices=tuple(PROFILES),
@@ -148,7 +147,7 @@ def trial_options(
         seed=seed,
         overrides=parse_set_args(args.overrides),
         perception=perception_config(args.perception),
-        grasp_checkpoint=args.grasp_checkpoint,
+        grasp_checkpoint=grasp_checkpoint_of(args),
         depth_noise=args.depth_noise,
         perception_profile=args.perception_profile or DEFAULT_PROFILE,
         rearrange_seed=getattr(args, "rearrange", None),

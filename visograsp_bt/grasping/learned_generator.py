@@ -1,8 +1,10 @@
 """A vMF-Contact-style learned grasp generator: per-point baseline vMF, approach bins, width, graspness.
 
-The network (a PointNet-style backbone, paper §IV-D uses PointNeXt-B) predicts for every point a
-contact grasp: mu from a normalised 3-vector, kappa = exp(.) clamped, K approach-bin logits, width
-and graspness. Training data and weights are not shipped; a checkpoint is loaded from a local file.
+The network (a small PointNet++-style backbone in plain torch; paper §IV-D uses PointNeXt-B) predicts
+for every point a contact grasp: mu from a normalised 3-vector, kappa = exp(.) clamped, K approach-bin
+logits (each bin's chance that an approach along it works), width and graspness. It is trained on
+physics-labelled simulation data (:mod:`visograsp_bt.grasping.learning`); a checkpoint is a local
+file (``models/vmf_contact.pt`` is shipped, see ``models/MODEL_CARD.md``).
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -24,6 +27,12 @@ from visograsp_bt.grasping.pointcloud import CloudParams, in_roi, surface_cloud
 
 LOG_4PI = math.log(4.0 * math.pi)
 
+CHECKPOINT_FORMAT = "visograsp-vmf-contact/2"
+"""Format tag of :func:`save_checkpoint` (version 2: kNN local features, per-bin logits)."""
+
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "models" / "vmf_contact.pt"
+"""The shipped checkpoint, loaded by ``--generator learned`` without ``--grasp-checkpoint``."""
+
 
 @dataclass(frozen=True)
 class NetConfig:
@@ -33,31 +42,73 @@ class NetConfig:
         num_bins: K approach bins.
         hidden: width of the per-point features.
         global_dim: width of the max-pooled scene feature.
+        local_k: neighbours of each point in the two set-abstraction stages.
+        dilation: the second stage takes every ``dilation``-th of the ``local_k * dilation`` nearest
+            points (a wider neighbourhood at the same cost).
         log_kappa_min: lower clamp of log kappa.
         log_kappa_max: upper clamp of log kappa.
         max_width_m: widths are predicted in (0, max_width_m).
+        scale_m: point coordinates are divided by this before the network (m).
 
     """
 
     num_bins: int = NUM_APPROACH_BINS
     hidden: int = 128
     global_dim: int = 256
+    local_k: int = 16
+    dilation: int = 4
     log_kappa_min: float = -2.0
     log_kappa_max: float = 8.0
     max_width_m: float = ROBOTIQ_2F85_STROKE_M
+    scale_m: float = 0.05
+
+
+def knn_indices(points: torch.Tensor, k: int, dilation: int = 1) -> torch.Tensor:
+    """(B, N, k) indices of each point's nearest neighbours (itself first), every ``dilation``-th."""
+    d = torch.cdist(points, points)
+    n = min(points.shape[1], k * dilation)
+    return d.topk(n, dim=-1, largest=False).indices[..., ::dilation][..., :k]
+
+
+def gather(features: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """(B, N, k, C) features of the neighbours ``index`` (B, N, k) from ``features`` (B, N, C)."""
+    B, N, k = index.shape
+    flat = index.reshape(B, N * k, 1).expand(-1, -1, features.shape[-1])
+    return features.gather(1, flat).reshape(B, N, k, features.shape[-1])
+
+
+class SetAbstraction(nn.Module):
+    """A PointNet++ grouping stage at full resolution: MLP on (relative position, own and neighbour
+    features) over the kNN group, max-pooled (Qi et al. 2017, with kNN in place of ball query).
+    """
+
+    def __init__(self, in_dim: int, out_dim: int) -> None:
+        """Layers from ``in_dim`` features per point to ``out_dim``."""
+        super().__init__()
+        self.mlp = nn.Sequential(
+            nn.Linear(3 + 2 * in_dim, out_dim), nn.ReLU(), nn.Linear(out_dim, out_dim), nn.ReLU()
+        )
+
+    def forward(self, points: torch.Tensor, features: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+        """(B, N, out_dim) features of each point's neighbourhood."""
+        rel = gather(points, index) - points[:, :, None, :]
+        own = features[:, :, None, :].expand(-1, -1, index.shape[-1], -1)
+        return self.mlp(torch.cat([rel, own, gather(features, index)], dim=-1)).max(dim=2).values
 
 
 class VMFContactNet(nn.Module):
-    """PointNet-style backbone with vMF-Contact's per-point output heads."""
+    """PointNet++-style backbone (two kNN stages + global feature) with vMF-Contact's output heads."""
 
     def __init__(self, config: NetConfig = NetConfig()) -> None:
         """Build the layers for ``config``."""
         super().__init__()
         self.config = config
         h, g = config.hidden, config.global_dim
-        self.local = nn.Sequential(nn.Linear(6, h), nn.ReLU(), nn.Linear(h, h), nn.ReLU())
-        self.globl = nn.Sequential(nn.Linear(h, g), nn.ReLU())
-        self.fuse = nn.Sequential(nn.Linear(h + g, h), nn.ReLU(), nn.Linear(h, h), nn.ReLU())
+        self.embed = nn.Sequential(nn.Linear(6, h // 2), nn.ReLU())
+        self.sa1 = SetAbstraction(h // 2, h)
+        self.sa2 = SetAbstraction(h, h)
+        self.globl = nn.Sequential(nn.Linear(2 * h, g), nn.ReLU())
+        self.fuse = nn.Sequential(nn.Linear(2 * h + g, h), nn.ReLU(), nn.Linear(h, h), nn.ReLU())
         self.head = nn.Linear(h, 3 + 1 + config.num_bins + 1 + 1)
 
     def forward(self, points: torch.Tensor, normals: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -73,9 +124,13 @@ class VMFContactNet(nn.Module):
 
         """
         c = self.config
-        f = self.local(torch.cat([points, normals], dim=-1))
-        gfeat = self.globl(f).max(dim=1, keepdim=True).values.expand(-1, f.shape[1], -1)
-        out = self.head(self.fuse(torch.cat([f, gfeat], dim=-1)))
+        x = points / c.scale_m
+        f0 = self.embed(torch.cat([x, normals], dim=-1))
+        f1 = self.sa1(x, f0, knn_indices(x, c.local_k))
+        f2 = self.sa2(x, f1, knn_indices(x, c.local_k, c.dilation))
+        local = torch.cat([f1, f2], dim=-1)
+        gfeat = self.globl(local).max(dim=1, keepdim=True).values.expand(-1, local.shape[1], -1)
+        out = self.head(self.fuse(torch.cat([local, gfeat], dim=-1)))
         K = c.num_bins
         return {
             "mu": F.normalize(out[..., 0:3], dim=-1),
@@ -107,8 +162,12 @@ class LossWeights:
 
     baseline: float = 1.0
     approach: float = 1.0
-    width: float = 10.0
+    width: float = 1.0
     graspness: float = 1.0
+
+
+def _weighted_mean(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    return (values * weights).sum() / weights.sum().clamp(min=1e-6)
 
 
 def vmf_contact_loss(
@@ -117,38 +176,59 @@ def vmf_contact_loss(
     *,
     weights: LossWeights = LossWeights(),
 ) -> dict[str, torch.Tensor]:
-    """vMF-Contact's training loss.
+    """vMF-Contact's training loss: vMF NLL of the baseline, per-bin approach classification, width
+    regression and graspness, each a weighted mean over the points that carry that target.
 
     Args:
         outputs: the network's outputs (see :meth:`VMFContactNet.forward`).
-        targets: ``baseline`` (B, N, 3) unit, ``bin`` (B, N) long, ``width`` (B, N) m,
-            ``graspable`` (B, N) float in {0, 1}; baseline, bin and width only count where graspable.
+        targets: ``baseline`` (B, N, 3) unit and ``width`` (B, N) m with their weight ``grasp_w``
+            (B, N); ``bins`` (B, N, K) in [0, 1] (does an approach along bin k work) with weight
+            ``bins_w`` (B, N, K); ``graspable`` (B, N) in {0, 1} with weight ``graspable_w`` (B, N).
+            A weight of 0 marks a point (or bin) without that target.
         weights: weights of the terms in the total.
 
     Returns:
         The terms and their weighted ``total``.
 
     """
-    pos = targets["graspable"] > 0.5
-    n_pos = pos.sum().clamp(min=1)
-    nll = (vmf_nll(outputs["mu"], outputs["kappa"], targets["baseline"]) * pos).sum() / n_pos
-    ce = F.cross_entropy(outputs["bin_logits"][pos], targets["bin"][pos], reduction="sum") / n_pos
-    wl = (F.smooth_l1_loss(outputs["width"], targets["width"], reduction="none") * pos).sum() / n_pos
-    gl = F.binary_cross_entropy_with_logits(outputs["graspness_logit"], targets["graspable"])
+    gw = targets["grasp_w"]
+    nll = _weighted_mean(vmf_nll(outputs["mu"], outputs["kappa"], targets["baseline"]), gw)
+    ce = _weighted_mean(
+        F.binary_cross_entropy_with_logits(outputs["bin_logits"], targets["bins"], reduction="none"),
+        targets["bins_w"],
+    )
+    wl = _weighted_mean(
+        F.smooth_l1_loss(outputs["width"] / 0.01, targets["width"] / 0.01, reduction="none"), gw
+    )
+    gl = _weighted_mean(
+        F.binary_cross_entropy_with_logits(
+            outputs["graspness_logit"], targets["graspable"], reduction="none"
+        ),
+        targets["graspable_w"],
+    )
     total = weights.baseline * nll + weights.approach * ce + weights.width * wl + weights.graspness * gl
     return {"baseline_nll": nll, "approach_ce": ce, "width": wl, "graspness": gl, "total": total}
 
 
-def save_checkpoint(model: VMFContactNet, path: str | Path) -> None:
-    """Write the model's configuration and state dict to ``path``."""
-    torch.save({"config": asdict(model.config), "state_dict": model.state_dict()}, Path(path))
+def save_checkpoint(model: VMFContactNet, path: str | Path, meta: dict[str, Any] | None = None) -> None:
+    """Write the format tag, the model's configuration, its state dict and ``meta`` (training facts)."""
+    torch.save(
+        {
+            "format": CHECKPOINT_FORMAT,
+            "config": asdict(model.config),
+            "state_dict": model.state_dict(),
+            "meta": meta or {},
+        },
+        Path(path),
+    )
 
 
 def load_checkpoint(path: str | Path, device: str = "cpu") -> VMFContactNet:
     """Read a checkpoint written by :func:`save_checkpoint` from a local file.
 
     Raises:
-        UserInputError: the file is missing or is not such a checkpoint.
+        UserInputError: the file is missing, is not such a checkpoint, has another format version or
+            weights that do not fit the stored architecture.
 
     """
     p = Path(path)
@@ -156,10 +236,24 @@ def load_checkpoint(path: str | Path, device: str = "cpu") -> VMFContactNet:
         raise UserInputError(f"grasp model checkpoint '{p}': file not found")
     try:
         data = torch.load(p, map_location=device, weights_only=True)
+    except Exception as err:  # torch raises pickle, zip and runtime errors for foreign files
+        raise UserInputError(
+            f"grasp model checkpoint '{p}': not a torch checkpoint ({type(err).__name__})"
+        ) from err
+    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+        got = data.get("format", "none") if isinstance(data, dict) else type(data).__name__
+        raise UserInputError(
+            f"grasp model checkpoint '{p}': format '{got}', expected '{CHECKPOINT_FORMAT}' "
+            "(retrain with `visograsp grasps train`)"
+        )
+    try:
         model = VMFContactNet(NetConfig(**data["config"]))
         model.load_state_dict(data["state_dict"])
-    except (KeyError, TypeError, RuntimeError, EOFError, ValueError) as err:
-        raise UserInputError(f"grasp model checkpoint '{p}': not a VMFContactNet checkpoint ({err})") from err
+    except (KeyError, TypeError, RuntimeError, ValueError) as err:
+        first = str(err).strip().splitlines()[0]
+        raise UserInputError(
+            f"grasp model checkpoint '{p}': weights do not fit the architecture ({first})"
+        ) from err
     return model.to(device).eval()
 
 
@@ -177,7 +271,7 @@ class LearnedParams:
 
     """
 
-    max_points: int = 4096
+    max_points: int = 2048
     min_graspness: float = 0.5
     max_grasps: int = 512
     roi_margin_m: float = 0.02
@@ -219,13 +313,11 @@ class LearnedGraspGenerator:
         ok = (graspness >= p.min_graspness) & in_roi(cloud.points, roi, p.roi_margin_m)
         idx = np.flatnonzero(ok)
         idx = idx[np.argsort(-graspness[idx])[: p.max_grasps]]
-        logits = out["bin_logits"][idx]
-        bins = np.exp(logits - logits.max(axis=1, keepdims=True))
         return GraspSet(
             contacts=cloud.points[idx],
             baseline_mu=out["mu"][idx],
             kappa=out["kappa"][idx],
-            approach_scores=bins / bins.sum(axis=1, keepdims=True),
+            approach_scores=1.0 / (1.0 + np.exp(-out["bin_logits"][idx])),
             widths=out["width"][idx],
             quality=graspness[idx],
         )

@@ -1,0 +1,167 @@
+"""Learned grasps: physics-labelled data (tiny), per-point targets, a few training steps, CLI errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from visograsp_bt.cli import main
+from visograsp_bt.core.types import CameraIntrinsics
+from visograsp_bt.core.views import view_on_sphere
+from visograsp_bt.grasping.learned_generator import LearnedGraspGenerator, LearnedParams, NetConfig
+from visograsp_bt.grasping.learning.shards import load_dataset, read_shard, write_manifest, write_shard
+from visograsp_bt.grasping.learning.targets import TargetParams, view_targets
+from visograsp_bt.grasping.learning.train import TrainSettings, split, train
+from visograsp_bt.grasping.synthetic import Box, render_depth
+
+K = 19
+
+
+def synthetic_view(rng: np.random.Generator, n: int = 300) -> dict[str, np.ndarray]:
+    """A view of n points on a 4 cm cube's two sides with one good and one bad candidate."""
+    side = rng.integers(0, 2, size=n)
+    pts = np.column_stack(
+        [
+            np.where(side == 0, -0.02, rng.uniform(-0.02, 0.02, n)),
+            np.where(side == 1, -0.02, rng.uniform(-0.02, 0.02, n)),
+            rng.uniform(0.005, 0.04, n),
+        ]
+    ).astype(np.float32)
+    nrm = np.zeros((n, 3), np.float32)
+    nrm[side == 0, 0] = -1.0
+    nrm[side == 1, 1] = -1.0
+    good, bad = int(np.flatnonzero(side == 0)[0]), int(np.flatnonzero(side == 1)[0])
+    return {
+        "points": pts,
+        "normals": nrm,
+        "T_world_camera": np.eye(4, dtype=np.float32),
+        "point_index": np.array([good, bad], np.int32),
+        "baseline": np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], np.float32),
+        "width": np.array([0.04, 0.01], np.float32),
+        "bin": np.array([0, 3], np.int16),
+        "source": np.array([0, 2], np.int8),
+        "success": np.array([True, False]),
+        "executed": np.array([True, True]),
+        "geo_point_index": np.array([good], np.int32),
+        "geo_baseline": np.array([[1.0, 0.0, 0.0]], np.float32),
+        "geo_width": np.array([0.045], np.float32),
+        "geo_approach": np.full((1, K), 0.8, np.float32),
+        "geo_quality": np.array([0.9], np.float32),
+    }
+
+
+def test_targets_spread_physics_labels_and_the_teacher() -> None:
+    view = synthetic_view(np.random.default_rng(0))
+    t = view_targets(view, TargetParams(radius_m=0.006))
+    good, bad = view["point_index"]
+    assert t["graspable"][good] == 1.0 and t["graspable_w"][good] == 1.0
+    assert t["graspable"][bad] == 0.0 and t["graspable_w"][bad] == 1.0
+    assert t["grasp_w"][good] == 1.0 and t["width"][good] == np.float32(0.04)  # physics beats the teacher
+    assert t["bins"][good, 0] == 1.0 and t["bins_w"][good, 0] == 1.0
+    assert t["bins"][bad, 3] == 0.0 and t["bins_w"][bad, 3] == 1.0
+    assert t["bins"][good, 5] == np.float32(0.8) and t["bins_w"][good, 5] == np.float32(0.25)
+    far = np.linalg.norm(view["points"] - view["points"][good], axis=1) > 0.02
+    far &= np.linalg.norm(view["points"] - view["points"][bad], axis=1) > 0.02
+    assert np.all(t["graspable"][far] == 0.0) and np.all(t["graspable_w"][far] == np.float32(0.2))
+
+
+def test_a_few_training_steps_write_a_loadable_checkpoint(tmp_path: Path) -> None:
+    rng = np.random.default_rng(1)
+    data = tmp_path / "data"
+    data.mkdir()
+    for i in range(3):
+        write_shard(data / f"s{i}.npz", f"scene-{i}", i, [synthetic_view(rng), synthetic_view(rng)])
+    manifest = write_manifest(data, {"test": True}, {})
+    assert manifest["totals"]["candidates"] == 12 and manifest["totals"]["successes"] == 6
+    views = load_dataset(data)
+    train_names, val_names = split([s for s, _ in views], 5)
+    assert val_names and train_names and not (train_names & val_names)
+    tiny = NetConfig(hidden=16, global_dim=32, local_k=8, dilation=2)
+    settings = TrainSettings(epochs=2, batch=2, save_every=1, net=tiny)
+    ckpt = tmp_path / "net.pt"
+    torch.manual_seed(0)
+    torch.set_num_threads(1)  # the CI machine's cores are shared
+    history = train(views, ckpt, settings, meta={"test": 1})
+    assert len(history["epochs"]) == 2 and history["best_epoch"] in (1, 2)
+    assert np.isfinite(history["epochs"][-1]["train"]["total"])
+    assert history["epochs"][-1]["val"]["total"] > 0.0
+    assert (tmp_path / "net.last.pt").is_file() and (tmp_path / "net.history.json").is_file()
+    gen = LearnedGraspGenerator(str(ckpt), params=LearnedParams(min_graspness=0.0, max_grasps=16))
+    frame = render_depth(
+        [Box((0.0, 0.0), (0.05, 0.05, 0.06))],
+        CameraIntrinsics.femto_mega(320, 240),
+        view_on_sphere([0.0, 0.0, 0.03], 0.45, 45.0, 180.0),
+    )
+    g = gen.generate(frame)
+    assert len(g) == 16 and np.all(np.isfinite(g.kappa))
+
+
+def test_grasps_data_tiny_scene_labels_in_physics_and_resumes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "d"
+    argv = [
+        "grasps",
+        "data",
+        "--out",
+        str(out),
+        "--scenes",
+        "isolated:box-small:3",
+        "--views",
+        "1",
+        "--geometric",
+        "2",
+        "--perturbed",
+        "1",
+        "--random",
+        "1",
+    ]
+    assert main(argv) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    shard = manifest["shards"][0]
+    assert shard["scene"] == "isolated:box-small:3" and shard["views"] == 1
+    assert (
+        1 <= shard["candidates"] <= 4 and manifest["totals"]["successes"] >= 1
+    )  # the best geometric grasp lifts
+    _, views = read_shard(out / shard["file"])
+    v = views[0]
+    assert v["points"].shape[1] == 3 and len(v["success"]) == shard["candidates"]
+    assert np.all(v["point_index"] < len(v["points"]))
+    capsys.readouterr()
+    assert main(argv) == 2  # existing shard, no --resume
+    assert "--resume" in capsys.readouterr().err
+    assert main([*argv, "--resume"]) == 0
+    assert "0 scene(s) to label" in capsys.readouterr().err
+
+
+def test_cli_refuses_bad_data_and_mismatched_checkpoints(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["grasps", "train", "--data", str(tmp_path), "--out", str(tmp_path / "x.pt")]) == 2
+    assert "manifest.json" in capsys.readouterr().err
+    bad = tmp_path / "bad.pt"
+    torch.save({"format": "something-else/1", "state_dict": {}}, bad)
+    code = main(
+        [
+            "grasps",
+            "eval",
+            "--generator",
+            "learned",
+            "--grasp-checkpoint",
+            str(bad),
+            "--classes",
+            "box-small",
+            "--trials",
+            "1",
+            "--views",
+            "1",
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "bad.pt" in err and "something-else/1" in err and "Traceback" not in err
+    assert main(["grasps", "data", "--out", str(tmp_path / "o"), "--scenes", "isolated:nope:1"]) == 2
+    assert "isolated:CLASS:SEED" in capsys.readouterr().err
