@@ -12,7 +12,14 @@ import torch
 from visograsp_bt.cli import main
 from visograsp_bt.core.types import CameraIntrinsics
 from visograsp_bt.core.views import view_on_sphere
+from visograsp_bt.errors import UserInputError
 from visograsp_bt.grasping.learned_generator import LearnedGraspGenerator, LearnedParams, NetConfig
+from visograsp_bt.grasping.learning.calibration import (
+    SuccessCalibration,
+    executed_records,
+    fit_calibration,
+    reliability,
+)
 from visograsp_bt.grasping.learning.shards import load_dataset, read_shard, write_manifest, write_shard
 from visograsp_bt.grasping.learning.targets import TargetParams, view_targets
 from visograsp_bt.grasping.learning.train import TrainSettings, split, train
@@ -165,3 +172,29 @@ def test_cli_refuses_bad_data_and_mismatched_checkpoints(
     assert code == 2 and "bad.pt" in err and "something-else/1" in err and "Traceback" not in err
     assert main(["grasps", "data", "--out", str(tmp_path / "o"), "--scenes", "isolated:nope:1"]) == 2
     assert "isolated:CLASS:SEED" in capsys.readouterr().err
+
+
+def test_calibration_fit_round_trip_and_reliability(tmp_path: Path) -> None:
+    rng = np.random.default_rng(2)
+    q, kappa = rng.uniform(0.0, 1.0, 200), rng.uniform(0.0, 60.0, 200)
+    success = rng.uniform(size=200) < 0.2 + 0.7 * q  # success depends on q only
+    records = [
+        {"q": float(a), "kappa": float(b), "success": bool(c)}
+        for a, b, c in zip(q, kappa, success, strict=True)
+    ]
+    records.append({"q": 0.0, "kappa": 0.0, "success": None})  # no grasp: not an executed grasp
+    qs, ks, ss = executed_records(records)
+    assert len(ss) == 200
+    cal = fit_calibration(qs, ks, ss, source="synthetic")
+    assert cal.coef_q > 1.0 and abs(cal.coef_log_kappa) < cal.coef_q
+    p = cal.probability(np.array([0.1, 0.9]), np.array([10.0, 10.0]))
+    assert p[0] < 0.45 < 0.75 < p[1]
+    cal.save(tmp_path / "c.json")
+    assert SuccessCalibration.load(tmp_path / "c.json") == cal
+    rows = reliability(qs, ks, ss, cal, n_bins=4)
+    assert sum(r["n"] for r in rows) == 200 and all(
+        r["ci_lo"] <= r["success_rate"] <= r["ci_hi"] for r in rows
+    )
+    (tmp_path / "bad.json").write_text('{"format": "x"}')
+    with pytest.raises(UserInputError, match="bad.json"):
+        SuccessCalibration.load(tmp_path / "bad.json")

@@ -111,10 +111,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     add_generator_arguments(ev)
     ev.set_defaults(func=run_eval)
-    from visograsp_bt.cli import grasps_data, grasps_train
+    from visograsp_bt.cli import grasps_calibrate, grasps_data, grasps_train
 
     grasps_data.add_parser(sub)
     grasps_train.add_parser(sub)
+    grasps_calibrate.add_parser(sub)
 
 
 def make_scene(cls: str, layout: str, trial: int, rng: np.random.Generator) -> Scene:

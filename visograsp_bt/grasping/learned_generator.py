@@ -19,6 +19,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from visograsp_bt import REPO_ROOT
 from visograsp_bt.core.types import GraspSet, OrientedBox, RGBDFrame
 from visograsp_bt.errors import UserInputError
 from visograsp_bt.grasping.generator import NUM_APPROACH_BINS
@@ -30,7 +31,7 @@ LOG_4PI = math.log(4.0 * math.pi)
 CHECKPOINT_FORMAT = "visograsp-vmf-contact/2"
 """Format tag of :func:`save_checkpoint` (version 2: kNN local features, per-bin logits)."""
 
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "models" / "vmf_contact.pt"
+DEFAULT_CHECKPOINT = REPO_ROOT / "models" / "vmf_contact.pt"
 """The shipped checkpoint, loaded by ``--generator learned`` without ``--grasp-checkpoint``."""
 
 

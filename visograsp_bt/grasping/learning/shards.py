@@ -99,7 +99,19 @@ def shard_counts(views: list[View]) -> dict[str, Any]:
 
 
 def write_manifest(out_dir: Path, settings: dict[str, Any], skipped: dict[str, str]) -> dict[str, Any]:
-    """Rebuild ``manifest.json`` from the shards present; returns it."""
+    """Rebuild ``manifest.json`` from the shards present; returns it.
+
+    ``settings`` (one invocation's options) is appended to the ``runs`` of an existing manifest unless
+    it is there already, so a resumed folder lists every invocation that wrote to it.
+    """
+    runs: list[dict[str, Any]] = []
+    if (out_dir / MANIFEST).is_file():
+        try:
+            runs = list(json.loads((out_dir / MANIFEST).read_text()).get("runs", []))
+        except (OSError, ValueError, AttributeError):
+            runs = []
+    if settings not in runs:
+        runs.append(settings)
     shards = []
     totals: dict[str, Any] = {"views": 0, "points": 0, "candidates": 0, "executed": 0, "successes": 0}
     per = {name: {"candidates": 0, "successes": 0} for name in SOURCE_NAMES}
@@ -120,7 +132,7 @@ def write_manifest(out_dir: Path, settings: dict[str, Any], skipped: dict[str, s
     totals["success_rate"] = totals["successes"] / totals["candidates"] if totals["candidates"] else 0.0
     manifest = {
         "format": FORMAT,
-        "settings": settings,
+        "runs": runs,
         "shards": shards,
         "totals": totals,
         "per_source": per,

@@ -66,8 +66,8 @@ def view_targets(view: View, params: TargetParams = TargetParams()) -> Targets:
     d_pos = np.where(success[None, :], d, np.inf)
     pos = np.isfinite(d_pos).any(axis=1)
 
-    graspable: NDArray[np.float32] = pos.astype(np.float32)
-    graspable_w: NDArray[np.float32] = near_any.astype(np.float32)
+    graspable = np.asarray(pos, dtype=np.float32)
+    graspable_w = np.asarray(near_any, dtype=np.float32)
     far_c = ~np.isfinite(_near(pts, cand, params.background_radius_m)).any(axis=1)
     far_g = ~np.isfinite(_near(pts, geo, params.background_radius_m)).any(axis=1)
     graspable_w[far_c & far_g] = params.background_weight
