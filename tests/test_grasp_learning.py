@@ -50,7 +50,7 @@ def synthetic_view(rng: np.random.Generator, n: int = 300) -> dict[str, np.ndarr
         "baseline": np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], np.float32),
         "width": np.array([0.04, 0.01], np.float32),
         "bin": np.array([0, 3], np.int16),
-        "source": np.array([0, 2], np.int8),
+        "source": np.array([0, 0], np.int8),
         "success": np.array([True, False]),
         "executed": np.array([True, True]),
         "geo_point_index": np.array([good], np.int32),
@@ -71,6 +71,9 @@ def test_targets_spread_physics_labels_and_the_teacher() -> None:
     assert t["bins"][good, 0] == 1.0 and t["bins_w"][good, 0] == 1.0
     assert t["bins"][bad, 3] == 0.0 and t["bins_w"][bad, 3] == 1.0
     assert t["bins"][good, 5] == np.float32(0.8) and t["bins_w"][good, 5] == np.float32(0.25)
+    view["source"] = np.array([0, 2], np.int8)  # a failed random grasp labels its bin, not its point
+    t = view_targets(view, TargetParams(radius_m=0.006))
+    assert t["graspable_w"][bad] == 0.0 and t["bins_w"][bad, 3] == 1.0
     far = np.linalg.norm(view["points"] - view["points"][good], axis=1) > 0.02
     far &= np.linalg.norm(view["points"] - view["points"][bad], axis=1) > 0.02
     assert np.all(t["graspable"][far] == 0.0) and np.all(t["graspable_w"][far] == np.float32(0.2))
@@ -198,3 +201,19 @@ def test_calibration_fit_round_trip_and_reliability(tmp_path: Path) -> None:
     (tmp_path / "bad.json").write_text('{"format": "x"}')
     with pytest.raises(UserInputError, match="bad.json"):
         SuccessCalibration.load(tmp_path / "bad.json")
+
+
+def test_generator_flag_picks_the_shipped_checkpoint_or_refuses(tmp_path: Path) -> None:
+    import argparse
+
+    from visograsp_bt.cli.generator_arg import grasp_checkpoint_of
+    from visograsp_bt.grasping.learned_generator import DEFAULT_CHECKPOINT
+
+    ns = argparse.Namespace
+    assert grasp_checkpoint_of(ns(generator=None, grasp_checkpoint=None)) is None
+    assert grasp_checkpoint_of(ns(generator="geometric", grasp_checkpoint=None)) is None
+    assert grasp_checkpoint_of(ns(generator="learned", grasp_checkpoint=None)) == str(DEFAULT_CHECKPOINT)
+    with pytest.raises(UserInputError, match="needs --generator learned"):
+        grasp_checkpoint_of(ns(generator="geometric", grasp_checkpoint=str(DEFAULT_CHECKPOINT)))
+    with pytest.raises(UserInputError, match="file not found"):
+        grasp_checkpoint_of(ns(generator="learned", grasp_checkpoint=str(tmp_path / "none.pt")))

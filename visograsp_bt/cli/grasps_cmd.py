@@ -53,6 +53,9 @@ CLASSES: dict[str, tuple[Shape, tuple[float, float, float]]] = {
 NEIGHBOUR_SPEC: tuple[Shape, tuple[float, float, float]] = ("box", (0.05, 0.05, 0.08))
 """The object placed next to the target in the pair scenes."""
 
+LAYOUTS: tuple[str, ...] = ("alone", "pair")
+"""The target alone, or beside a neighbour."""
+
 PAIR_OFFSETS_M: tuple[tuple[float, float], ...] = ((0.0, 0.11), (0.11, 0.0), (0.0, -0.11))
 """Neighbour position relative to the target, cycled over trials (beside, behind, other side)."""
 
@@ -107,6 +110,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "--views", type=int, nargs="+", default=[1, 3], help="numbers of fused views (default 1 3)"
     )
     ev.add_argument("--classes", nargs="+", default=list(CLASSES), help="classes to run (default all)")
+    ev.add_argument(
+        "--layouts", nargs="+", choices=LAYOUTS, default=list(LAYOUTS), help="alone, pair (default both)"
+    )
     ev.add_argument("--seed", type=seed_arg, default=0, help="first trial seed")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     add_generator_arguments(ev)
@@ -233,14 +239,19 @@ def run_trial(
 
 
 def evaluate(
-    classes: list[str], trials: int, views: list[int], seed: int, gen: GraspGenerator | None = None
+    classes: list[str],
+    trials: int,
+    views: list[int],
+    seed: int,
+    gen: GraspGenerator | None = None,
+    layouts: tuple[str, ...] | list[str] = LAYOUTS,
 ) -> dict[str, object]:
     """Run every class x layout x view count with ``gen`` (default geometric); the figures."""
     gen = gen or GeometricGraspGenerator()
     results: dict[str, dict[str, ClassResult]] = {}
     records: list[dict[str, object]] = []
     for cls in classes:
-        for layout in ("alone", "pair"):
+        for layout in layouts:
             for t in range(trials):
                 trial_seed = seed + t
                 scene = make_scene(cls, layout, t, np.random.default_rng(trial_seed))
@@ -297,7 +308,7 @@ def run_eval(args: argparse.Namespace) -> int:
             from visograsp_bt.grasping.learned_generator import LearnedGraspGenerator
 
             gen = LearnedGraspGenerator(checkpoint)
-        result = evaluate(args.classes, args.trials, args.views, args.seed, gen)
+        result = evaluate(args.classes, args.trials, args.views, args.seed, gen, args.layouts)
         result["generator"] = {"name": "learned" if checkpoint else "geometric", "checkpoint": checkpoint}
     except UserInputError as err:
         print(f"visograsp: {err}", file=sys.stderr)

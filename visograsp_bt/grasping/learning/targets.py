@@ -2,9 +2,13 @@
 
 From one labelled view (see :mod:`visograsp_bt.grasping.learning.shards`):
 
-* graspness: 1 at points within ``radius_m`` of a candidate that succeeded in physics; 0 where only
-  failed candidates lie that close (weight 1); 0 with weight ``background_weight`` at points that
-  no candidate and no geometric grasp came near (the generator found no contact there); else none.
+* graspness: 1 at points within ``radius_m`` of a candidate that succeeded in physics; 0 where a
+  failed *geometric* candidate lies that close and no success (weight 1: the generator's own best guess
+  failed there); 0 with weight ``background_weight`` at points that no candidate and no geometric grasp
+  came near (the generator found no contact there); else none. A failed perturbed or random grasp
+  says little about its point (another baseline, width or approach may work there): it labels only
+  its approach bin. (Letting every failure mark its point 0, the first version, left graspness
+  unlearnable: validation AUC 0.48 after 40 epochs.)
 * baseline (vMF NLL) and width: from the nearest successful candidate within ``radius_m`` (weight 1),
   else from the geometric generator's nearest grasp within ``radius_m`` (weight ``teacher_weight``:
   a dense but unverified estimate).
@@ -20,7 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from visograsp_bt.grasping.learning.shards import View
+from visograsp_bt.grasping.learning.shards import SOURCE_NAMES, View
+
+GEOMETRIC_SOURCE = SOURCE_NAMES.index("geometric")
 
 Targets = dict[str, NDArray[np.float32]]
 
@@ -62,9 +68,10 @@ def view_targets(view: View, params: TargetParams = TargetParams()) -> Targets:
     geo = pts[view["geo_point_index"]] if len(view["geo_point_index"]) else np.zeros((0, 3), np.float32)
     d = _near(pts, cand, params.radius_m)
     dg = _near(pts, geo, params.radius_m)
-    near_any = np.isfinite(d).any(axis=1)
     d_pos = np.where(success[None, :], d, np.inf)
     pos = np.isfinite(d_pos).any(axis=1)
+    geo_failed = (~success) & (view["source"] == GEOMETRIC_SOURCE)
+    near_any = pos | np.isfinite(np.where(geo_failed[None, :], d, np.inf)).any(axis=1)
 
     graspable = np.asarray(pos, dtype=np.float32)
     graspable_w = np.asarray(near_any, dtype=np.float32)

@@ -4,9 +4,10 @@ Views are split by shard (scene) into a fixed validation part (CRC32 of the shar
 ``val_every``), so no scene is in both. One step is one view (all its points, centred on their mean,
 turned by a random angle about world z: the approach bins are defined from world "down", so such a
 turn leaves the bin targets unchanged); gradients are accumulated over ``batch`` views. Adam with a
-cosine learning-rate decay. After every epoch the validation losses and the graspness figures on the
-physics-labelled points (accuracy at 0.5, ROC AUC) are recorded; the best epoch by validation loss is
-kept at the output path, the latest every ``save_every`` epochs beside it.
+cosine learning-rate decay. After every epoch the validation losses and the graspness figures
+(accuracy at 0.5, ROC AUC, on the points with a graspness target: physics labels and background) are
+recorded; the best epoch by validation loss is kept at the output path, the latest every
+``save_every`` epochs beside it.
 """
 
 from __future__ import annotations
@@ -74,7 +75,7 @@ class Sample:
     normals: torch.Tensor
     targets: dict[str, torch.Tensor]
     labelled: torch.Tensor
-    """Points with a physics label of graspness (weight 1)."""
+    """Points with a graspness target (physics-labelled, or background nothing came near)."""
 
 
 def split(shards: list[str], val_every: int) -> tuple[set[str], set[str]]:
@@ -97,7 +98,7 @@ def make_sample(shard: str, view: View, params: TargetParams) -> Sample:
         torch.from_numpy(pts - pts.mean(axis=0)),
         torch.from_numpy(view["normals"].astype(np.float32)),
         {k: torch.from_numpy(v) for k, v in t.items()},
-        torch.from_numpy(t["graspable_w"] >= 1.0),
+        torch.from_numpy(t["graspable_w"] > 0.0),
     )
 
 
@@ -126,7 +127,7 @@ def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
 
 @torch.no_grad()
 def evaluate(model: VMFContactNet, samples: list[Sample], loss: LossWeights) -> dict[str, float]:
-    """Mean losses over ``samples`` and graspness accuracy/AUC on the physics-labelled points."""
+    """Mean losses over ``samples`` and graspness accuracy/AUC on the points with a graspness target."""
     model.eval()
     sums: dict[str, float] = {}
     scores, labels = [], []
@@ -258,7 +259,7 @@ def plot_history(history: dict[str, Any], path: Path) -> None:
             epochs, [e["val"].get("graspness_acc", float("nan")) for e in history["epochs"]], label="accuracy"
         )
         ax.legend()
-    ax.set_title("validation graspness (physics-labelled points)")
+    ax.set_title("validation graspness (points with a target)")
     ax.set_xlabel("epoch")
     fig.suptitle(f"VMFContactNet: {history['train_views']} train / {history['val_views']} validation views")
     fig.tight_layout()
