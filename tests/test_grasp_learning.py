@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -181,7 +182,7 @@ def test_calibration_fit_round_trip_and_reliability(tmp_path: Path) -> None:
     rng = np.random.default_rng(2)
     q, kappa = rng.uniform(0.0, 1.0, 200), rng.uniform(0.0, 60.0, 200)
     success = rng.uniform(size=200) < 0.2 + 0.7 * q  # success depends on q only
-    records = [
+    records: list[dict[str, Any]] = [
         {"q": float(a), "kappa": float(b), "success": bool(c)}
         for a, b, c in zip(q, kappa, success, strict=True)
     ]
