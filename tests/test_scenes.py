@@ -245,3 +245,34 @@ def test_a_pile_that_loses_an_object_is_drawn_again(monkeypatch: pytest.MonkeyPa
     monkeypatch.setattr(random_check, "_loads", lambda scene: "fell off the table")
     with pytest.raises(UserInputError, match="none of 20 draws"):
         random_check.checked_random_scene.__wrapped__("random-pile:5:8")
+
+
+def test_a_settled_scene_sleeps_until_something_touches_it() -> None:
+    client = pb.connect(pb.DIRECT)
+    try:
+        pb.setGravity(0, 0, -9.81, physicsClientId=client)
+        spawned = spawn_scene(client, parse_scene(GOOD))
+        assert settle(client, spawned).at_rest
+        box = spawned.body_ids["blue box"]
+
+        def pose() -> tuple[float, ...]:
+            position, orientation = pb.getBasePositionAndOrientation(box, physicsClientId=client)
+            return tuple(position) + tuple(orientation)
+
+        for _ in range(5):  # the forced sleep takes hold within a step
+            pb.stepSimulation(physicsClientId=client)
+        rested = pose()
+        for _ in range(60):
+            pb.stepSimulation(physicsClientId=client)
+        assert pose() == rested  # asleep: not even a resting contact's creep
+        ball = pb.createMultiBody(
+            baseMass=0.5,
+            baseCollisionShapeIndex=pb.createCollisionShape(pb.GEOM_SPHERE, radius=0.02, physicsClientId=client),
+            basePosition=[0.11, 0.1, 0.1],
+            physicsClientId=client,
+        )
+        for _ in range(240):
+            pb.stepSimulation(physicsClientId=client)
+        assert ball >= 0 and pose() != rested  # the falling ball woke the box and pushed it
+    finally:
+        pb.disconnect(client)

@@ -282,6 +282,12 @@ def settle(client_id: int, spawned: SpawnedScene, *, settings: SettleSettings | 
             f"scene '{spawned.scene.name}': object(s) {', '.join(repr(f) for f in fallen)} "
             "fell off the table while the scene settled; move them (field 'position') onto the table"
         )
+    if at_rest:
+        # At rest now, each body would fall asleep after Bullet's 2 s deactivation time anyway; putting it
+        # to sleep at once saves those 2 s of solver work at every trial's start (about 4 ms per physics
+        # step on paper-3, docs/performance.md). Touching a sleeping body wakes it as before.
+        for b in spawned.body_ids.values():
+            pb.changeDynamics(b, -1, activationState=pb.ACTIVATION_STATE_SLEEP, physicsClientId=client_id)
     moved = {
         label: float(
             np.linalg.norm(
