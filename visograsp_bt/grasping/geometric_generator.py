@@ -421,8 +421,12 @@ class GeometricGraspGenerator:
         mid = contacts.points + half * d + 0.5 * p.band_height_m * up
         qi, pj = _pairs(tree, mid, float(np.hypot(half + p.band_half_width_m, 0.5 * p.band_height_m)))
         rel = search.points[pj] - contacts.points[qi]
-        t = np.einsum("ij,ij->i", rel, d[qi])
         lat = np.einsum("ij,ij->i", rel, e[qi])
+        # Every test below needs the point within the band's half width (or the ray's radius) of the
+        # vertical plane through the contact along d: about 1 in 8 of the sphere's points.
+        slab = np.flatnonzero(np.abs(lat) < max(p.band_half_width_m, p.ray_radius_m))
+        qi, pj, rel, lat = qi[slab], pj[slab], rel[slab], lat[slab]
+        t = np.einsum("ij,ij->i", rel, d[qi])
         vert = np.einsum("ij,ij->i", rel, up[qi])
         m = len(contacts)
         # Observed opposite: nearest point on the ray cylinder whose normal leaves along d.
