@@ -257,6 +257,10 @@ def _pairs(
     return found["i"].astype(np.int64), found["j"].astype(np.int64)
 
 
+BIN_TEST_GRASPS = 8
+"""Grasps whose approach bins are tested together (keeps the per-bin temporaries in cache)."""
+
+
 class GeometricGraspGenerator:
     """Antipodal contact grasps with approach bins, quality and kappa from one frame (no weights)."""
 
@@ -637,27 +641,40 @@ class GeometricGraspGenerator:
             & ((x_all >= ho_all) | behind_face)
             & (x_all * x_all + radial * radial <= reach * reach)
         )
-        pj, qi = np.nonzero(near)
-        x, ho = x_all[pj, qi][:, None], half_open[qi][:, None]
-        ru, rs = rel_u[pj, qi][:, None].astype(np.float32), rel_s[pj, qi][:, None].astype(np.float32)
-        z = ru * cos_t + rs * sin_t - np.float32(g.tcp_depth_m)
-        y = ru * sin_t - rs * cos_t
-        slab = (x >= ho) & (x <= ho + g.finger_thickness_m + e)
-        finger = slab & (np.abs(y) <= 0.5 * g.finger_width_m + e) & (z <= g.tip_m + e) & (z >= g.palm_face_m)
-        palm = (
-            (x <= g.palm_half_x_m + e)
-            & (np.abs(y) <= g.palm_half_y_m + e)
-            & (z < g.palm_face_m)
-            & (z >= g.palm_face_m - g.palm_checked_depth_m - e)
-        )
-        camera = (
-            (np.abs(x - cam_c[0]) <= cam_h[0] + e)
-            & (np.abs(np.abs(y) - abs(cam_c[1])) <= cam_h[1] + e)
-            & (np.abs(z - cam_c[2]) <= cam_h[2] + e)
-        )
-        hit_q, hit_k = np.nonzero(finger | palm | camera)
-        hits = np.bincount(qi[hit_q] * K + hit_k, minlength=len(c) * K).reshape(len(c), K)
-        return ((hits == 0) & self._above_table(center, mu, r, s, half_open, cos_t, sin_t)).astype(np.float64)
+        # Grasp-major pairs, a few grasps at a time: the (pairs, K) temporaries then stay in cache, and each
+        # grasp's pairs are contiguous, so "any point hits bin k" is one OR-reduction per grasp.
+        qi, pj = np.nonzero(near.T)
+        hits = np.zeros((len(c), K), dtype=bool)
+        tcp = np.float32(g.tcp_depth_m)
+        bounds = np.searchsorted(qi, np.arange(0, len(c) + BIN_TEST_GRASPS, BIN_TEST_GRASPS))
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+            if a == b:
+                continue
+            q, pp = qi[a:b], pj[a:b]
+            x, ho = x_all[pp, q][:, None], half_open[q][:, None]
+            ru, rs = rel_u[pp, q][:, None].astype(np.float32), rel_s[pp, q][:, None].astype(np.float32)
+            z = ru * cos_t
+            z += rs * sin_t
+            z -= tcp
+            y = ru * sin_t
+            y -= rs * cos_t
+            abs_y = np.abs(y)
+            slab = (x >= ho) & (x <= ho + g.finger_thickness_m + e)
+            hit = slab & (abs_y <= 0.5 * g.finger_width_m + e) & (z <= g.tip_m + e) & (z >= g.palm_face_m)
+            hit |= (  # palm
+                (x <= g.palm_half_x_m + e)
+                & (abs_y <= g.palm_half_y_m + e)
+                & (z < g.palm_face_m)
+                & (z >= g.palm_face_m - g.palm_checked_depth_m - e)
+            )
+            hit |= (  # camera
+                (np.abs(x - cam_c[0]) <= cam_h[0] + e)
+                & (np.abs(abs_y - abs(cam_c[1])) <= cam_h[1] + e)
+                & (np.abs(z - cam_c[2]) <= cam_h[2] + e)
+            )
+            starts = np.flatnonzero(np.r_[True, q[1:] != q[:-1]])
+            hits[q[starts]] = np.logical_or.reduceat(hit, starts, axis=0)
+        return (~hits & self._above_table(center, mu, r, s, half_open, cos_t, sin_t)).astype(np.float64)
 
     def _above_table(
         self,
