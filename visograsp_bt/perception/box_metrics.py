@@ -55,7 +55,17 @@ def separated(a: OrientedBox, b: OrientedBox) -> bool:
     intersection is 0; :func:`intersection_volume_m3` skips the sampling for them.
     """
     Ra, Rb = a.R_world_box, b.R_world_box
-    crosses = np.cross(Ra.T[:, None, :], Rb.T[None, :, :]).reshape(9, 3)
+    u, v = Ra.T[:, None, :], Rb.T[None, :, :]
+    # The 9 edge cross products, written out: np.cross's values (same products and differences) without
+    # its per-call overhead, which dominated this test.
+    crosses = np.stack(
+        [
+            u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1],
+            u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2],
+            u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0],
+        ],
+        axis=-1,
+    ).reshape(9, 3)
     axes = np.vstack([Ra.T, Rb.T, crosses])
     reach_a = np.abs(axes @ Ra) @ (0.5 * a.extent_m)
     reach_b = np.abs(axes @ Rb) @ (0.5 * b.extent_m)
@@ -63,15 +73,40 @@ def separated(a: OrientedBox, b: OrientedBox) -> bool:
     return bool(np.any(gap > reach_a + reach_b))
 
 
-def intersection_volume_m3(a: OrientedBox, b: OrientedBox, cells: int = IOU_GRID_CELLS) -> float:
-    """Estimated volume of ``a ∩ b`` (m^3): the mean of the two one-sided grid estimates."""
+def intersection_volume_m3(
+    a: OrientedBox, b: OrientedBox, cells: int = IOU_GRID_CELLS, *, grids: BoxGrids | None = None
+) -> float:
+    """Estimated volume of ``a ∩ b`` (m^3): the mean of the two one-sided grid estimates.
+
+    ``grids`` reuses the grid points of boxes compared many times (same values).
+    """
     if vector_norm(a.center_world - b.center_world) > 0.5 * (
         vector_norm(a.extent_m) + vector_norm(b.extent_m)
     ) or separated(a, b):
         return 0.0
-    in_b = _fraction_inside(b, box_grid_points(a, cells)) * a.volume_m3
-    in_a = _fraction_inside(a, box_grid_points(b, cells)) * b.volume_m3
+    grids = grids or BoxGrids(cells)
+    in_b = _fraction_inside(b, grids.of(a)) * a.volume_m3
+    in_a = _fraction_inside(a, grids.of(b)) * b.volume_m3
     return 0.5 * (in_a + in_b)
+
+
+class BoxGrids:
+    """The :func:`box_grid_points` of boxes that are compared many times (one O' update), each computed once.
+
+    Boxes are told apart by identity; the cache keeps a reference to each, so an id is not reused while
+    the cache lives. Create one per batch of comparisons.
+    """
+
+    def __init__(self, cells: int = IOU_GRID_CELLS) -> None:
+        self.cells = cells
+        self._grids: dict[int, tuple[OrientedBox, NDArray[np.float64]]] = {}
+
+    def of(self, box: OrientedBox) -> NDArray[np.float64]:
+        """The box's grid points (computed on first use)."""
+        hit = self._grids.get(id(box))
+        if hit is None:
+            hit = self._grids[id(box)] = (box, box_grid_points(box, self.cells))
+        return hit[1]
 
 
 def box_iou(a: OrientedBox, b: OrientedBox, cells: int = IOU_GRID_CELLS) -> float:
@@ -81,10 +116,13 @@ def box_iou(a: OrientedBox, b: OrientedBox, cells: int = IOU_GRID_CELLS) -> floa
     return float(inter / union) if union > 0.0 else 0.0
 
 
-def overlap_of_smaller(a: OrientedBox, b: OrientedBox, cells: int = IOU_GRID_CELLS) -> float:
+def overlap_of_smaller(
+    a: OrientedBox, b: OrientedBox, cells: int = IOU_GRID_CELLS, *, grids: BoxGrids | None = None
+) -> float:
     """Intersection volume divided by the smaller box's volume, in [0, 1] (1 when one box holds the other)."""
     smaller = min(a.volume_m3, b.volume_m3)
-    return float(min(1.0, intersection_volume_m3(a, b, cells) / smaller)) if smaller > 0.0 else 0.0
+    inter = intersection_volume_m3(a, b, cells, grids=grids) if smaller > 0.0 else 0.0
+    return float(min(1.0, inter / smaller)) if smaller > 0.0 else 0.0
 
 
 def box_iou_2d(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> float:

@@ -40,7 +40,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from visograsp_bt.core.types import OrientedBox, SceneObject
-from visograsp_bt.perception.box_metrics import intersection_volume_m3, overlap_of_smaller, vector_norm
+from visograsp_bt.perception.box_metrics import (
+    BoxGrids,
+    intersection_volume_m3,
+    overlap_of_smaller,
+    vector_norm,
+)
 from visograsp_bt.perception.interfaces import KnownObject, ObjectDescription
 from visograsp_bt.perception.labels import is_container_label, label_similarity, query_similarity
 from visograsp_bt.perception.lifting import LiftingParams, fit_box, voxel_downsample
@@ -187,12 +192,13 @@ class ObjectList:
         """
         self._frame += 1
         boxes = [fit_box(o.points_world, params=self.params.lifting) for o in observations]
+        grids = BoxGrids()
         candidates: list[tuple[float, int, int]] = []
         for i, (obs, box) in enumerate(zip(observations, boxes, strict=True)):
             for oid, track in self._tracks.items():
                 if not self._may_touch(box, track.raw_box):
                     continue
-                score = self._association_score(obs, box, track)
+                score = self._association_score(obs, box, track, grids)
                 if score is not None:
                     candidates.append((score, i, oid))
         assigned: dict[int, int] = {}
@@ -208,14 +214,14 @@ class ObjectList:
                 results.append(MergeResult(assigned[i], merged=True))
             else:
                 results.append(MergeResult(self._add(obs, box, stamp_s), merged=False))
-        fused = self._fuse_duplicates()
+        fused = self._fuse_duplicates(grids)
         self._complete_supports()
         return [
             MergeResult(fused.get(r.object_id, r.object_id), r.merged or r.object_id in fused)
             for r in results
         ]
 
-    def _fuse_duplicates(self) -> dict[int, int]:
+    def _fuse_duplicates(self, grids: BoxGrids) -> dict[int, int]:
         """Fuse objects that pass the association test and never shared a frame (older id survives)."""
         fused: dict[int, int] = {}
         ids = sorted(self._tracks)
@@ -229,7 +235,7 @@ class ObjectList:
                 as_obs = Observation(
                     ObjectDescription(gone.obj.label, gone.obj.color, gone.obj.pattern), gone.obj.points_world
                 )
-                same = self._association_score(as_obs, gone.raw_box, keep) is not None
+                same = self._association_score(as_obs, gone.raw_box, keep, grids) is not None
                 if not same and not self._touching_namesakes(keep, gone):
                     continue
                 self._absorb(keep, gone)
@@ -326,7 +332,9 @@ class ObjectList:
         reach = 0.5 * (vector_norm(a.extent_m) + vector_norm(b.extent_m))
         return vector_norm(a.center_world - b.center_world) <= reach + self.params.point_near_m
 
-    def _association_score(self, obs: Observation, box: OrientedBox, track: _Track) -> float | None:
+    def _association_score(
+        self, obs: Observation, box: OrientedBox, track: _Track, grids: BoxGrids
+    ) -> float | None:
         p = self.params
         old = track.raw_box
         label = _with_color(obs.description.label, obs.description.color)
@@ -339,7 +347,7 @@ class ObjectList:
             return None
         # Cheap tests first: the box overlap is sampled, the near-point test queries a KD-tree (skipped
         # when the boxes already nest).
-        overlap = overlap_of_smaller(box, old)
+        overlap = overlap_of_smaller(box, old, grids=grids)
         if semantic < p.label_min_similarity and overlap < p.strong_overlap:
             return None
         near = track.near_index(p).near_fraction(obs.points_world) if overlap < 1.0 else 0.0
