@@ -265,9 +265,10 @@ def test_a_settled_scene_sleeps_until_something_touches_it() -> None:
         for _ in range(60):
             pb.stepSimulation(physicsClientId=client)
         assert pose() == rested  # asleep: not even a resting contact's creep
+        sphere = pb.createCollisionShape(pb.GEOM_SPHERE, radius=0.02, physicsClientId=client)
         ball = pb.createMultiBody(
             baseMass=0.5,
-            baseCollisionShapeIndex=pb.createCollisionShape(pb.GEOM_SPHERE, radius=0.02, physicsClientId=client),
+            baseCollisionShapeIndex=sphere,
             basePosition=[0.11, 0.1, 0.1],
             physicsClientId=client,
         )
