@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,6 +22,11 @@ from visograsp_bt.core.types import OrientedBox
 
 _AXIS_EPS = 1e-9
 """Cross-product axes shorter than this (parallel box edges) are skipped in the separating-axis test."""
+
+_PAIR_CACHE_SIZE = 1 << 14
+"""Box pairs whose Proximity / Below verdicts are remembered (a few KB each)."""
+_RELATIONS_CACHE_SIZE = 8
+"""Object lists whose whole relations are remembered (the leaves of one tick ask about the same O')."""
 
 
 @dataclass(frozen=True)
@@ -246,13 +252,51 @@ class SpatialRelations:
         return tuple(self.ids[j] for j in np.flatnonzero(self.proximity[i]))
 
 
+def _box_key(box: OrientedBox) -> bytes:
+    """The box's exact content (centre, rotation, extent as float64 bytes): equal keys, equal boxes."""
+    return np.concatenate(
+        [
+            np.asarray(box.center_world, dtype=float).ravel(),
+            np.asarray(box.R_world_box, dtype=float).ravel(),
+            np.asarray(box.extent_m, dtype=float).ravel(),
+        ]
+    ).tobytes()
+
+
+def _box_of_key(key: bytes) -> OrientedBox:
+    v = np.frombuffer(key, dtype=np.float64)
+    return OrientedBox(v[0:3].copy(), v[3:12].reshape(3, 3).copy(), v[12:15].copy())
+
+
+@lru_cache(maxsize=_PAIR_CACHE_SIZE)
+def _z_range(key: bytes) -> tuple[float, float]:
+    """(min z, max z) of the box with content ``key``."""
+    z = _box_of_key(key).corners()[:, 2]
+    return float(z.min()), float(z.max())
+
+
+@lru_cache(maxsize=_PAIR_CACHE_SIZE)
+def _proximal(key_a: bytes, key_b: bytes, params: RelationParams) -> bool:
+    """:func:`is_proximal` of the boxes with contents ``key_a``, ``key_b``."""
+    return is_proximal(_box_of_key(key_a), _box_of_key(key_b), params=params)
+
+
+@lru_cache(maxsize=_PAIR_CACHE_SIZE)
+def _below(key_lower: bytes, key_upper: bytes, params: RelationParams) -> bool:
+    """:func:`is_below` of the boxes with contents ``key_lower``, ``key_upper``."""
+    return is_below(_box_of_key(key_lower), _box_of_key(key_upper), params=params)
+
+
 def compute_relations(
     ids: Sequence[int], boxes: Sequence[OrientedBox], *, params: RelationParams = RelationParams()
 ) -> SpatialRelations:
     """Pairwise Proximity, Below and height differences of ``boxes``.
 
     Heights are broadcast over all pairs at once; Proximity runs the separating-axis test once per
-    unordered pair and Below only for pairs that pass its cheap height test.
+    unordered pair and Below only for pairs that pass its cheap height test. Every verdict is a pure
+    function of the two boxes' exact contents, so it is remembered per pair of contents (and the whole
+    result per object list): the leaves of one tick, and the next O' update where most boxes did not
+    move, reuse them. The matrices are read-only because they may be shared.
 
     Args:
         ids: object id of each box (unique).
@@ -262,22 +306,30 @@ def compute_relations(
     Returns:
         The relation matrices.
     """
-    n = len(boxes)
-    top = np.array([b.max_z for b in boxes], dtype=float)
-    bottom = np.array([b.min_z for b in boxes], dtype=float)
+    return _relations_of(tuple(int(i) for i in ids), tuple(_box_key(b) for b in boxes), params)
+
+
+@lru_cache(maxsize=_RELATIONS_CACHE_SIZE)
+def _relations_of(ids: tuple[int, ...], keys: tuple[bytes, ...], params: RelationParams) -> SpatialRelations:
+    n = len(keys)
+    z = np.array([_z_range(k) for k in keys], dtype=float).reshape(n, 2)
+    bottom, top = z[:, 0], z[:, 1]
     proximity = np.zeros((n, n), dtype=bool)
     for i in range(n):
         for j in range(i + 1, n):
-            proximity[i, j] = proximity[j, i] = is_proximal(boxes[i], boxes[j], params=params)
+            proximity[i, j] = proximity[j, i] = _proximal(keys[i], keys[j], params)
     gap = bottom[None, :] - top[:, None]
     candidates = (gap > -params.below_overlap_tolerance_m) & ~np.eye(n, dtype=bool)
     below = np.zeros((n, n), dtype=bool)
     for i, j in zip(*np.nonzero(candidates), strict=True):
-        below[i, j] = is_below(boxes[i], boxes[j], params=params)
+        below[i, j] = _below(keys[i], keys[j], params)
+    height_diff_m = top[:, None] - top[None, :]
+    for matrix in (proximity, below, height_diff_m):
+        matrix.flags.writeable = False
     return SpatialRelations(
-        ids=tuple(int(i) for i in ids),
+        ids=ids,
         proximity=proximity,
         below=below,
-        height_diff_m=top[:, None] - top[None, :],
+        height_diff_m=height_diff_m,
         high_low_threshold_m=params.high_low_threshold_m,
     )
