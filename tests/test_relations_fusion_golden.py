@@ -115,6 +115,16 @@ def compute_all() -> dict[str, np.ndarray]:
     # The same buffer against a changed O' (one object gone, one moved by 5 mm): a cache must notice.
     moved = replace(objects[0], points_world=objects[0].points_world + 0.005)
     out["attributed_changed"] = attributed(buffer, [moved, *objects[2:]])
+    # New grasps fused (the contact ends change), the original O' again.
+    rng = np.random.default_rng(8)
+    n = 200
+    contacts = objects[1].points_world[rng.integers(len(objects[1].points_world), size=n)]
+    mu = rng.normal(size=(n, 3))
+    mu /= np.linalg.norm(mu, axis=1, keepdims=True)
+    buffer.update(
+        GraspSet(contacts, mu, np.full(n, 5.0), np.ones((n, BINS)), np.full(n, 0.04), np.full(n, 0.5)), 5.0
+    )
+    out["attributed_updated"] = attributed(buffer, objects)
     return out
 
 
@@ -126,6 +136,7 @@ def test_relations_and_attribution_of_fixed_inputs_are_unchanged() -> None:
     assert sum(int(golden[k].sum()) for k in golden.files if k.endswith("_below")) >= 10
     assert (golden["attributed"] == -1).any() and (golden["attributed"] != -1).any()
     assert not np.array_equal(golden["attributed"], golden["attributed_changed"])
+    assert len(golden["attributed_updated"]) > len(golden["attributed"])
     for key in golden.files:
         np.testing.assert_array_equal(now[key], golden[key], err_msg=key)
         assert now[key].dtype == golden[key].dtype, key

@@ -156,6 +156,24 @@ def _normalized_or(v: NDArray[np.float64], fallback: NDArray[np.float64]) -> NDA
     return np.where(n > 1e-9, v / np.maximum(n, 1e-12), _normalized(fallback))
 
 
+@dataclass
+class _ObjectNearness:
+    """An object's point tree and the contact distances it gave, kept while its points are unchanged.
+
+    Attributes:
+        points: a private copy of the object's points the tree was built on.
+        tree: k-d tree of ``points``.
+        distances: (2N,) distance of every contact end to the points (inf beyond the attribution
+            radius) for the buffer's ends of ``ends_version``; None before the first query.
+        ends_version: which contact ends ``distances`` belong to.
+    """
+
+    points: NDArray[np.float64]
+    tree: cKDTree
+    distances: NDArray[np.float64] | None = None
+    ends_version: int = -1
+
+
 class GraspBuffer:
     """The fused grasps G_{t-1} as preallocated structure-of-arrays (world frame)."""
 
@@ -167,6 +185,9 @@ class GraspBuffer:
         self._alloc(params.initial_capacity)
         self._failed_centers = np.zeros((0, 3))
         self._failed_baselines = np.zeros((0, 3))
+        self._ends = np.zeros((0, 3))
+        self._ends_version = 0
+        self._near: dict[int, _ObjectNearness] = {}
 
     def _alloc(self, capacity: int) -> None:
         old = {k: getattr(self, k) for k in self._fields()} if hasattr(self, "_c") else None
@@ -424,7 +445,9 @@ class GraspBuffer:
         """Attribute every fused grasp to the nearest object of O' (by its points, else its box).
 
         A grasp belongs to the object with the smallest distance from either contact to its points,
-        if that is below ``attribution_radius_m``; otherwise it stays unattributed.
+        if that is below ``attribution_radius_m``; otherwise it stays unattributed. Each object's point
+        tree, and the distances it gave, are reused while its points and the buffered contacts are
+        exactly those of the previous call (the same view, an object that no view has changed).
         """
         n = self._n
         r = self.params.attribution_radius_m
@@ -433,16 +456,36 @@ class GraspBuffer:
         if n == 0:
             return
         ends = np.vstack([self._c[:n], self._c[:n] + self._w[:n, None] * self._mu[:n]])
+        if not np.array_equal(ends, self._ends):
+            self._ends, self._ends_version = ends, self._ends_version + 1
+        near: dict[int, _ObjectNearness] = {}
         for obj in objects:
             if len(obj.points_world) > 0:
-                d, _ = cKDTree(obj.points_world).query(ends, k=1, distance_upper_bound=r)
+                d = self._point_distances(obj, near)
             else:
                 d = np.where(obj.box.contains(ends, margin_m=r), 0.0, np.inf)
             d = np.minimum(d[:n], d[n:])
             better = d < best
             best[better] = d[better]
             ids[better] = obj.object_id
+        self._near = near
         self._object[:n] = ids
+
+    def _point_distances(self, obj: SceneObject, near: dict[int, _ObjectNearness]) -> NDArray[np.float64]:
+        """Distances of the contact ends to ``obj``'s points, reusing the tree and the distances of the
+        previous :meth:`attribute` while the points (compared exactly) and the ends did not change.
+        """
+        entry = self._near.get(obj.object_id)
+        if entry is None or not np.array_equal(entry.points, obj.points_world):
+            points = np.array(obj.points_world, dtype=float)
+            entry = _ObjectNearness(points, cKDTree(points))
+        if entry.distances is None or entry.ends_version != self._ends_version:
+            entry.distances, _ = entry.tree.query(
+                self._ends, k=1, distance_upper_bound=self.params.attribution_radius_m
+            )
+            entry.ends_version = self._ends_version
+        near[obj.object_id] = entry
+        return entry.distances
 
     def ranked_indices(self, object_id: int | None = None) -> NDArray[np.int64]:
         """Rows of :meth:`grasps` with an approachable bin, by quality (ties: higher kappa), best first.
