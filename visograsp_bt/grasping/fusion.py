@@ -163,6 +163,8 @@ class _ObjectNearness:
     Attributes:
         points: a private copy of the object's points the tree was built on.
         tree: k-d tree of ``points``.
+        lower: per-axis minimum of ``points``.
+        upper: per-axis maximum of ``points``.
         distances: (2N,) distance of every contact end to the points (inf beyond the attribution
             radius) for the buffer's ends of ``ends_version``; None before the first query.
         ends_version: which contact ends ``distances`` belong to.
@@ -170,6 +172,8 @@ class _ObjectNearness:
 
     points: NDArray[np.float64]
     tree: cKDTree
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
     distances: NDArray[np.float64] | None = None
     ends_version: int = -1
 
@@ -472,17 +476,22 @@ class GraspBuffer:
         self._object[:n] = ids
 
     def _point_distances(self, obj: SceneObject, near: dict[int, _ObjectNearness]) -> NDArray[np.float64]:
-        """Distances of the contact ends to ``obj``'s points, reusing the tree and the distances of the
-        previous :meth:`attribute` while the points (compared exactly) and the ends did not change.
+        """Distances of the contact ends to ``obj``'s points (inf beyond the attribution radius).
+
+        The tree and the distances of the previous :meth:`attribute` are reused while the points
+        (compared exactly) and the ends did not change; only ends near the points are queried.
         """
         entry = self._near.get(obj.object_id)
         if entry is None or not np.array_equal(entry.points, obj.points_world):
             points = np.array(obj.points_world, dtype=float)
-            entry = _ObjectNearness(points, cKDTree(points))
+            entry = _ObjectNearness(points, cKDTree(points), points.min(axis=0), points.max(axis=0))
         if entry.distances is None or entry.ends_version != self._ends_version:
-            entry.distances, _ = entry.tree.query(
-                self._ends, k=1, distance_upper_bound=self.params.attribution_radius_m
-            )
+            # Only ends inside the points' bounding box grown by the radius can lie within it.
+            r = self.params.attribution_radius_m
+            ends = self._ends
+            near_box = np.all((ends >= entry.lower - r) & (ends <= entry.upper + r), axis=1)
+            entry.distances = np.full(len(ends), np.inf)
+            entry.distances[near_box], _ = entry.tree.query(ends[near_box], k=1, distance_upper_bound=r)
             entry.ends_version = self._ends_version
         near[obj.object_id] = entry
         return entry.distances
