@@ -10,13 +10,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Annotated, Any
 
+import numpy as np
+from numpy.typing import NDArray
 from py_trees.common import Status
 
 from behaviours.base import ErrorCode, Leaf, Port
 from drivers.grasp_execution import GraspExecution, GraspExecutionParams, GraspOutcome, GraspPhase
 from drivers.protocols import MotionError
 from visograsp_bt.core.transforms import Mat4
-from visograsp_bt.core.types import GraspPose, GraspSet, RGBDFrame, SceneObject
+from visograsp_bt.core.types import GraspPose, GraspSet, OrientedBox, RGBDFrame, SceneObject
 from visograsp_bt.core.view_change import NEW_VIEW_DEG, NEW_VIEW_M, NewViewRule, ViewCounter
 from visograsp_bt.executive.param_types import NON_NEGATIVE, UNIT_INTERVAL
 from visograsp_bt.grasping.criteria import ExecutionCriteria, should_execute
@@ -192,15 +194,62 @@ class GraspCriteriaMet(Leaf):
         return self.fail(ErrorCode.NO_GRASP, "best grasp below q_max/kappa_max")
 
 
+FINGER_REACH_M = 0.08
+"""Surface points of the neighbours farther than this outside the grasped object's box cannot meet a
+finger of a grasp on it (half the 2F-85 stroke plus a finger, or the finger length; m)."""
+
+
+class _Neighbours:
+    """What the fingers of a grasp on ``target`` must stay out of: the other objects' boxes, except the
+    box of a container of the target (a bowl it lies in: that box holds the target itself), and the
+    surface points seen of every other object near the target. A container is never a blocker to
+    remove: taking it away would take the target with it.
+    """
+
+    def __init__(self, objects: list[SceneObject], target: int) -> None:
+        own = next((o for o in objects if o.object_id == target), None)
+        others = [o for o in objects if o.object_id != target]
+        centre = None if own is None else np.asarray(own.box.center_world, dtype=float)[None, :]
+        self._containers = {
+            o.object_id for o in others if centre is not None and bool(o.box.contains(centre)[0])
+        }
+        self._boxes = {o.object_id: o.box for o in others if o.object_id not in self._containers}
+        self._points: dict[int, NDArray[np.float64]] = {}
+        for o in others:
+            pts = np.asarray(o.points_world, dtype=float).reshape(-1, 3)
+            near = pts if own is None else pts[own.box.contains(pts, margin_m=FINGER_REACH_M)]
+            if len(near):
+                self._points[o.object_id] = near
+        self.removable = [o.object_id for o in others if o.object_id not in self._containers]
+        """The neighbours a recovery may remove to free an approach (containers excluded)."""
+        self._all_points = (
+            np.vstack(list(self._points.values())) if self._points else np.zeros((0, 3), dtype=float)
+        )
+
+    def boxes(self, object_id: int | None = None) -> list[OrientedBox]:
+        """The boxes to stay out of (of one neighbour, or of all)."""
+        if object_id is None:
+            return list(self._boxes.values())
+        return [self._boxes[object_id]] if object_id in self._boxes else []
+
+    def points(self, object_id: int | None = None) -> NDArray[np.float64]:
+        """The surface points to keep clear of (of one neighbour, or of all)."""
+        if object_id is None:
+            return self._all_points
+        return self._points.get(object_id, np.zeros((0, 3), dtype=float))
+
+
 class SelectGrasp(Leaf):
     """Find an executable grasp on the current target: the best fused grasps turned into 6-DoF gripper
     poses that are reachable (IK), approach through a free bin, keep the fingers out of the other
-    objects' boxes in O', and do not repeat a failed grasp (``failed_grasps``: same region, same side).
+    objects' boxes in O' and clear of the surface points seen of them (a container the target lies in:
+    only its points), and do not repeat a failed grasp (``failed_grasps``: same region, same side).
     SUCCESS with ``grasp_pose``; FAILURE (NO_GRASP / NO_IK) when there is none.
 
     Writes ``approach_blockers``: the objects whose boxes the fingers of the best grasps would enter,
-    most often first (what a recovery may remove). Grasps with no approach clear of the neighbours are
-    forbidden in the buffer (so q* reflects only feasible grasps from then on).
+    most often first (what a recovery may remove; never a container of the target). Grasps with no
+    approach clear of the neighbours are forbidden in the buffer (so q* reflects only feasible grasps
+    from then on).
     Usage in YAML: ``- SelectGrasp: {name: ExecutableGraspExists}``
     """
 
@@ -249,8 +298,7 @@ class SelectGrasp(Leaf):
 
         params = PoseParams(min_bin_score=self.params.min_bin_score, max_tilt_deg=self.params.max_tilt_deg)
         objects: list[SceneObject] = self.read("objects", [])
-        others = [o for o in objects if o.object_id != target]
-        obstacles = [o.box for o in others]
+        neighbours = _Neighbours(objects, int(target))
         hits: dict[int, int] = {}
         blocked = 0
         chosen: GraspPose | None = None
@@ -261,18 +309,34 @@ class SelectGrasp(Leaf):
                 params=params,
                 reachable=executable,
                 object_id=int(target),
-                obstacles=obstacles,
+                obstacles=neighbours.boxes(),
+                obstacle_points=neighbours.points(),
             )
             if pose is not None:
                 chosen = pose
                 break
-            if select_pose(grasps, int(i), params=params, obstacles=obstacles) is None and select_pose(
-                grasps, int(i), params=params
-            ) is not None:
+            blocked_by_all = (
+                select_pose(
+                    grasps,
+                    int(i),
+                    params=params,
+                    obstacles=neighbours.boxes(),
+                    obstacle_points=neighbours.points(),
+                )
+                is None
+            )
+            if blocked_by_all and select_pose(grasps, int(i), params=params) is not None:
                 # Every approach puts a finger into a neighbour: the grasp is infeasible, not unlucky.
-                for o in others:
-                    if select_pose(grasps, int(i), params=params, obstacles=[o.box]) is None:
-                        hits[o.object_id] = hits.get(o.object_id, 0) + 1
+                for object_id in neighbours.removable:
+                    one = select_pose(
+                        grasps,
+                        int(i),
+                        params=params,
+                        obstacles=neighbours.boxes(object_id),
+                        obstacle_points=neighbours.points(object_id),
+                    )
+                    if one is None:
+                        hits[object_id] = hits.get(object_id, 0) + 1
                 center = grasps.contacts[i] + 0.5 * grasps.widths[i] * grasps.baseline_mu[i]
                 self.buffer.forbid(center, grasps.baseline_mu[i])
                 blocked += 1

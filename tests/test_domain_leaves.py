@@ -356,11 +356,44 @@ def test_select_grasp_never_repeats_a_failed_grasp_and_names_blocking_neighbours
     moved = np.linalg.norm(second.T_world_grasp[:3, 3] - c) >= 0.02
     turned = float(np.dot(second.T_world_grasp[:3, 2], a)) <= np.cos(np.radians(30.0))
     assert moved or turned
-    # A neighbour filling the space around the target: every approach puts a finger into it
-    wall = _obj(2, "box", (0.025, 0.025, 0.0), (0.4, 0.4, 0.4))
+    # A neighbour standing where one finger goes, over the whole approach circle: every approach puts
+    # a finger into it
+    wall = _obj(2, "box", (0.085, 0.025, 0.0), (0.06, 0.4, 0.4))
     _bb(objects=[target, wall], failed_grasps=[])
     assert _tick(select) == [Status.FAILURE]
     assert _get("approach_blockers") == {"object_id": 1, "blockers": [2]}
+
+
+def _bowl_around(target: SceneObject, wall_radius_m: float) -> SceneObject:
+    """A bowl whose box holds ``target``: surface points on a ring of ``wall_radius_m`` around it."""
+    c = np.asarray(target.box.center_world)
+    angles = np.linspace(0.0, 2.0 * np.pi, 72, endpoint=False)
+    ring = [
+        c + [wall_radius_m * np.cos(a), wall_radius_m * np.sin(a), z]
+        for a in angles
+        for z in np.linspace(-0.02, 0.04, 7)
+    ]
+    box = OrientedBox(c, np.eye(3), np.array([2 * wall_radius_m, 2 * wall_radius_m, 0.08]))
+    return SceneObject(3, "green bowl", "green", "plain", "", box, np.array(ring))
+
+
+def test_select_grasp_checks_a_container_by_its_points_and_never_names_it_a_blocker() -> None:
+    from behaviours.grasping import SelectGrasp
+
+    target = _obj(1, "red block", (0.025, 0.025, 0.0), (0.05, 0.05, 0.04))
+    buffer = GraspBuffer(4)
+    buffer.update(_grasps(3), 0.0)
+    buffer.attribute([target])
+    select = SelectGrasp("Select")
+    select.setup(world=FakeWorld(), grasp_buffer=buffer)
+    # Expect: the bowl's box holds the target, yet fingers inside its wide opening are executable
+    _bb(current_target_id=1, objects=[target, _bowl_around(target, 0.09)], failed_grasps=[])
+    assert _tick(select) == [Status.SUCCESS]
+    # Expect: a wall where the fingers go blocks every approach, but taking the bowl away would take
+    # the target with it: it is no blocker to remove
+    _bb(objects=[target, _bowl_around(target, 0.04)])
+    assert _tick(select) == [Status.FAILURE]
+    assert _get("approach_blockers") == {"object_id": 1, "blockers": []}
 
 
 def test_ask_removal_order_writes_the_ranking_as_known_ids_without_the_target() -> None:

@@ -7,7 +7,14 @@ import pytest
 
 from visograsp_bt.core.types import GraspSet, OrientedBox, approach_directions
 from visograsp_bt.grasping.gripper import GripperModel
-from visograsp_bt.grasping.poses import PoseParams, fingers_enter, grasp_pose, ranked_bins, select_pose
+from visograsp_bt.grasping.poses import (
+    PoseParams,
+    fingers_enter,
+    fingers_near,
+    grasp_pose,
+    ranked_bins,
+    select_pose,
+)
 
 K = 8
 
@@ -126,3 +133,22 @@ def test_fingers_stay_out_of_the_neighbours_boxes() -> None:
     exact = PoseParams(obstacle_shrink_m=0.0)
     assert select_pose(g, 0, obstacles=both, params=exact) is None
     assert select_pose(one_grasp(mu=(0.0, 1.0, 0.0)), 0, obstacles=both, params=exact) is not None
+
+
+def test_fingers_keep_clear_of_the_surface_points_seen_of_neighbours() -> None:
+    # The grasp of the test above, centred at x = 0.12, closing along x; its far finger's outer face
+    # lies at half the opening plus the finger's thickness.
+    g = one_grasp()
+    pose = grasp_pose(g, 0, 0)
+    gripper = GripperModel()
+    outer = 0.12 + 0.5 * gripper.opening_m(0.04) + gripper.finger_thickness_m
+    rim = np.array([[outer + 0.001, 0.2, 0.08]])  # a rim point 1 mm outside the finger
+    assert fingers_near(pose, rim, clearance_m=0.002)
+    assert not fingers_near(pose, rim, clearance_m=0.0)
+    assert not fingers_near(pose, np.array([[outer + 0.02, 0.2, 0.08]]), clearance_m=0.002)
+    assert not fingers_near(pose, np.zeros((0, 3)), clearance_m=0.002)
+    # Between the fingers lies the grasped object itself: a point there is no collision
+    assert not fingers_near(pose, np.array([[0.12, 0.2, 0.08]]), clearance_m=0.002)
+    # Every approach of this grasp passes the rim point: no pose; without the points there is one
+    assert select_pose(g, 0, obstacle_points=rim) is None
+    assert select_pose(g, 0) is not None

@@ -31,6 +31,8 @@ class PoseParams:
             against the approach by up to the gripper's ``max_tcp_rise_m`` (m).
         obstacle_shrink_m: the fingers must stay out of the other objects' estimated boxes shrunk by
             this on every side (m): a box from a few views is a little larger than the object.
+        point_clearance_m: ... and this far from every surface point seen of the other objects (m): a
+            box shrunk for its own uncertainty lets a finger graze a rim the camera saw.
 
     """
 
@@ -39,6 +41,7 @@ class PoseParams:
     table_z_m: float = 0.0
     table_clearance_m: float = 0.003
     obstacle_shrink_m: float = 0.005
+    point_clearance_m: float = 0.002
 
 
 def grasp_pose(
@@ -107,6 +110,7 @@ def select_pose(
     reachable: Reachable | None = None,
     object_id: int = -1,
     obstacles: Sequence[OrientedBox] = (),
+    obstacle_points: NDArray[np.float64] | None = None,
 ) -> GraspPose | None:
     """The best acceptable, reachable approach of grasp ``index`` as a pose, or None if there is none.
 
@@ -120,6 +124,9 @@ def select_pose(
         obstacles: estimated boxes of the other objects: an approach whose fingers enter one (shrunk by
             ``params.obstacle_shrink_m``) is skipped. The grasp's collision check saw only the frame's
             surfaces; a neighbour's far side, hidden in that frame, is known from the object list.
+        obstacle_points: (M, 3) surface points seen of the other objects (world, m): an approach whose
+            fingers come within ``params.point_clearance_m`` of one is skipped. The only check for a
+            container of the grasped object, whose box holds the object itself.
 
     Returns:
         The pose, or None.
@@ -128,6 +135,10 @@ def select_pose(
     for k in ranked_bins(grasps, index, params=params):
         pose = grasp_pose(grasps, index, int(k), params=params, gripper=gripper, object_id=object_id)
         if fingers_enter(pose, obstacles, gripper=gripper, shrink_m=params.obstacle_shrink_m):
+            continue
+        if obstacle_points is not None and fingers_near(
+            pose, obstacle_points, gripper=gripper, clearance_m=params.point_clearance_m
+        ):
             continue
         if reachable is None or reachable(pose.T_world_grasp):
             return pose
@@ -146,3 +157,31 @@ def fingers_enter(
         return False
     points = gripper.finger_points(pose.T_world_grasp, pose.width_m)
     return any(bool(box.contains(points, margin_m=-shrink_m).any()) for box in boxes)
+
+
+def fingers_near(
+    pose: GraspPose,
+    points_world: NDArray[np.float64],
+    *,
+    gripper: GripperModel = DEFAULT_GRIPPER,
+    clearance_m: float = 0.0,
+) -> bool:
+    """Whether any of ``points_world`` (M, 3) lies within ``clearance_m`` of the space the fingers of
+    ``pose`` sweep when closing (the boxes :meth:`GripperModel.finger_points` fills).
+    """
+    if len(points_world) == 0:
+        return False
+    T = pose.T_world_grasp
+    local = (np.asarray(points_world, dtype=float) - T[:3, 3]) @ T[:3, :3]
+    half_open = 0.5 * gripper.opening_m(pose.width_m)
+    inner = min(0.5 * pose.width_m, half_open) - clearance_m
+    outer = half_open + gripper.finger_thickness_m + clearance_m
+    x = np.abs(local[:, 0])
+    hit = (
+        (x >= inner)
+        & (x <= outer)
+        & (np.abs(local[:, 1]) <= 0.5 * gripper.finger_width_m + clearance_m)
+        & (local[:, 2] >= gripper.palm_face_m - clearance_m)
+        & (local[:, 2] <= gripper.tip_m + clearance_m)
+    )
+    return bool(hit.any())
