@@ -147,7 +147,11 @@ def test_fixed_views_never_plan_a_view_the_start_view_is_final(tree: str) -> Non
         if info.type == "MoveToView"
     }
     expected = "top_down" if tree == "top_down.yaml" else "initial"
-    assert views == {"ReturnToStartView": expected, "MoveToFallbackView": expected}
+    assert views == {
+        "ReturnToStartView": expected,
+        "MoveToFallbackView": expected,
+        "MoveToStartView": expected,
+    }
 
 
 def test_no_fusion_fuses_nothing_and_switches_criterion_ii_off_by_name() -> None:
@@ -180,8 +184,8 @@ def test_every_shipped_strategy_shares_the_same_recovery() -> None:
 
     base = recovery("viso_grasp.yaml")
     assert [t for _, t in base] == [
-        "RecordNoGraspHere", "ChooseBlockingObject", "AskRemovalOrder", "ChooseNextRemoval",
-        "ViewUntried", "MoveToView", "ReportEverythingTried",
+        "RecordNoGraspHere", "ChooseBlockingObject", "ViewUntried", "MoveToView", "ViewUntried", "MoveToView",
+        "AskRemovalOrder", "ChooseNextRemoval", "ReportEverythingTried",
     ]  # fmt: skip
     for tree in SHIPPED[1:]:
         assert recovery(tree) == base
@@ -226,6 +230,7 @@ def _recovery_run(behaviours: dict[str, Any], tree: str = "viso_grasp.yaml") -> 
     base: dict[str, Any] = {
         "ReturnToStartView": _move_to("initial", START_POSE),
         "MoveToFallbackView": _move_to("top_down", TOP_POSE),
+        "MoveToStartView": _move_to("initial", START_POSE),
         "AMOV3D": writes(objects=OBJECTS, target_id=TARGET),
         "CriteriaHoldAlready": "FAILURE",
         "CriteriaHold": "FAILURE",
@@ -269,29 +274,35 @@ def test_no_executable_grasp_removes_what_blocks_the_best_approach_then_replans(
     assert run.script.ran(1)[-3:] == ["CriteriaHold", "ExecutableGraspExists", "ExecuteGrasp"]
 
 
-def test_without_grasps_each_ranked_object_then_the_fallback_view_is_tried_once_then_it_stops() -> None:
+def test_without_grasps_each_object_is_looked_at_from_both_views_before_the_next_then_it_stops() -> None:
     run = _recovery_run({})
     status = run.tick(20)
     steps = [_recovery_steps(run, t) for t in range(len(run.script.ticks))]
-    # tick 0, start view: the target has no grasp -> the first object of the ranking
+    # tick 0, start view: the target has no grasp -> look at it from the fallback view first
     assert steps[0] == [
-        "RememberNoGraspHere", "RemoveWhatBlocksTheApproach", "AskRemovalOrder", "NextInRemovalOrder",
+        "RememberNoGraspHere", "RemoveWhatBlocksTheApproach", "FallbackViewUntried", "MoveToFallbackView",
     ]  # fmt: skip
-    # tick 1: the bowl has none here either -> the sponge; tick 2: nothing left here -> the fallback view
-    assert steps[1][-1] == "NextInRemovalOrder" and run.script.status(1, "NextInRemovalOrder") == "SUCCESS"
-    assert steps[2][-3:] == ["NextInRemovalOrder", "FallbackViewUntried", "MoveToFallbackView"]
-    assert run.script.status(2, "NextInRemovalOrder") == "FAILURE"
-    # from the top: the sponge (still the removal target), then the bowl; then everything was tried
+    # tick 1, from the top: none either, and the start view was tried -> the first object of the ranking
+    assert steps[1][-4:] == [
+        "FallbackViewUntried", "StartViewUntried", "AskRemovalOrder", "NextInRemovalOrder",
+    ]  # fmt: skip
+    assert run.script.status(1, "NextInRemovalOrder") == "SUCCESS"
+    assert run.bb("no_grasp_at")[1].view == "top_down"
+    # tick 2: the bowl has none from the top -> back to the start view for it; tick 3: none there ->
+    # the sponge, which has none at the start view (tick 4) -> the top view for it (tick 5): nothing left
+    assert steps[2][-3:] == ["FallbackViewUntried", "StartViewUntried", "MoveToStartView"]
     assert steps[3][-1] == "NextInRemovalOrder" and run.script.status(3, "NextInRemovalOrder") == "SUCCESS"
-    assert steps[4][-3:] == ["NextInRemovalOrder", "FallbackViewUntried", "EverythingTried"]
-    assert status == Status.FAILURE and len(run.script.ticks) == 6
-    assert run.script.ran(5) == ["TargetHeld", "SomethingLeftToTry"]
+    assert steps[4][-2:] == ["FallbackViewUntried", "MoveToFallbackView"]
+    assert steps[5][-2:] == ["NextInRemovalOrder", "EverythingTried"]
+    assert run.script.status(5, "NextInRemovalOrder") == "FAILURE"
+    assert status == Status.FAILURE and len(run.script.ticks) == 7
+    assert run.script.ran(6) == ["TargetHeld", "SomethingLeftToTry"]
     reason = run.bb("gave_up")
     assert "red cup, green bowl, yellow sponge from the initial view" in reason
-    assert "yellow sponge, green bowl from the top_down view" in reason
+    assert "red cup, green bowl, yellow sponge from the top_down view" in reason
     # never the same object at the same view twice
     records = [(r.object_id, r.view) for r in run.bb("no_grasp_at")]
-    assert len(records) == len(set(records)) == 5
+    assert len(records) == len(set(records)) == 6
     assert run.script.all_ran().count("ReturnToStartView") == 1  # no cycle repeated the failing one
 
 

@@ -173,21 +173,29 @@ subtrees:
               # The target (or removal target) has grasps, but every approach hits a neighbour:
               # remove the object the fingers would hit, then re-plan.
               - ChooseBlockingObject: {name: RemoveWhatBlocksTheApproach}
-              # No grasp on this object here: the next object of the VLM's ranked removal order that
-              # was not tried at this view.
-              - Sequence:
-                  name: RemoveNextInRankedOrder
-                  memory: true
-                  children:
-                    - AskRemovalOrder: {name: AskRemovalOrder}
-                    - ChooseNextRemoval: {name: NextInRemovalOrder}
-              # Every ranked object was tried here: look from the fallback view, once per object.
+              # No grasp on this object here: look at the same object from the fallback view, once
+              # per object (a view costs a second or two, removing another object ten).
               - Sequence:
                   name: LookFromFallbackView
                   memory: true
                   children:
                     - ViewUntried: {name: FallbackViewUntried, view: "${fallback_view}"}
                     - MoveToView: {name: MoveToFallbackView, view: "${fallback_view}"}
+              # ... or from the start view, when it was chosen at the fallback view.
+              - Sequence:
+                  name: LookFromStartView
+                  memory: true
+                  children:
+                    - ViewUntried: {name: StartViewUntried, view: "${start_view}"}
+                    - MoveToView: {name: MoveToStartView, view: "${start_view}"}
+              # No grasp on it from either view: the next object of the VLM's ranked removal order
+              # that was not tried at this view.
+              - Sequence:
+                  name: RemoveNextInRankedOrder
+                  memory: true
+                  children:
+                    - AskRemovalOrder: {name: AskRemovalOrder}
+                    - ChooseNextRemoval: {name: NextInRemovalOrder}
               # Nothing new left: stop, naming what was tried.
               - ReportEverythingTried: {name: EverythingTried}
 
