@@ -26,7 +26,7 @@ from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
 from visograsp_bt.grasping.poses import PoseParams, select_pose
 from visograsp_bt.perception.amov3d import Amov3D
-from visograsp_bt.planning.failure_memory import FailedGrasp, like_failed
+from visograsp_bt.planning.failure_memory import FailedGrasp, after_removal, like_failed
 
 MAX_RANKED_GRASPS = 20
 """Fused grasps of the current target tried, best first, before SelectGrasp gives up (IK, bins)."""
@@ -444,7 +444,9 @@ class ReleaseObject(Leaf):
     robot does not believe it holds that object, keeps it in O' and forbids the grasp. After a failed
     attempt the executed grasp is
     forbidden in the buffer (:meth:`GraspBuffer.forbid`): grasps like it are dropped and stay out when
-    the same view is fused again, while the object's other grasps stay candidates.
+    the same view is fused again, while the object's other grasps stay candidates; the attempt joins
+    ``failed_grasps`` (a protective stop on the way to the grasp marks the arm's path as blocked: no
+    grasp on that object until another object is removed).
 
     Usage in YAML: ``- ReleaseObject: {name: Release}``
     """
@@ -494,9 +496,12 @@ class ReleaseObject(Leaf):
             # The TCP lies at the grasp centre (up to the gripper model's tcp_depth_m, a few mm at most).
             self.buffer.forbid(pose.T_world_grasp[:3, 3], pose.T_world_grasp[:3, 0])
             c, a = pose.T_world_grasp[:3, 3], pose.T_world_grasp[:3, 2]
-            failure = FailedGrasp(object_id, _xyz(c), _xyz(a))
+            on_the_way = outcome is not None and outcome.stopped_on_the_way
+            failure = FailedGrasp(object_id, _xyz(c), _xyz(a), on_the_way=on_the_way)
             self.write("failed_grasps", [*self.read("failed_grasps", []), failure])
         if self._held:
+            # The scene changed: a path that a protective stop found blocked may be free now.
+            self.write("failed_grasps", after_removal(self.read("failed_grasps", [])))
             self.buffer.remove_object(object_id)
             self.amov3d.remove(object_id)
             self.write("objects", self.amov3d.objects.objects())

@@ -73,6 +73,7 @@ class GraspOutcome:
         width_m: the gripper opening at the end (m).
         error: the motion error that ended the attempt (``MotionError.NONE`` when it ran through).
         message: human-readable detail.
+        phase: the phase the attempt ended in (IDLE: it never began, e.g. an unreachable pose).
 
     """
 
@@ -80,6 +81,16 @@ class GraspOutcome:
     width_m: float
     error: MotionError = MotionError.NONE
     message: str = ""
+    phase: GraspPhase = GraspPhase.IDLE
+
+    @property
+    def stopped_on_the_way(self) -> bool:
+        """A protective stop before the fingers reached the grasp (hover or pre-grasp move).
+
+        The arm's path was blocked there, not the grasp.
+        """
+        on_the_way = self.phase in (GraspPhase.HOVER, GraspPhase.PRE_GRASP)
+        return self.error is MotionError.COLLISION and on_the_way
 
 
 class GraspExecution:
@@ -134,7 +145,8 @@ class GraspExecution:
                 best = (cost, T, T_pre, T_hover)
         if best is None:
             p = np.round(T_grasp[:3, 3], 3).tolist()
-            return self._finish(MotionError.UNREACHABLE, f"grasp or pre-grasp pose at {p} is unreachable")
+            message = f"grasp or pre-grasp pose at {p} is unreachable"
+            return self._finish(MotionError.UNREACHABLE, message, GraspPhase.IDLE)
         _, self._T_world_grasp, self._T_world_pregrasp, T_world_hover = best
         self._gripper.open(min(width_m + self._params.open_margin_m, self._gripper.max_width_m))
         if T_world_hover is not None:
@@ -153,7 +165,7 @@ class GraspExecution:
             return self._phase
         state = self._arm.motion_state()
         if state.error is not MotionError.NONE:
-            return self._finish(state.error, f"{self._phase.value}: {state.message}")
+            return self._finish(state.error, f"{self._phase.value}: {state.message}", self._phase)
         opening = self._phase in (GraspPhase.HOVER, GraspPhase.PRE_GRASP) and self._gripper.is_moving()
         if state.active or opening:
             return self._phase
@@ -184,17 +196,20 @@ class GraspExecution:
         if self._phase in (GraspPhase.IDLE, GraspPhase.DONE, GraspPhase.FAILED):
             return self._phase
         self._arm.stop()
-        return self._finish(MotionError.STOPPED, f"{self._phase.value}: {message}")
+        return self._finish(MotionError.STOPPED, f"{self._phase.value}: {message}", self._phase)
 
     def _begin(self, phase: GraspPhase, state: MotionState) -> GraspPhase:
         if state.error is not MotionError.NONE:
-            return self._finish(state.error, f"{phase.value}: {state.message}")
+            return self._finish(state.error, f"{phase.value}: {state.message}", phase)
         self._phase = phase
         return phase
 
-    def _finish(self, error: MotionError, message: str) -> GraspPhase:
+    def _finish(self, error: MotionError, message: str, phase: GraspPhase | None = None) -> GraspPhase:
         held = self._gripper.object_held()
-        self._outcome = GraspOutcome(held=held, width_m=self._gripper.width_m(), error=error, message=message)
+        ended_in = self._phase if phase is None else phase
+        self._outcome = GraspOutcome(
+            held=held, width_m=self._gripper.width_m(), error=error, message=message, phase=ended_in
+        )
         self._phase = GraspPhase.DONE if error is MotionError.NONE else GraspPhase.FAILED
         return self._phase
 

@@ -311,6 +311,22 @@ def test_release_after_a_failed_attempt_forbids_only_the_executed_grasp() -> Non
     assert stub.removed == [] and "/target_held" not in Blackboard.storage
 
 
+def test_release_remembers_a_stop_on_the_way_as_a_blocked_path() -> None:
+    from drivers.grasp_execution import GraspPhase
+    from drivers.protocols import MotionError
+
+    world = FakeWorld()
+    buffer = GraspBuffer(4)
+    stub = StubAmov3D({})
+    executed = make_transform(np.diag([1.0, -1.0, -1.0]), [0.025, 0.0, 0.0])
+    _bb(grasp_pose=GraspPose(executed, 0.05, 0.8, 10.0, object_id=1), target_id=1, failed_grasps=[])
+    _bb(grasp_outcome=GraspOutcome(False, 0.07, MotionError.COLLISION, "hover: stop", GraspPhase.HOVER))
+    release = ReleaseObject("Release")
+    release.setup(world=world, grasp_buffer=buffer, amov3d=stub)
+    assert _tick(release) == [Status.SUCCESS]
+    assert [f.on_the_way for f in _get("failed_grasps")] == [True]
+
+
 def test_generate_grasps_runs_the_generator_on_new_views_only() -> None:
     world = FakeWorld()
     calls: list[float] = []

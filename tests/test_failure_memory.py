@@ -7,6 +7,7 @@ import numpy as np
 from visograsp_bt.planning.failure_memory import (
     FailedGrasp,
     NoGraspAt,
+    after_removal,
     like_failed,
     repeated_failures,
     summary,
@@ -32,6 +33,14 @@ def test_a_grasp_like_a_failed_one_is_the_same_region_from_the_same_side() -> No
     assert not like_failed(failed, 3, np.array([0.55, 0.0, 0.05]), np.array(DOWN))  # elsewhere
     assert not like_failed(failed, 3, np.array([0.5, 0.0, 0.05]), np.array([1.0, 0.0, -0.3]))  # other side
     assert not like_failed(failed, 4, np.array([0.5, 0.0, 0.05]), np.array(DOWN))  # other object
+
+
+def test_after_a_stop_on_the_way_every_grasp_on_the_object_repeats_it_until_a_removal() -> None:
+    failed = [FailedGrasp(3, (0.5, 0.0, 0.05), DOWN, on_the_way=True), FailedGrasp(4, (0.2, 0.0, 0.05), DOWN)]
+    assert like_failed(failed, 3, np.array([0.58, 0.04, 0.05]), np.array([0.0, 0.1, -1.0]))  # elsewhere
+    assert like_failed(failed, 3, np.array([0.5, 0.0, 0.05]), np.array([1.0, 0.0, -0.3]))  # other side
+    assert not like_failed(failed, 5, np.array([0.5, 0.0, 0.05]), np.array(DOWN))  # other object
+    assert after_removal(failed) == failed[1:]  # the grasp's own failure stays
 
 
 def test_repeated_failures_count_consecutive_alike_attempts_only() -> None:

@@ -8,7 +8,13 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from drivers.grasp_execution import GraspExecution, GraspExecutionParams, GraspPhase, execute_blocking
+from drivers.grasp_execution import (
+    GraspExecution,
+    GraspExecutionParams,
+    GraspOutcome,
+    GraspPhase,
+    execute_blocking,
+)
 from drivers.protocols import MotionError
 from drivers.pybullet.assets.ur10e_2f85 import FINGER_DEPTH_M, FINGER_LENGTH_M
 from drivers.pybullet.world import SimWorld, SimWorldConfig
@@ -99,6 +105,7 @@ def test_unreachable_pregrasp_fails_at_once(world: SimWorld) -> None:
     assert execution.start(_top_down([0.65, 0.65, 1.1]), 0.05) is GraspPhase.FAILED
     assert execution.outcome is not None and execution.outcome.error is MotionError.UNREACHABLE
     assert not execution.outcome.held and "unreachable" in execution.outcome.message
+    assert execution.outcome.phase is GraspPhase.IDLE and not execution.outcome.stopped_on_the_way
 
 
 def test_fingers_hitting_an_object_stop_the_approach(world: SimWorld) -> None:
@@ -108,6 +115,10 @@ def test_fingers_hitting_an_object_stop_the_approach(world: SimWorld) -> None:
         world, _top_down([0.05, 0.05, 0.025]), 0.01, params=GraspExecutionParams(open_margin_m=0.0)
     )
     assert outcome.error is MotionError.COLLISION and "approach" in outcome.message and not outcome.held
+    # the fingers reached the grasp's region: the grasp failed, not the arm's path to it
+    assert outcome.phase is GraspPhase.APPROACH and not outcome.stopped_on_the_way
+    blocked_path = GraspOutcome(False, 0.08, MotionError.COLLISION, "hover: stop", GraspPhase.HOVER)
+    assert blocked_path.stopped_on_the_way
 
 
 def test_a_low_pregrasp_is_reached_from_a_hover_pose_above_it(world: SimWorld) -> None:

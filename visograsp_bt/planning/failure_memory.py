@@ -6,7 +6,9 @@ Two records, both kept on the blackboard by the tree's leaves:
   a view. Valid only until the next grasp attempt (an attempt may change the scene). A recovery never
   chooses an object again at a view where it had no grasp since the last attempt.
 * :class:`FailedGrasp`: an executed grasp that did not hold its object: its centre and approach. A
-  later grasp on the same object must lie elsewhere or come from another side.
+  later grasp on the same object must lie elsewhere or come from another side. After an attempt
+  that a protective stop ended on the way to the grasp (the arm's path, not the grasp, was blocked)
+  the object is not grasped again until another object was removed (the path may be free then).
 
 Plain values and functions (no py_trees): the leaves in ``behaviours/`` read and write them.
 """
@@ -58,12 +60,15 @@ class FailedGrasp:
         object_id: the grasped object's id in O'.
         center_m: (3,) the TCP position at the grasp (world, m).
         approach: (3,) unit approach direction (world).
+        on_the_way: the arm stopped on a contact before the fingers reached the grasp (hover or
+            pre-grasp move): every grasp on the object repeats it, until another object is removed.
 
     """
 
     object_id: int
     center_m: tuple[float, float, float]
     approach: tuple[float, float, float]
+    on_the_way: bool = False
 
 
 def current(records: Sequence[NoGraspAt], attempt: int) -> list[NoGraspAt]:
@@ -93,19 +98,28 @@ def like_failed(
     center_m: NDArray[np.float64],
     approach: NDArray[np.float64],
 ) -> bool:
-    """Whether a grasp at ``center_m`` approaching along ``approach`` repeats a failed one on the object."""
+    """Whether a grasp at ``center_m`` approaching along ``approach`` repeats a failed one on the object:
+    the same region and side, or any grasp after a stop on the way (:attr:`FailedGrasp.on_the_way`).
+    """
     c, a = np.asarray(center_m, dtype=float), np.asarray(approach, dtype=float)
     a = a / max(float(np.linalg.norm(a)), 1e-12)
     cos_max = float(np.cos(np.radians(SAME_APPROACH_DEG)))
     for f in failures:
         if f.object_id != object_id:
             continue
+        if f.on_the_way:
+            return True
         if (
             float(np.linalg.norm(np.asarray(f.center_m) - c)) < SAME_REGION_M
             and float(np.dot(f.approach, a)) > cos_max
         ):
             return True
     return False
+
+
+def after_removal(failures: Sequence[FailedGrasp]) -> list[FailedGrasp]:
+    """The failures that still hold once an object was removed: a blocked path may be free now."""
+    return [f for f in failures if not f.on_the_way]
 
 
 def repeated_failures(failures: Sequence[FailedGrasp]) -> int:
