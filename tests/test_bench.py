@@ -216,7 +216,9 @@ def test_read_trials_tolerates_a_cut_last_line_only(tmp_path: Path) -> None:
         read_trials(tmp_path)
 
 
-def result_line(tree: str, scene: str, trial: int, success: bool, attempts: int, successes: int) -> str:
+def result_line(
+    tree: str, scene: str, trial: int, success: bool, attempts: int, successes: int, repeated: int = 0
+) -> str:
     return json.dumps(
         {
             "scene": scene,
@@ -227,6 +229,7 @@ def result_line(tree: str, scene: str, trial: int, success: bool, attempts: int,
             "grasp_attempts": attempts,
             "grasp_successes": successes,
             "end_reason": "root succeeded",
+            "repeated_failures": repeated,
             "job": {"tree": tree, "scene": scene, "trial": trial},
         }
     )
@@ -238,7 +241,7 @@ def test_report_tables_beside_the_paper(tmp_path: Path) -> None:
     prepare_folder(tmp_path, settings, resume=False)
     lines = [
         result_line("viso_grasp", "paper-3-pringles", 0, True, 2, 2),
-        result_line("viso_grasp", "paper-3-pringles", 1, False, 4, 1),
+        result_line("viso_grasp", "paper-3-pringles", 1, False, 4, 1, repeated=2),
         result_line("mine", "paper-3-pringles", 0, False, 0, 0),
         result_line("viso_grasp", "random-pile-1", 0, True, 1, 1),
     ]
@@ -253,6 +256,8 @@ def test_report_tables_beside_the_paper(tmp_path: Path) -> None:
     # one paper scene: the paper's figures beside it are its Table I row for that scene
     assert "| paper (1) | viso_grasp | 50.00 | 2.00 | 50.00 | 100.00 | 1.60 | 87.50 |" in table
     assert "| random-pile (1) | viso_grasp | 100.00 | 1.00 | 100.00 | – | – | – |" in table
+    # one of viso_grasp's three trials repeated a failed attempt twice; mine's one trial never did
+    assert "| viso_grasp | 1/3 | 2 |" in table and "| mine | 0/1 | 0 |" in table
     assert (tmp_path / SUMMARY_FILE).stat().st_size > 0
     assert (tmp_path / BENCH_FILE).is_file()
 

@@ -67,11 +67,24 @@ class Row:
 
 
 @dataclass(frozen=True)
+class Repeats:
+    """Per tree: trials in which a failed grasp attempt repeated the one before it (the same object,
+    region and side: ``result.json``'s ``repeated_failures``, #13's "never the same failing thing").
+    """
+
+    tree: str
+    trials: int
+    with_repeat: int
+    repeats: int
+
+
+@dataclass(frozen=True)
 class BenchTables:
     """Everything the report shows."""
 
     cells: list[Cell]
     rows: list[Row]
+    repeats: list[Repeats]
     finished: int
     total: int
     failed: int
@@ -137,9 +150,16 @@ def bench_tables(directory: Path) -> BenchTables:
             if mine:
                 paper = paper_row(tree, mine) if suite == PAPER_SUITE else None
                 table_two.append(Row(suite, tree, tree_metrics([c.ours for c in mine]), paper))
+    counts: dict[str, list[int]] = {}
+    for row in rows:
+        counts.setdefault(row_key(row)[0], []).append(int(row.get("repeated_failures") or 0))
+    repeats = [
+        Repeats(tree, len(c), sum(1 for n in c if n), sum(c)) for tree in trees if (c := counts.get(tree))
+    ]
     return BenchTables(
         cells=cells,
         rows=table_two,
+        repeats=repeats,
         finished=len(rows),
         total=len(trees) * len(scenes) * settings.trials,
         failed=sum(1 for r in rows if r.get("end_reason") == EndReason.EXCEPTION.value),
@@ -185,6 +205,13 @@ def table_two_markdown(tables: BenchTables) -> str:
     for r in tables.rows:
         cols = [_fmt(v, 2) for v in (*_tree_values(r.ours), *_tree_values(r.paper))]
         lines.append(f"| {r.suite} ({r.ours.scenes}) | {r.tree} | " + " | ".join(cols) + " |")
+    return "\n".join(lines)
+
+
+def repeats_markdown(tables: BenchTables) -> str:
+    """Per tree: the trials that repeated a failed grasp attempt, and the repeats in all."""
+    lines = ["| Tree | trials with a repeated failed attempt | repeats |", "|---|---|---|"]
+    lines += [f"| {r.tree} | {r.with_repeat}/{r.trials} | {r.repeats} |" for r in tables.repeats]
     return "\n".join(lines)
 
 
@@ -244,6 +271,14 @@ def report_markdown(tables: BenchTables) -> str:
             "## Table II: per tree",
             "",
             table_two_markdown(tables),
+            "",
+            "## Repeated failures",
+            "",
+            "A repeat: a failed grasp attempt on the same object, in the same region (2 cm) and from the "
+            "same side (30 deg) as the failed attempt just before it (`repeated_failures` of each "
+            "trial's result.json; cycle-level repeats: `python -m benchmarks.cycle_repeats DIR`).",
+            "",
+            repeats_markdown(tables),
             "",
             f"![summary]({SUMMARY_FILE})",
             "",
