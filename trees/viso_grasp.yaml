@@ -3,8 +3,8 @@
 # focus; a focus Below something -> grasp that first; High occluders -> follow the V-NBV field until
 # the execution criteria hold (q* > q_max and kappa* > kappa_max) or it stagnates; at the final view
 # grasp when q* > q_max and the grasp is executable. Otherwise recover: remove what blocks the best
-# approach, or the next object of the VLM's ranked removal order, or look from the top-down fallback
-# view, never repeating what failed. After every grasp, return to the initial 45 deg view and re-plan;
+# approach, or look at the same object from the top-down fallback view (or back from the start view),
+# or take the next object of the VLM's ranked removal order, never repeating what failed. After every grasp, return to the initial 45 deg view and re-plan;
 # stop when the target is held.
 # The cycle itself lives in common.yaml (FetchTarget); the ablations change only its parameters.
 tree: viso_grasp
