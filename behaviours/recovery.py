@@ -20,7 +20,7 @@ from py_trees.common import Status
 
 from behaviours.base import ErrorCode, Leaf, Port
 from visograsp_bt.core.types import RGBDFrame, SceneObject
-from visograsp_bt.planning.failure_memory import NoGraspAt, summary, tried_from_view, tried_here
+from visograsp_bt.planning.failure_memory import NoGraspAt, recorded, summary, tried_from_view, tried_here
 
 
 def _attempt(leaf: Leaf) -> int:
@@ -62,16 +62,16 @@ class RecordNoGraspHere(Leaf):
     WRITES = {"no_grasp_at": Port(list, "the memory with this view added")}
 
     def update(self) -> Status:
-        """Append a record (once per object and view)."""
+        """Append a record (once per object, camera position and fixed-view name)."""
         target = self.read("current_target_id", None)
         objects: list[SceneObject] = self.read("objects", [])
         if target is None:
             return self.succeed("no object to remember")
         records: list[NoGraspAt] = list(self.read("no_grasp_at", []))
         label = _label(objects, target)
-        if _untried_here(self, target):
-            x = _camera_position(self)
-            view = str(self.read("current_view", "initial"))
+        x = _camera_position(self)
+        view = str(self.read("current_view", "initial"))
+        if not recorded(records, int(target), view, x, _attempt(self)):
             records.append(
                 NoGraspAt(int(target), label, view, (float(x[0]), float(x[1]), float(x[2])), _attempt(self))
             )

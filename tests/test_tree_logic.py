@@ -347,3 +347,29 @@ def test_a_grasp_attempt_makes_the_memory_stale_so_the_next_cycle_may_try_again(
         (TARGET, "initial", 0),
         (TARGET, "initial", 1),
     }
+
+
+def test_a_vnbv_view_reached_again_from_the_fallback_view_counts_that_view_as_tried() -> None:
+    # V-NBV converges to the same next-best view from the start view and from the top view: the
+    # record made there from the top must name the top view, or the tree would go back up forever.
+    nbv_pose = make_transform(np.eye(3), np.array([0.35, 0.1, 0.35]))
+
+    def follow_field(leaf: Leaf) -> Status:
+        leaf.write("at_stagnation", True)
+        Blackboard.set("/frame", _frame_at(nbv_pose))
+        return Status.SUCCESS
+
+    tall = OrientedBox(np.array([0.5, 0.1, 0.1]), np.eye(3), np.array([0.06, 0.06, 0.2]))
+    occluder = SceneObject(7, "tall box", "blue", "plain", "", tall, np.zeros((0, 3)))
+    run = _recovery_run(
+        {
+            "AMOV3D": writes(objects=[*OBJECTS, occluder], target_id=TARGET),
+            "MoveAlongField": follow_field,
+            "AskRemovalOrder": writes(removal_order=[]),
+        }
+    )
+    assert run.tick(40) == Status.FAILURE
+    assert run.script.all_ran().count("MoveToFallbackView") == 1
+    target_records = [(r.view, r.position_m) for r in run.bb("no_grasp_at") if r.object_id == TARGET]
+    assert target_records == [("initial", (0.35, 0.1, 0.35)), ("top_down", (0.35, 0.1, 0.35))]
+    assert "everything tried" in run.bb("gave_up")

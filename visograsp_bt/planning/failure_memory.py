@@ -97,6 +97,22 @@ def tried_here(
     )
 
 
+def recorded(
+    records: Sequence[NoGraspAt], object_id: int, view: str, position_m: NDArray[np.float64], attempt: int
+) -> bool:
+    """Whether this object already has a record for this camera position under this view name since the
+    last attempt. A V-NBV view reached from another fixed view may lie where an earlier one did: it
+    gets a record under the new name too, so that the fixed view counts as tried.
+    """
+    p = np.asarray(position_m, dtype=float)
+    return any(
+        r.object_id == object_id
+        and r.view == view
+        and float(np.linalg.norm(np.asarray(r.position_m) - p)) < SAME_VIEW_M
+        for r in current(records, attempt)
+    )
+
+
 def tried_from_view(records: Sequence[NoGraspAt], object_id: int, view: str, attempt: int) -> bool:
     """Whether ``object_id`` already had no grasp from the named view (or a V-NBV view reached from it)."""
     return any(r.object_id == object_id and r.view == view for r in current(records, attempt))
