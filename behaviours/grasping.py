@@ -26,7 +26,7 @@ from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
 from visograsp_bt.grasping.poses import PoseParams, select_pose
 from visograsp_bt.perception.amov3d import Amov3D
-from visograsp_bt.planning.failure_memory import FailedGrasp, after_removal, like_failed, too_wide
+from visograsp_bt.planning.failure_memory import FailedGrasp, after_removal, like_failed
 
 MAX_RANKED_GRASPS = 20
 """Fused grasps of the current target tried, best first, before SelectGrasp gives up (IK, bins)."""
@@ -303,8 +303,6 @@ class SelectGrasp(Leaf):
         blocked = 0
         chosen: GraspPose | None = None
         for i in ranked:
-            if too_wide(failures, int(target), float(grasps.widths[i])):
-                continue  # the fingers struck this object at a grasp as wide: no spare opening
             pose = select_pose(
                 grasps,
                 int(i),
@@ -447,10 +445,8 @@ class ReleaseObject(Leaf):
     attempt the executed grasp is
     forbidden in the buffer (:meth:`GraspBuffer.forbid`): grasps like it are dropped and stay out when
     the same view is fused again, while the object's other grasps stay candidates; the attempt joins
-    ``failed_grasps`` (fingers that struck something on the approach mark that side, and grasps as
-    wide, as blocked; a
-    protective stop on the way to the grasp marks the arm's path as blocked: no grasp on that object
-    until another object is removed).
+    ``failed_grasps`` (a protective stop on the way to the grasp marks the arm's path as blocked: no
+    grasp on that object until another object is removed).
 
     Usage in YAML: ``- ReleaseObject: {name: Release}``
     """
@@ -501,10 +497,7 @@ class ReleaseObject(Leaf):
             self.buffer.forbid(pose.T_world_grasp[:3, 3], pose.T_world_grasp[:3, 0])
             c, a = pose.T_world_grasp[:3, 3], pose.T_world_grasp[:3, 2]
             on_the_way = outcome is not None and outcome.stopped_on_the_way
-            struck = outcome is not None and outcome.struck_on_approach
-            failure = FailedGrasp(
-                object_id, _xyz(c), _xyz(a), on_the_way=on_the_way, struck=struck, width_m=pose.width_m
-            )
+            failure = FailedGrasp(object_id, _xyz(c), _xyz(a), on_the_way=on_the_way)
             self.write("failed_grasps", [*self.read("failed_grasps", []), failure])
         if self._held:
             # The scene changed: a path that a protective stop found blocked may be free now.

@@ -92,13 +92,6 @@ class GraspOutcome:
         on_the_way = self.phase in (GraspPhase.HOVER, GraspPhase.PRE_GRASP)
         return self.error is MotionError.COLLISION and on_the_way
 
-    @property
-    def struck_on_approach(self) -> bool:
-        """A protective stop on the straight approach, before the fingers closed: they struck something
-        (the object's own edge, a neighbour) on their way in from that side.
-        """
-        return self.error is MotionError.COLLISION and self.phase is GraspPhase.APPROACH
-
 
 class GraspExecution:
     """The grasp primitive as a small state machine driven by :meth:`update`."""

@@ -11,7 +11,6 @@ from visograsp_bt.planning.failure_memory import (
     like_failed,
     repeated_failures,
     summary,
-    too_wide,
     tried_from_view,
     tried_here,
 )
@@ -42,15 +41,6 @@ def test_after_a_stop_on_the_way_every_grasp_on_the_object_repeats_it_until_a_re
     assert like_failed(failed, 3, np.array([0.5, 0.0, 0.05]), np.array([1.0, 0.0, -0.3]))  # other side
     assert not like_failed(failed, 5, np.array([0.5, 0.0, 0.05]), np.array(DOWN))  # other object
     assert after_removal(failed) == failed[1:]  # the grasp's own failure stays
-
-
-def test_after_fingers_struck_on_the_approach_grasps_from_that_side_or_as_wide_repeat_it() -> None:
-    failed = [FailedGrasp(3, (0.5, 0.0, 0.05), DOWN, struck=True, width_m=0.084)]
-    assert like_failed(failed, 3, np.array([0.58, 0.04, 0.05]), np.array([0.0, 0.1, -1.0]))  # elsewhere
-    assert not like_failed(failed, 3, np.array([0.5, 0.0, 0.05]), np.array([1.0, 0.0, -0.3]))  # other side
-    assert too_wide(failed, 3, 0.081) and not too_wide(failed, 3, 0.075)  # 5 mm more to spare: new
-    assert not too_wide(failed, 4, 0.084)  # another object
-    assert not too_wide([FailedGrasp(3, (0.5, 0.0, 0.05), DOWN, width_m=0.084)], 3, 0.084)  # not struck
 
 
 def test_repeated_failures_count_consecutive_alike_attempts_only() -> None:

@@ -117,7 +117,6 @@ def test_fingers_hitting_an_object_stop_the_approach(world: SimWorld) -> None:
     assert outcome.error is MotionError.COLLISION and "approach" in outcome.message and not outcome.held
     # the fingers reached the grasp's region: the grasp failed, not the arm's path to it
     assert outcome.phase is GraspPhase.APPROACH and not outcome.stopped_on_the_way
-    assert outcome.struck_on_approach
     blocked_path = GraspOutcome(False, 0.08, MotionError.COLLISION, "hover: stop", GraspPhase.HOVER)
     assert blocked_path.stopped_on_the_way
 

@@ -7,9 +7,8 @@ Two records, both kept on the blackboard by the tree's leaves:
   chooses an object again at a view where it had no grasp since the last attempt.
 * :class:`FailedGrasp`: an executed grasp that did not hold its object: its centre and approach. A
   later grasp on the same object must lie elsewhere or come from another side. After an attempt
-  whose fingers struck something on the straight approach, it must come from another side wherever
-  it lies; after one that a protective stop ended on the way to the grasp (the arm's path, not the
-  grasp, was blocked) the object is not grasped again until another object was removed.
+  that a protective stop ended on the way to the grasp (the arm's path, not the grasp, was blocked)
+  the object is not grasped again until another object was removed (the path may be free then).
 
 Plain values and functions (no py_trees): the leaves in ``behaviours/`` read and write them.
 """
@@ -30,10 +29,6 @@ SAME_REGION_M = 0.02
 
 SAME_APPROACH_DEG = 30.0
 """... and an approach within this angle of the failed one comes from the same side (deg)."""
-
-NARROWER_M = 0.005
-"""After the fingers struck an object on the approach, a grasp on it must be this much narrower than
-the struck one (more of the stroke to spare), unless it comes from another side (m)."""
 
 
 @dataclass(frozen=True)
@@ -67,9 +62,6 @@ class FailedGrasp:
         approach: (3,) unit approach direction (world).
         on_the_way: the arm stopped on a contact before the fingers reached the grasp (hover or
             pre-grasp move): every grasp on the object repeats it, until another object is removed.
-        struck: the fingers struck something on the straight approach: every grasp on the object from
-            the same side repeats it, and so does one nearly as wide (see :func:`too_wide`).
-        width_m: the grasp's estimated object width (m).
 
     """
 
@@ -77,8 +69,6 @@ class FailedGrasp:
     center_m: tuple[float, float, float]
     approach: tuple[float, float, float]
     on_the_way: bool = False
-    struck: bool = False
-    width_m: float = 0.0
 
 
 def current(records: Sequence[NoGraspAt], attempt: int) -> list[NoGraspAt]:
@@ -125,8 +115,7 @@ def like_failed(
     approach: NDArray[np.float64],
 ) -> bool:
     """Whether a grasp at ``center_m`` approaching along ``approach`` repeats a failed one on the object:
-    the same region and side; the same side after the fingers struck something on the approach
-    (:attr:`FailedGrasp.struck`); any grasp after a stop on the way (:attr:`FailedGrasp.on_the_way`).
+    the same region and side, or any grasp after a stop on the way (:attr:`FailedGrasp.on_the_way`).
     """
     c, a = np.asarray(center_m, dtype=float), np.asarray(approach, dtype=float)
     a = a / max(float(np.linalg.norm(a)), 1e-12)
@@ -136,19 +125,12 @@ def like_failed(
             continue
         if f.on_the_way:
             return True
-        same_region = f.struck or float(np.linalg.norm(np.asarray(f.center_m) - c)) < SAME_REGION_M
-        if same_region and float(np.dot(f.approach, a)) > cos_max:
+        if (
+            float(np.linalg.norm(np.asarray(f.center_m) - c)) < SAME_REGION_M
+            and float(np.dot(f.approach, a)) > cos_max
+        ):
             return True
     return False
-
-
-def too_wide(failures: Sequence[FailedGrasp], object_id: int, width_m: float) -> bool:
-    """Whether a grasp of ``width_m`` on the object leaves no more spare opening than one whose
-    fingers struck something on the approach (:attr:`FailedGrasp.struck`): within :data:`NARROWER_M`.
-    """
-    return any(
-        f.object_id == object_id and f.struck and width_m > f.width_m - NARROWER_M for f in failures
-    )
 
 
 def after_removal(failures: Sequence[FailedGrasp]) -> list[FailedGrasp]:
