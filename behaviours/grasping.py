@@ -248,8 +248,9 @@ class SelectGrasp(Leaf):
 
     Writes ``approach_blockers``: the objects whose boxes the fingers of the best grasps would enter,
     most often first (what a recovery may remove; never a container of the target). Grasps with no
-    approach clear of the neighbours are forbidden in the buffer (so q* reflects only feasible grasps
-    from then on).
+    approach clear of the neighbours' boxes are forbidden in the buffer (so q* reflects only feasible
+    grasps from then on); grasps blocked only by a neighbour's points are not (the ban is permanent,
+    and they are free once that neighbour is removed).
     Usage in YAML: ``- SelectGrasp: {name: ExecutableGraspExists}``
     """
 
@@ -315,31 +316,7 @@ class SelectGrasp(Leaf):
             if pose is not None:
                 chosen = pose
                 break
-            blocked_by_all = (
-                select_pose(
-                    grasps,
-                    int(i),
-                    params=params,
-                    obstacles=neighbours.boxes(),
-                    obstacle_points=neighbours.points(),
-                )
-                is None
-            )
-            if blocked_by_all and select_pose(grasps, int(i), params=params) is not None:
-                # Every approach puts a finger into a neighbour: the grasp is infeasible, not unlucky.
-                for object_id in neighbours.removable:
-                    one = select_pose(
-                        grasps,
-                        int(i),
-                        params=params,
-                        obstacles=neighbours.boxes(object_id),
-                        obstacle_points=neighbours.points(object_id),
-                    )
-                    if one is None:
-                        hits[object_id] = hits.get(object_id, 0) + 1
-                center = grasps.contacts[i] + 0.5 * grasps.widths[i] * grasps.baseline_mu[i]
-                self.buffer.forbid(center, grasps.baseline_mu[i])
-                blocked += 1
+            blocked += self._note_blockers(grasps, int(i), params, neighbours, hits)
         order = sorted(hits, key=lambda k: (-hits[k], k))
         self.write("approach_blockers", {"object_id": target, "blockers": order})
         if chosen is not None:
@@ -350,6 +327,36 @@ class SelectGrasp(Leaf):
             f"none of the {len(ranked)} best grasps is executable "
             f"({blocked} put a finger into a neighbour's box)",
         )
+
+    def _note_blockers(
+        self, grasps: GraspSet, i: int, params: PoseParams, neighbours: _Neighbours, hits: dict[int, int]
+    ) -> bool:
+        """Whether every acceptable approach of grasp ``i`` puts a finger into a neighbour; if so, count
+        each neighbour that alone blocks it in ``hits``. A grasp inside a neighbour's box is also
+        forbidden in the buffer (q* then reflects feasible grasps); one blocked only by a neighbour's
+        points is not (the ban is permanent, and it is free once that neighbour is removed).
+        """
+        if select_pose(grasps, i, params=params) is None:
+            return False  # no acceptable, collision-free bin at all: nothing a neighbour blocks
+        boxes_block = select_pose(grasps, i, params=params, obstacles=neighbours.boxes()) is None
+        if boxes_block:
+            center = grasps.contacts[i] + 0.5 * grasps.widths[i] * grasps.baseline_mu[i]
+            self.buffer.forbid(center, grasps.baseline_mu[i])
+        elif select_pose(
+            grasps, i, params=params, obstacles=neighbours.boxes(), obstacle_points=neighbours.points()
+        ) is not None:
+            return False
+        for object_id in neighbours.removable:
+            one = select_pose(
+                grasps,
+                i,
+                params=params,
+                obstacles=neighbours.boxes(object_id),
+                obstacle_points=neighbours.points(object_id),
+            )
+            if one is None:
+                hits[object_id] = hits.get(object_id, 0) + 1
+        return True
 
 
 class ExecuteGrasp(Leaf):
