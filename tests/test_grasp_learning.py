@@ -9,12 +9,20 @@ from typing import Any
 import numpy as np
 import pytest
 import torch
+from torch import nn
 
 from visograsp_bt.cli import main
 from visograsp_bt.core.types import CameraIntrinsics
 from visograsp_bt.core.views import view_on_sphere
 from visograsp_bt.errors import UserInputError
-from visograsp_bt.grasping.learned_generator import LearnedGraspGenerator, LearnedParams, NetConfig
+from visograsp_bt.grasping.learned_generator import (
+    LearnedGraspGenerator,
+    LearnedParams,
+    LossWeights,
+    NetConfig,
+    VMFContactNet,
+    vmf_contact_loss,
+)
 from visograsp_bt.grasping.learning.calibration import (
     SuccessCalibration,
     executed_records,
@@ -23,7 +31,13 @@ from visograsp_bt.grasping.learning.calibration import (
 )
 from visograsp_bt.grasping.learning.shards import load_dataset, read_shard, write_manifest, write_shard
 from visograsp_bt.grasping.learning.targets import TargetParams, view_targets
-from visograsp_bt.grasping.learning.train import TrainSettings, split, train
+from visograsp_bt.grasping.learning.train import (
+    TrainSettings,
+    balanced_backward,
+    make_sample,
+    split,
+    train,
+)
 from visograsp_bt.grasping.synthetic import Box, render_depth
 
 K = 19
@@ -218,3 +232,43 @@ def test_generator_flag_picks_the_shipped_checkpoint_or_refuses(tmp_path: Path) 
         grasp_checkpoint_of(ns(generator="geometric", grasp_checkpoint=str(DEFAULT_CHECKPOINT)))
     with pytest.raises(UserInputError, match="file not found"):
         grasp_checkpoint_of(ns(generator="learned", grasp_checkpoint=str(tmp_path / "none.pt")))
+
+
+def _backbone_and_head(model: VMFContactNet) -> tuple[list[nn.Parameter], list[nn.Parameter]]:
+    head_ids = {id(p) for p in model.head.parameters()}
+    backbone = [p for p in model.parameters() if id(p) not in head_ids]
+    return backbone, list(model.head.parameters())
+
+
+def test_balanced_gradients_give_every_term_its_share_of_the_shared_features() -> None:
+    torch.manual_seed(0)
+    torch.set_num_threads(1)
+    view = synthetic_view(np.random.default_rng(2))
+    sample = make_sample("s", view, TargetParams())
+    pts, nrm, tg = sample.points[None], sample.normals[None], {k: v[None] for k, v in sample.targets.items()}
+    model = VMFContactNet(NetConfig(hidden=16, global_dim=32, local_k=8, dilation=2))
+    weights = LossWeights(graspness=3.0)
+    backbone, head = _backbone_and_head(model)
+
+    # Reference: each term's gradient at the shared features, normalised and weighted, pulled back by hand.
+    z = model.encode(pts, nrm)
+    losses = vmf_contact_loss(model.decode(z), tg, weights=weights)
+    per_term = {
+        t: torch.autograd.grad(losses[t], z, retain_graph=True)[0]
+        for t in ("baseline_nll", "approach_ce", "width", "graspness")
+    }
+    norms = {t: float(g.norm()) for t, g in per_term.items()}
+    w = {"baseline_nll": 1.0, "approach_ce": 1.0, "width": 1.0, "graspness": 3.0}
+    grad_z = torch.stack([w[t] * g / norms[t] for t, g in per_term.items()]).sum(dim=0)
+    want_backbone = torch.autograd.grad(z, backbone, grad_outputs=grad_z, retain_graph=True)
+    want_head = torch.autograd.grad(losses["total"], head)
+
+    model.zero_grad()
+    got = balanced_backward(model, pts, nrm, tg, weights, scale=0.5)
+    assert torch.allclose(got["total"], losses["total"])
+    for p, want in zip(backbone, want_backbone, strict=True):
+        assert p.grad is not None and torch.allclose(p.grad, 0.5 * want, atol=1e-6, rtol=1e-4)
+    for p, want in zip(head, want_head, strict=True):
+        assert p.grad is not None and torch.allclose(p.grad, 0.5 * want, atol=1e-6, rtol=1e-4)
+    # Summing the raw terms instead lets the largest gradient set the shared features' direction.
+    assert max(norms.values()) > 3.0 * norms["graspness"]

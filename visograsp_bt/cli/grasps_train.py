@@ -23,6 +23,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument("--batch", type=int, default=4, help="views per optimiser step (default 4)")
     p.add_argument("--lr", type=float, default=1e-3, help="initial learning rate (default 1e-3)")
     p.add_argument("--hidden", type=int, default=128, help="per-point feature width (default 128)")
+    p.add_argument(
+        "--gradients",
+        choices=["balanced", "summed"],
+        default="balanced",
+        help="balanced: each loss term's gradient at the shared features normalised (default); "
+        "summed: the weighted total, clipped as a whole (the first checkpoint)",
+    )
+    p.add_argument(
+        "--graspness-weight", type=float, default=1.0, help="weight of the graspness term (default 1)"
+    )
     p.add_argument("--seed", type=seed_arg, default=0, help="seed (default 0)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--max-views", type=int, default=0, help="use only the first N views (0: all)")
@@ -32,7 +42,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
 
 def run_train(args: argparse.Namespace) -> int:
     """``visograsp grasps train``."""
-    from visograsp_bt.grasping.learned_generator import NetConfig
+    from visograsp_bt.grasping.learned_generator import LossWeights, NetConfig
     from visograsp_bt.grasping.learning.shards import load_dataset
     from visograsp_bt.grasping.learning.train import TrainSettings, plot_history, print_progress, train
 
@@ -40,6 +50,8 @@ def run_train(args: argparse.Namespace) -> int:
     try:
         if args.epochs < 1 or args.batch < 1 or args.threads < 1 or args.hidden < 8 or args.lr <= 0:
             raise UserInputError("--epochs, --batch, --threads must be >= 1, --hidden >= 8, --lr > 0")
+        if not args.graspness_weight > 0:
+            raise UserInputError("--graspness-weight must be > 0")
         if out.exists() and not args.force:
             raise UserInputError(f"--out {out}: exists (pass --force to overwrite)")
         data = load_dataset(Path(args.data))
@@ -58,6 +70,8 @@ def run_train(args: argparse.Namespace) -> int:
         batch=args.batch,
         lr=args.lr,
         seed=args.seed,
+        gradients=args.gradients,
+        loss=replace(LossWeights(), graspness=args.graspness_weight),
         net=replace(NetConfig(), hidden=args.hidden, global_dim=2 * args.hidden),
     )
     meta = {"data": str(args.data), "views": len(data), "command": " ".join(sys.argv[1:])}

@@ -112,16 +112,12 @@ class VMFContactNet(nn.Module):
         self.fuse = nn.Sequential(nn.Linear(2 * h + g, h), nn.ReLU(), nn.Linear(h, h), nn.ReLU())
         self.head = nn.Linear(h, 3 + 1 + config.num_bins + 1 + 1)
 
-    def forward(self, points: torch.Tensor, normals: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Per-point predictions.
+    def encode(self, points: torch.Tensor, normals: torch.Tensor) -> torch.Tensor:
+        """(B, N, hidden) per-point features shared by every head (the backbone's output).
 
         Args:
             points: (B, N, 3) points, centred on the cloud's mean (m).
             normals: (B, N, 3) unit normals.
-
-        Returns:
-            ``mu`` (B, N, 3) unit, ``kappa`` (B, N), ``bin_logits`` (B, N, K), ``width`` (B, N) in m,
-            ``graspness_logit`` (B, N).
 
         """
         c = self.config
@@ -131,7 +127,18 @@ class VMFContactNet(nn.Module):
         f2 = self.sa2(x, f1, knn_indices(x, c.local_k, c.dilation))
         local = torch.cat([f1, f2], dim=-1)
         gfeat = self.globl(local).max(dim=1, keepdim=True).values.expand(-1, local.shape[1], -1)
-        out = self.head(self.fuse(torch.cat([local, gfeat], dim=-1)))
+        return self.fuse(torch.cat([local, gfeat], dim=-1))
+
+    def decode(self, features: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The heads on the shared features of :meth:`encode` (each head is its own rows of ``head``).
+
+        Returns:
+            ``mu`` (B, N, 3) unit, ``kappa`` (B, N), ``bin_logits`` (B, N, K), ``width`` (B, N) in m,
+            ``graspness_logit`` (B, N).
+
+        """
+        c = self.config
+        out = self.head(features)
         K = c.num_bins
         return {
             "mu": F.normalize(out[..., 0:3], dim=-1),
@@ -140,6 +147,10 @@ class VMFContactNet(nn.Module):
             "width": c.max_width_m * torch.sigmoid(out[..., 4 + K]),
             "graspness_logit": out[..., 5 + K],
         }
+
+    def forward(self, points: torch.Tensor, normals: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Per-point predictions: :meth:`decode` of :meth:`encode` (same arguments and outputs)."""
+        return self.decode(self.encode(points, normals))
 
 
 def log_vmf_normalizer(kappa: torch.Tensor) -> torch.Tensor:

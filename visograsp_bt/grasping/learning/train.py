@@ -4,7 +4,17 @@ Views are split by shard (scene) into a fixed validation part (CRC32 of the shar
 ``val_every``), so no scene is in both. One step is one view (all its points, centred on their mean,
 turned by a random angle about world z: the approach bins are defined from world "down", so such a
 turn leaves the bin targets unchanged); gradients are accumulated over ``batch`` views. Adam with a
-cosine learning-rate decay. After every epoch the validation losses and the graspness figures
+cosine learning-rate decay.
+
+With ``gradients="balanced"`` (the default) the four loss terms reach the shared backbone with equal
+say: each term's gradient at the shared per-point features is scaled to unit norm before they are
+summed (per-task gradient normalisation, in the spirit of GradNorm, Chen et al. 2018, at the last
+shared layer), each head gets its own term's gradient, and only the backbone's gradient is clipped.
+With ``"summed"`` (the first shipped checkpoint) the weighted total is back-propagated and the whole
+gradient clipped at norm 5; there the vMF NLL's gradients (kappa up to e^8) dominate the shared
+features and graspness stays flat (validation AUC 0.685, every point predicted graspable).
+
+After every epoch the validation losses and the graspness figures
 (accuracy at 0.5, ROC AUC, on the points with a graspness target: physics labels and background) are
 recorded; the best epoch by validation loss is kept at the output path, the latest every
 ``save_every`` epochs beside it.
@@ -51,6 +61,7 @@ class TrainSettings:
         net: the architecture.
         targets: how labels spread to points.
         loss: weights of the loss terms.
+        gradients: "balanced" (per-task unit-norm gradients at the shared features) or "summed".
 
     """
 
@@ -64,6 +75,7 @@ class TrainSettings:
     net: NetConfig = field(default_factory=NetConfig)
     targets: TargetParams = field(default_factory=TargetParams)
     loss: LossWeights = field(default_factory=LossWeights)
+    gradients: str = "balanced"
 
 
 @dataclass
@@ -112,6 +124,54 @@ def _turn(sample: Sample, angle: float) -> tuple[torch.Tensor, torch.Tensor, dic
 
 def _batched(targets: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     return {k: v[None] for k, v in targets.items()}
+
+
+GRADIENT_MODES = ("balanced", "summed")
+
+TERM_WEIGHTS: dict[str, str] = {
+    "baseline_nll": "baseline",
+    "approach_ce": "approach",
+    "width": "width",
+    "graspness": "graspness",
+}
+"""Loss term (key of :func:`vmf_contact_loss`) -> its :class:`LossWeights` field."""
+
+
+def balanced_backward(
+    model: VMFContactNet,
+    points: torch.Tensor,
+    normals: torch.Tensor,
+    targets: dict[str, torch.Tensor],
+    weights: LossWeights,
+    scale: float = 1.0,
+) -> dict[str, torch.Tensor]:
+    """Accumulate ``scale`` x the gradients of one view with per-task normalisation at the shared features.
+
+    The heads (disjoint rows of ``model.head``) receive the gradient of the weighted total, i.e. each
+    its own term's; the backbone receives sum_t w_t g_t / ||g_t||, where g_t is the gradient of term t
+    with respect to the shared features z = ``model.encode(...)`` and w_t its weight, so no term can
+    drown the others there (the weights set each term's share). A term without targets in the view
+    (zero gradient) adds nothing.
+
+    Returns:
+        The loss terms of the view (as :func:`vmf_contact_loss`).
+
+    """
+    z = model.encode(points, normals)
+    z_head = z.detach().requires_grad_(True)
+    losses = vmf_contact_loss(model.decode(z_head), targets, weights=weights)
+    grad_z = torch.zeros_like(z_head)
+    for term, field_name in TERM_WEIGHTS.items():
+        w = float(getattr(weights, field_name))
+        if w == 0.0 or not losses[term].requires_grad:
+            continue
+        (g,) = torch.autograd.grad(losses[term], z_head, retain_graph=True)
+        norm = g.norm()
+        if float(norm) > 0.0:
+            grad_z += (w / norm) * g
+    (scale * losses["total"]).backward(inputs=list(model.head.parameters()))
+    z.backward(scale * grad_z)
+    return losses
 
 
 def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
@@ -169,6 +229,8 @@ def train(
         The history: per-epoch train and validation figures, the split, the best epoch, timings.
 
     """
+    if settings.gradients not in GRADIENT_MODES:
+        raise ValueError(f"gradients '{settings.gradients}': expected one of {GRADIENT_MODES}")
     torch.manual_seed(settings.seed)
     rng = np.random.default_rng(settings.seed)
     train_names, val_names = split([s for s, _ in data], settings.val_every)
@@ -178,6 +240,9 @@ def train(
     if not train_s:
         train_s = samples
     model = VMFContactNet(settings.net)
+    balanced = settings.gradients == "balanced"
+    head_ids = {id(p) for p in model.head.parameters()}
+    backbone = [p for p in model.parameters() if id(p) not in head_ids]
     opt = torch.optim.Adam(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     steps_per_epoch = math.ceil(len(train_s) / settings.batch)
     total = steps_per_epoch * settings.epochs
@@ -205,11 +270,18 @@ def train(
             chunk = order[b0 : b0 + settings.batch]
             for i in chunk:
                 pts, nrm, tg = _turn(train_s[int(i)], float(rng.uniform(0.0, 2.0 * math.pi)))
-                losses = vmf_contact_loss(model(pts[None], nrm[None]), _batched(tg), weights=settings.loss)
-                (losses["total"] / len(chunk)).backward()
+                if balanced:
+                    losses = balanced_backward(
+                        model, pts[None], nrm[None], _batched(tg), settings.loss, 1.0 / len(chunk)
+                    )
+                else:
+                    losses = vmf_contact_loss(
+                        model(pts[None], nrm[None]), _batched(tg), weights=settings.loss
+                    )
+                    (losses["total"] / len(chunk)).backward()
                 for k, v in losses.items():
                     running[k] = running.get(k, 0.0) + float(v.detach())
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
+            torch.nn.utils.clip_grad_norm_(backbone if balanced else list(model.parameters()), 5.0)
             opt.step()
             sched.step()
             step += 1
