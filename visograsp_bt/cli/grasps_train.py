@@ -33,6 +33,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument(
         "--graspness-weight", type=float, default=1.0, help="weight of the graspness term (default 1)"
     )
+    p.add_argument(
+        "--baseline-weight", type=float, default=1.0, help="weight of the baseline vMF NLL (default 1)"
+    )
     p.add_argument("--seed", type=seed_arg, default=0, help="seed (default 0)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--max-views", type=int, default=0, help="use only the first N views (0: all)")
@@ -50,8 +53,8 @@ def run_train(args: argparse.Namespace) -> int:
     try:
         if args.epochs < 1 or args.batch < 1 or args.threads < 1 or args.hidden < 8 or args.lr <= 0:
             raise UserInputError("--epochs, --batch, --threads must be >= 1, --hidden >= 8, --lr > 0")
-        if not args.graspness_weight > 0:
-            raise UserInputError("--graspness-weight must be > 0")
+        if not (args.graspness_weight > 0 and args.baseline_weight > 0):
+            raise UserInputError("--graspness-weight and --baseline-weight must be > 0")
         if out.exists() and not args.force:
             raise UserInputError(f"--out {out}: exists (pass --force to overwrite)")
         data = load_dataset(Path(args.data))
@@ -71,7 +74,7 @@ def run_train(args: argparse.Namespace) -> int:
         lr=args.lr,
         seed=args.seed,
         gradients=args.gradients,
-        loss=replace(LossWeights(), graspness=args.graspness_weight),
+        loss=replace(LossWeights(), graspness=args.graspness_weight, baseline=args.baseline_weight),
         net=replace(NetConfig(), hidden=args.hidden, global_dim=2 * args.hidden),
     )
     meta = {"data": str(args.data), "views": len(data), "command": " ".join(sys.argv[1:])}

@@ -9,7 +9,8 @@ cosine learning-rate decay.
 With ``gradients="balanced"`` (the default) the four loss terms reach the shared backbone with equal
 say: each term's gradient at the shared per-point features is scaled to unit norm before they are
 summed (per-task gradient normalisation, in the spirit of GradNorm, Chen et al. 2018, at the last
-shared layer), each head gets its own term's gradient, and only the backbone's gradient is clipped.
+shared layer), each head gets its own term's gradient, and the backbone's and the heads' gradients are clipped
+(norm 5) apart.
 With ``"summed"`` (the first shipped checkpoint) the weighted total is back-propagated and the whole
 gradient clipped at norm 5; there the vMF NLL's gradients (kappa up to e^8) dominate the shared
 features and graspness stays flat (validation AUC 0.685, every point predicted graspable).
@@ -281,7 +282,11 @@ def train(
                     (losses["total"] / len(chunk)).backward()
                 for k, v in losses.items():
                     running[k] = running.get(k, 0.0) + float(v.detach())
-            torch.nn.utils.clip_grad_norm_(backbone if balanced else list(model.parameters()), 5.0)
+            if balanced:
+                torch.nn.utils.clip_grad_norm_(backbone, 5.0)
+                torch.nn.utils.clip_grad_norm_(list(model.head.parameters()), 5.0)
+            else:
+                torch.nn.utils.clip_grad_norm_(list(model.parameters()), 5.0)
             opt.step()
             sched.step()
             step += 1
