@@ -240,7 +240,7 @@ def _backbone_and_head(model: VMFContactNet) -> tuple[list[nn.Parameter], list[n
     return backbone, list(model.head.parameters())
 
 
-def test_balanced_gradients_give_every_term_its_share_of_the_shared_features() -> None:
+def test_balanced_gradients_give_graspness_its_share_of_the_shared_features() -> None:
     torch.manual_seed(0)
     torch.set_num_threads(1)
     view = synthetic_view(np.random.default_rng(2))
@@ -250,16 +250,12 @@ def test_balanced_gradients_give_every_term_its_share_of_the_shared_features() -
     weights = LossWeights(graspness=3.0)
     backbone, head = _backbone_and_head(model)
 
-    # Reference: each term's gradient at the shared features, normalised and weighted, pulled back by hand.
+    # Reference: graspness's gradient at the shared features rescaled to the others', pulled back by hand.
     z = model.encode(pts, nrm)
     losses = vmf_contact_loss(model.decode(z), tg, weights=weights)
-    per_term = {
-        t: torch.autograd.grad(losses[t], z, retain_graph=True)[0]
-        for t in ("baseline_nll", "approach_ce", "width", "graspness")
-    }
-    norms = {t: float(g.norm()) for t, g in per_term.items()}
-    w = {"baseline_nll": 1.0, "approach_ce": 1.0, "width": 1.0, "graspness": 3.0}
-    grad_z = torch.stack([w[t] * g / norms[t] for t, g in per_term.items()]).sum(dim=0)
+    g_rest = torch.autograd.grad(losses["total"] - 3.0 * losses["graspness"], z, retain_graph=True)[0]
+    g_q = torch.autograd.grad(losses["graspness"], z, retain_graph=True)[0]
+    grad_z = g_rest + 3.0 * g_rest.norm() / g_q.norm() * g_q
     want_backbone = torch.autograd.grad(z, backbone, grad_outputs=grad_z, retain_graph=True)
     want_head = torch.autograd.grad(losses["total"], head)
 
@@ -270,5 +266,5 @@ def test_balanced_gradients_give_every_term_its_share_of_the_shared_features() -
         assert p.grad is not None and torch.allclose(p.grad, 0.5 * want, atol=1e-6, rtol=1e-4)
     for p, want in zip(head, want_head, strict=True):
         assert p.grad is not None and torch.allclose(p.grad, 0.5 * want, atol=1e-6, rtol=1e-4)
-    # Summing the raw terms instead lets the largest gradient set the shared features' direction.
-    assert max(norms.values()) > 3.0 * norms["graspness"]
+    # Summed raw, graspness would have a small share of the shared features' gradient.
+    assert float(g_rest.norm()) > 3.0 * float(g_q.norm())

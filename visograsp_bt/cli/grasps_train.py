@@ -36,6 +36,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument(
         "--baseline-weight", type=float, default=1.0, help="weight of the baseline vMF NLL (default 1)"
     )
+    p.add_argument("--log-kappa-min", type=float, default=-2.0, help="lower clamp of log kappa (default -2)")
     p.add_argument("--seed", type=seed_arg, default=0, help="seed (default 0)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--max-views", type=int, default=0, help="use only the first N views (0: all)")
@@ -75,7 +76,12 @@ def run_train(args: argparse.Namespace) -> int:
         seed=args.seed,
         gradients=args.gradients,
         loss=replace(LossWeights(), graspness=args.graspness_weight, baseline=args.baseline_weight),
-        net=replace(NetConfig(), hidden=args.hidden, global_dim=2 * args.hidden),
+        net=replace(
+            NetConfig(),
+            hidden=args.hidden,
+            global_dim=2 * args.hidden,
+            log_kappa_min=args.log_kappa_min,
+        ),
     )
     meta = {"data": str(args.data), "views": len(data), "command": " ".join(sys.argv[1:])}
     history = train(data, out, settings, progress=print_progress, meta=meta)

@@ -97,14 +97,6 @@ class SetAbstraction(nn.Module):
         return self.mlp(torch.cat([rel, own, gather(features, index)], dim=-1)).max(dim=2).values
 
 
-def _clamp_passing_gradient(x: torch.Tensor, lo: float, hi: float) -> torch.Tensor:
-    """``x.clamp(lo, hi)`` in value, the identity in gradient (straight-through): log kappa that hits
-    the clamp still hears the NLL and comes back (a hard clamp froze kappa at e^lo for good in a
-    training run with balanced gradients: validation NLL 2.5 = log 4 pi, a uniform direction).
-    """
-    return x + (x.clamp(lo, hi) - x).detach()
-
-
 class VMFContactNet(nn.Module):
     """PointNet++-style backbone (two kNN stages + global feature) with vMF-Contact's output heads."""
 
@@ -150,7 +142,7 @@ class VMFContactNet(nn.Module):
         K = c.num_bins
         return {
             "mu": F.normalize(out[..., 0:3], dim=-1),
-            "kappa": torch.exp(_clamp_passing_gradient(out[..., 3], c.log_kappa_min, c.log_kappa_max)),
+            "kappa": torch.exp(out[..., 3].clamp(c.log_kappa_min, c.log_kappa_max)),
             "bin_logits": out[..., 4 : 4 + K],
             "width": c.max_width_m * torch.sigmoid(out[..., 4 + K]),
             "graspness_logit": out[..., 5 + K],

@@ -6,14 +6,14 @@ turned by a random angle about world z: the approach bins are defined from world
 turn leaves the bin targets unchanged); gradients are accumulated over ``batch`` views. Adam with a
 cosine learning-rate decay.
 
-With ``gradients="balanced"`` (the default) the four loss terms reach the shared backbone with equal
-say: each term's gradient at the shared per-point features is scaled to unit norm before they are
-summed (per-task gradient normalisation, in the spirit of GradNorm, Chen et al. 2018, at the last
-shared layer), each head gets its own term's gradient, and the backbone's and the heads' gradients are clipped
-(norm 5) apart.
-With ``"summed"`` (the first shipped checkpoint) the weighted total is back-propagated and the whole
-gradient clipped at norm 5; there the vMF NLL's gradients (kappa up to e^8) dominate the shared
+With ``gradients="balanced"`` (the default) graspness gets its own say in the shared backbone: its
+gradient at the shared per-point features is rescaled to the norm of the other three terms' gradient
+there (times its weight) before the two are summed; the heads get their own terms' gradients and the
+whole gradient is clipped at norm 5. With ``"summed"`` (the first shipped checkpoint) the weighted
+total is back-propagated as it is; the vMF NLL's gradients (kappa up to e^8) then set the shared
 features and graspness stays flat (validation AUC 0.685, every point predicted graspable).
+(Normalising all four terms to unit norm instead let the NLL learn nothing: validation NLL 2.5, about
+log 4 pi, i.e. no direction.)
 
 After every epoch the validation losses and the graspness figures
 (accuracy at 0.5, ROC AUC, on the points with a graspness target: physics labels and background) are
@@ -62,7 +62,7 @@ class TrainSettings:
         net: the architecture.
         targets: how labels spread to points.
         loss: weights of the loss terms.
-        gradients: "balanced" (per-task unit-norm gradients at the shared features) or "summed".
+        gradients: "balanced" (graspness rescaled to the other terms at the shared features) or "summed".
 
     """
 
@@ -129,14 +129,6 @@ def _batched(targets: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
 
 GRADIENT_MODES = ("balanced", "summed")
 
-TERM_WEIGHTS: dict[str, str] = {
-    "baseline_nll": "baseline",
-    "approach_ce": "approach",
-    "width": "width",
-    "graspness": "graspness",
-}
-"""Loss term (key of :func:`vmf_contact_loss`) -> its :class:`LossWeights` field."""
-
 
 def balanced_backward(
     model: VMFContactNet,
@@ -146,13 +138,13 @@ def balanced_backward(
     weights: LossWeights,
     scale: float = 1.0,
 ) -> dict[str, torch.Tensor]:
-    """Accumulate ``scale`` x the gradients of one view with per-task normalisation at the shared features.
+    """Accumulate ``scale`` x the gradients of one view, graspness balanced at the shared features.
 
     The heads (disjoint rows of ``model.head``) receive the gradient of the weighted total, i.e. each
-    its own term's; the backbone receives sum_t w_t g_t / ||g_t||, where g_t is the gradient of term t
-    with respect to the shared features z = ``model.encode(...)`` and w_t its weight, so no term can
-    drown the others there (the weights set each term's share). A term without targets in the view
-    (zero gradient) adds nothing.
+    its own term's; the backbone receives g_rest + w_q ||g_rest|| / ||g_q|| g_q, where g_q is the
+    gradient of the graspness term and g_rest that of the other weighted terms with respect to the
+    shared features z = ``model.encode(...)``, and w_q the graspness weight: the NLL's large
+    gradients can no longer drown graspness there. A view without graspness targets adds g_rest only.
 
     Returns:
         The loss terms of the view (as :func:`vmf_contact_loss`).
@@ -161,15 +153,13 @@ def balanced_backward(
     z = model.encode(points, normals)
     z_head = z.detach().requires_grad_(True)
     losses = vmf_contact_loss(model.decode(z_head), targets, weights=weights)
-    grad_z = torch.zeros_like(z_head)
-    for term, field_name in TERM_WEIGHTS.items():
-        w = float(getattr(weights, field_name))
-        if w == 0.0 or not losses[term].requires_grad:
-            continue
-        (g,) = torch.autograd.grad(losses[term], z_head, retain_graph=True)
-        norm = g.norm()
-        if float(norm) > 0.0:
-            grad_z += (w / norm) * g
+    rest = losses["total"] - weights.graspness * losses["graspness"]
+    (g_rest,) = torch.autograd.grad(rest, z_head, retain_graph=True)
+    grad_z = g_rest.clone()
+    if losses["graspness"].requires_grad:
+        (g_q,) = torch.autograd.grad(losses["graspness"], z_head, retain_graph=True)
+        if float(g_q.norm()) > 0.0:
+            grad_z += (weights.graspness * g_rest.norm() / g_q.norm()) * g_q
     (scale * losses["total"]).backward(inputs=list(model.head.parameters()))
     z.backward(scale * grad_z)
     return losses
@@ -242,8 +232,6 @@ def train(
         train_s = samples
     model = VMFContactNet(settings.net)
     balanced = settings.gradients == "balanced"
-    head_ids = {id(p) for p in model.head.parameters()}
-    backbone = [p for p in model.parameters() if id(p) not in head_ids]
     opt = torch.optim.Adam(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     steps_per_epoch = math.ceil(len(train_s) / settings.batch)
     total = steps_per_epoch * settings.epochs
@@ -282,11 +270,7 @@ def train(
                     (losses["total"] / len(chunk)).backward()
                 for k, v in losses.items():
                     running[k] = running.get(k, 0.0) + float(v.detach())
-            if balanced:
-                torch.nn.utils.clip_grad_norm_(backbone, 5.0)
-                torch.nn.utils.clip_grad_norm_(list(model.head.parameters()), 5.0)
-            else:
-                torch.nn.utils.clip_grad_norm_(list(model.parameters()), 5.0)
+            torch.nn.utils.clip_grad_norm_(list(model.parameters()), 5.0)
             opt.step()
             sched.step()
             step += 1
