@@ -166,9 +166,9 @@ def plot_reliability(rows: list[dict[str, float]], title: str, path: Path) -> No
     fig, ax = plt.subplots(figsize=(7, 4.2))
     x = np.arange(len(rows))
     rate = np.array([r["success_rate"] for r in rows])
-    err = np.array(
+    err = np.array(  # clipped at 0: at a rate of 1 (or 0) rounding can put the bound a hair inside
         [[r["success_rate"] - r["ci_lo"] for r in rows], [r["ci_hi"] - r["success_rate"] for r in rows]]
-    )
+    ).clip(min=0.0)
     ax.bar(x, rate, yerr=err, capsize=4, color="#7aa6d6", label="observed success (95 % CI)")
     ax.plot(
         x, [r["predicted"] for r in rows], "o-", color="#c0392b", label="calibrated p(success | q, kappa)"
