@@ -10,13 +10,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Annotated, Any
 
+import numpy as np
+from numpy.typing import NDArray
 from py_trees.common import Status
 
 from behaviours.base import ErrorCode, Leaf, Port
 from drivers.grasp_execution import GraspExecution, GraspExecutionParams, GraspOutcome, GraspPhase
 from drivers.protocols import MotionError
 from visograsp_bt.core.transforms import Mat4
-from visograsp_bt.core.types import GraspPose, GraspSet, RGBDFrame, SceneObject
+from visograsp_bt.core.types import GraspPose, GraspSet, OrientedBox, RGBDFrame, SceneObject
 from visograsp_bt.core.view_change import NEW_VIEW_DEG, NEW_VIEW_M, NewViewRule, ViewCounter
 from visograsp_bt.executive.param_types import NON_NEGATIVE, UNIT_INTERVAL
 from visograsp_bt.grasping.criteria import ExecutionCriteria, should_execute
@@ -24,7 +26,7 @@ from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
 from visograsp_bt.grasping.poses import PoseParams, select_pose
 from visograsp_bt.perception.amov3d import Amov3D
-from visograsp_bt.planning.failure_memory import FailedGrasp, like_failed
+from visograsp_bt.planning.failure_memory import FailedGrasp, after_removal, like_failed
 
 MAX_RANKED_GRASPS = 20
 """Fused grasps of the current target tried, best first, before SelectGrasp gives up (IK, bins)."""
@@ -192,15 +194,63 @@ class GraspCriteriaMet(Leaf):
         return self.fail(ErrorCode.NO_GRASP, "best grasp below q_max/kappa_max")
 
 
+FINGER_REACH_M = 0.08
+"""Surface points of the neighbours farther than this outside the grasped object's box cannot meet a
+finger of a grasp on it (half the 2F-85 stroke plus a finger, or the finger length; m)."""
+
+
+class _Neighbours:
+    """What the fingers of a grasp on ``target`` must stay out of: the other objects' boxes, except the
+    box of a container of the target (a bowl it lies in: that box holds the target itself), and the
+    surface points seen of every other object near the target. A container is never a blocker to
+    remove: taking it away would take the target with it.
+    """
+
+    def __init__(self, objects: list[SceneObject], target: int) -> None:
+        own = next((o for o in objects if o.object_id == target), None)
+        others = [o for o in objects if o.object_id != target]
+        centre = None if own is None else np.asarray(own.box.center_world, dtype=float)[None, :]
+        self._containers = {
+            o.object_id for o in others if centre is not None and bool(o.box.contains(centre)[0])
+        }
+        self._boxes = {o.object_id: o.box for o in others if o.object_id not in self._containers}
+        self._points: dict[int, NDArray[np.float64]] = {}
+        for o in others:
+            pts = np.asarray(o.points_world, dtype=float).reshape(-1, 3)
+            near = pts if own is None else pts[own.box.contains(pts, margin_m=FINGER_REACH_M)]
+            if len(near):
+                self._points[o.object_id] = near
+        self.removable = [o.object_id for o in others if o.object_id not in self._containers]
+        """The neighbours a recovery may remove to free an approach (containers excluded)."""
+        self._all_points = (
+            np.vstack(list(self._points.values())) if self._points else np.zeros((0, 3), dtype=float)
+        )
+
+    def boxes(self, object_id: int | None = None) -> list[OrientedBox]:
+        """The boxes to stay out of (of one neighbour, or of all)."""
+        if object_id is None:
+            return list(self._boxes.values())
+        return [self._boxes[object_id]] if object_id in self._boxes else []
+
+    def points(self, object_id: int | None = None) -> NDArray[np.float64]:
+        """The surface points to keep clear of (of one neighbour, or of all)."""
+        if object_id is None:
+            return self._all_points
+        return self._points.get(object_id, np.zeros((0, 3), dtype=float))
+
+
 class SelectGrasp(Leaf):
     """Find an executable grasp on the current target: the best fused grasps turned into 6-DoF gripper
     poses that are reachable (IK), approach through a free bin, keep the fingers out of the other
-    objects' boxes in O', and do not repeat a failed grasp (``failed_grasps``: same region, same side).
+    objects' boxes in O' and clear of the surface points seen of them (a container the target lies in:
+    only its points), and do not repeat a failed grasp (``failed_grasps``: same region, same side).
     SUCCESS with ``grasp_pose``; FAILURE (NO_GRASP / NO_IK) when there is none.
 
     Writes ``approach_blockers``: the objects whose boxes the fingers of the best grasps would enter,
-    most often first (what a recovery may remove). Grasps with no approach clear of the neighbours are
-    forbidden in the buffer (so q* reflects only feasible grasps from then on).
+    most often first (what a recovery may remove; never a container of the target). Grasps with no
+    approach clear of the neighbours' boxes are forbidden in the buffer (so q* reflects only feasible
+    grasps from then on); grasps blocked only by a neighbour's points are not (the ban is permanent,
+    and they are free once that neighbour is removed).
     Usage in YAML: ``- SelectGrasp: {name: ExecutableGraspExists}``
     """
 
@@ -249,8 +299,7 @@ class SelectGrasp(Leaf):
 
         params = PoseParams(min_bin_score=self.params.min_bin_score, max_tilt_deg=self.params.max_tilt_deg)
         objects: list[SceneObject] = self.read("objects", [])
-        others = [o for o in objects if o.object_id != target]
-        obstacles = [o.box for o in others]
+        neighbours = _Neighbours(objects, int(target))
         hits: dict[int, int] = {}
         blocked = 0
         chosen: GraspPose | None = None
@@ -261,21 +310,13 @@ class SelectGrasp(Leaf):
                 params=params,
                 reachable=executable,
                 object_id=int(target),
-                obstacles=obstacles,
+                obstacles=neighbours.boxes(),
+                obstacle_points=neighbours.points(),
             )
             if pose is not None:
                 chosen = pose
                 break
-            if select_pose(grasps, int(i), params=params, obstacles=obstacles) is None and select_pose(
-                grasps, int(i), params=params
-            ) is not None:
-                # Every approach puts a finger into a neighbour: the grasp is infeasible, not unlucky.
-                for o in others:
-                    if select_pose(grasps, int(i), params=params, obstacles=[o.box]) is None:
-                        hits[o.object_id] = hits.get(o.object_id, 0) + 1
-                center = grasps.contacts[i] + 0.5 * grasps.widths[i] * grasps.baseline_mu[i]
-                self.buffer.forbid(center, grasps.baseline_mu[i])
-                blocked += 1
+            blocked += self._note_blockers(grasps, int(i), params, neighbours, hits)
         order = sorted(hits, key=lambda k: (-hits[k], k))
         self.write("approach_blockers", {"object_id": target, "blockers": order})
         if chosen is not None:
@@ -286,6 +327,36 @@ class SelectGrasp(Leaf):
             f"none of the {len(ranked)} best grasps is executable "
             f"({blocked} put a finger into a neighbour's box)",
         )
+
+    def _note_blockers(
+        self, grasps: GraspSet, i: int, params: PoseParams, neighbours: _Neighbours, hits: dict[int, int]
+    ) -> bool:
+        """Whether every acceptable approach of grasp ``i`` puts a finger into a neighbour; if so, count
+        each neighbour that alone blocks it in ``hits``. A grasp inside a neighbour's box is also
+        forbidden in the buffer (q* then reflects feasible grasps); one blocked only by a neighbour's
+        points is not (the ban is permanent, and it is free once that neighbour is removed).
+        """
+        if select_pose(grasps, i, params=params) is None:
+            return False  # no acceptable, collision-free bin at all: nothing a neighbour blocks
+        boxes_block = select_pose(grasps, i, params=params, obstacles=neighbours.boxes()) is None
+        if boxes_block:
+            center = grasps.contacts[i] + 0.5 * grasps.widths[i] * grasps.baseline_mu[i]
+            self.buffer.forbid(center, grasps.baseline_mu[i])
+        elif select_pose(
+            grasps, i, params=params, obstacles=neighbours.boxes(), obstacle_points=neighbours.points()
+        ) is not None:
+            return False
+        for object_id in neighbours.removable:
+            one = select_pose(
+                grasps,
+                i,
+                params=params,
+                obstacles=neighbours.boxes(object_id),
+                obstacle_points=neighbours.points(object_id),
+            )
+            if one is None:
+                hits[object_id] = hits.get(object_id, 0) + 1
+        return True
 
 
 class ExecuteGrasp(Leaf):
@@ -380,7 +451,9 @@ class ReleaseObject(Leaf):
     robot does not believe it holds that object, keeps it in O' and forbids the grasp. After a failed
     attempt the executed grasp is
     forbidden in the buffer (:meth:`GraspBuffer.forbid`): grasps like it are dropped and stay out when
-    the same view is fused again, while the object's other grasps stay candidates.
+    the same view is fused again, while the object's other grasps stay candidates; the attempt joins
+    ``failed_grasps`` (a protective stop on the way to the grasp marks the arm's path as blocked: no
+    grasp on that object until another object is removed).
 
     Usage in YAML: ``- ReleaseObject: {name: Release}``
     """
@@ -430,9 +503,12 @@ class ReleaseObject(Leaf):
             # The TCP lies at the grasp centre (up to the gripper model's tcp_depth_m, a few mm at most).
             self.buffer.forbid(pose.T_world_grasp[:3, 3], pose.T_world_grasp[:3, 0])
             c, a = pose.T_world_grasp[:3, 3], pose.T_world_grasp[:3, 2]
-            failure = FailedGrasp(object_id, _xyz(c), _xyz(a))
+            on_the_way = outcome is not None and outcome.stopped_on_the_way
+            failure = FailedGrasp(object_id, _xyz(c), _xyz(a), on_the_way=on_the_way)
             self.write("failed_grasps", [*self.read("failed_grasps", []), failure])
         if self._held:
+            # The scene changed: a path that a protective stop found blocked may be free now.
+            self.write("failed_grasps", after_removal(self.read("failed_grasps", [])))
             self.buffer.remove_object(object_id)
             self.amov3d.remove(object_id)
             self.write("objects", self.amov3d.objects.objects())
