@@ -4,7 +4,18 @@ Views are split by shard (scene) into a fixed validation part (CRC32 of the shar
 ``val_every``), so no scene is in both. One step is one view (all its points, centred on their mean,
 turned by a random angle about world z: the approach bins are defined from world "down", so such a
 turn leaves the bin targets unchanged); gradients are accumulated over ``batch`` views. Adam with a
-cosine learning-rate decay. After every epoch the validation losses and the graspness figures
+cosine learning-rate decay.
+
+With ``gradients="balanced"`` (the default) graspness gets its own say in the shared backbone: its
+gradient at the shared per-point features is rescaled to the norm of the other three terms' gradient
+there (times its weight) before the two are summed; the heads get their own terms' gradients and the
+whole gradient is clipped at norm 5. With ``"summed"`` (the first shipped checkpoint) the weighted
+total is back-propagated as it is; the vMF NLL's gradients (kappa up to e^8) then set the shared
+features and graspness stays flat (validation AUC 0.685, every point predicted graspable).
+(Normalising all four terms to unit norm instead let the NLL learn nothing: validation NLL 2.5, about
+log 4 pi, i.e. no direction.)
+
+After every epoch the validation losses and the graspness figures
 (accuracy at 0.5, ROC AUC, on the points with a graspness target: physics labels and background) are
 recorded; the best epoch by validation loss is kept at the output path, the latest every
 ``save_every`` epochs beside it.
@@ -51,6 +62,7 @@ class TrainSettings:
         net: the architecture.
         targets: how labels spread to points.
         loss: weights of the loss terms.
+        gradients: "balanced" (graspness rescaled to the other terms at the shared features) or "summed".
 
     """
 
@@ -64,6 +76,7 @@ class TrainSettings:
     net: NetConfig = field(default_factory=NetConfig)
     targets: TargetParams = field(default_factory=TargetParams)
     loss: LossWeights = field(default_factory=LossWeights)
+    gradients: str = "balanced"
 
 
 @dataclass
@@ -112,6 +125,44 @@ def _turn(sample: Sample, angle: float) -> tuple[torch.Tensor, torch.Tensor, dic
 
 def _batched(targets: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     return {k: v[None] for k, v in targets.items()}
+
+
+GRADIENT_MODES = ("balanced", "summed")
+
+
+def balanced_backward(
+    model: VMFContactNet,
+    points: torch.Tensor,
+    normals: torch.Tensor,
+    targets: dict[str, torch.Tensor],
+    weights: LossWeights,
+    scale: float = 1.0,
+) -> dict[str, torch.Tensor]:
+    """Accumulate ``scale`` x the gradients of one view, graspness balanced at the shared features.
+
+    The heads (disjoint rows of ``model.head``) receive the gradient of the weighted total, i.e. each
+    its own term's; the backbone receives g_rest + w_q ||g_rest|| / ||g_q|| g_q, where g_q is the
+    gradient of the graspness term and g_rest that of the other weighted terms with respect to the
+    shared features z = ``model.encode(...)``, and w_q the graspness weight: the NLL's large
+    gradients can no longer drown graspness there. A view without graspness targets adds g_rest only.
+
+    Returns:
+        The loss terms of the view (as :func:`vmf_contact_loss`).
+
+    """
+    z = model.encode(points, normals)
+    z_head = z.detach().requires_grad_(True)
+    losses = vmf_contact_loss(model.decode(z_head), targets, weights=weights)
+    rest = losses["total"] - weights.graspness * losses["graspness"]
+    (g_rest,) = torch.autograd.grad(rest, z_head, retain_graph=True)
+    grad_z = g_rest.clone()
+    if losses["graspness"].requires_grad:
+        (g_q,) = torch.autograd.grad(losses["graspness"], z_head, retain_graph=True)
+        if float(g_q.norm()) > 0.0:
+            grad_z += (weights.graspness * g_rest.norm() / g_q.norm()) * g_q
+    (scale * losses["total"]).backward(inputs=list(model.head.parameters()))
+    z.backward(scale * grad_z)
+    return losses
 
 
 def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
@@ -169,6 +220,8 @@ def train(
         The history: per-epoch train and validation figures, the split, the best epoch, timings.
 
     """
+    if settings.gradients not in GRADIENT_MODES:
+        raise ValueError(f"gradients '{settings.gradients}': expected one of {GRADIENT_MODES}")
     torch.manual_seed(settings.seed)
     rng = np.random.default_rng(settings.seed)
     train_names, val_names = split([s for s, _ in data], settings.val_every)
@@ -178,6 +231,7 @@ def train(
     if not train_s:
         train_s = samples
     model = VMFContactNet(settings.net)
+    balanced = settings.gradients == "balanced"
     opt = torch.optim.Adam(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     steps_per_epoch = math.ceil(len(train_s) / settings.batch)
     total = steps_per_epoch * settings.epochs
@@ -205,11 +259,18 @@ def train(
             chunk = order[b0 : b0 + settings.batch]
             for i in chunk:
                 pts, nrm, tg = _turn(train_s[int(i)], float(rng.uniform(0.0, 2.0 * math.pi)))
-                losses = vmf_contact_loss(model(pts[None], nrm[None]), _batched(tg), weights=settings.loss)
-                (losses["total"] / len(chunk)).backward()
+                if balanced:
+                    losses = balanced_backward(
+                        model, pts[None], nrm[None], _batched(tg), settings.loss, 1.0 / len(chunk)
+                    )
+                else:
+                    losses = vmf_contact_loss(
+                        model(pts[None], nrm[None]), _batched(tg), weights=settings.loss
+                    )
+                    (losses["total"] / len(chunk)).backward()
                 for k, v in losses.items():
                     running[k] = running.get(k, 0.0) + float(v.detach())
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
+            torch.nn.utils.clip_grad_norm_(list(model.parameters()), 5.0)
             opt.step()
             sched.step()
             step += 1
