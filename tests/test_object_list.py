@@ -68,7 +68,23 @@ def test_label_confusion_with_strong_overlap_merges_and_votes_decide_the_label()
     votes = objects.label_votes(r.object_id)
     assert set(votes) == {"pringles", "red box"}
     assert objects.get(r.object_id).label == "pringles"
+    assert objects.find_target("red box") is None  # named so in one frame only: not yet evidence
+    objects.integrate([observe(BOX, 170.0, "red box")], 3.0)
     assert objects.find_target("red box").object_id == r.object_id  # a minority label still finds it
+
+
+def test_a_look_alike_named_as_the_target_in_one_frame_is_not_the_target() -> None:
+    objects = ObjectList()
+    [r] = objects.integrate([observe(BOX, 180.0, "pink box")], 0.0)
+    assert objects.find_target("pink box") is None and objects.target_similarity("pink box", r.object_id) == 0.0
+    objects.integrate([observe(BOX, 170.0, "blue box")], 1.0)
+    assert objects.find_target("pink box") is None
+    objects.integrate([observe(BOX, 190.0, "pink box")], 2.0)
+    assert objects.find_target("pink box").object_id == r.object_id  # named twice, half the votes
+    for k in range(4):
+        objects.integrate([observe(BOX, 160.0 + 10 * k, "blue box")], 3.0 + k)
+    assert objects.find_target("pink box") is None  # outvoted: 2 of 7 frames is under the share
+    assert objects.find_target("blue box").object_id == r.object_id
 
 
 def test_out_of_view_objects_stay_and_removal_takes_them_out_with_stable_ids() -> None:
@@ -90,13 +106,14 @@ def test_target_lookup_is_fuzzy_and_attribute_aware() -> None:
     blue = Prim("cup", (0, 0, 255), (0.3, 0.2, 0.0), radius=0.04, size=(0, 0, 0.1))
     obs_red = observe(red, 180.0, "mug")
     obs_blue = observe(blue, 180.0, "mug")
-    r_red, r_blue = objects.integrate(
-        [
-            Observation(ObjectDescription("mug", "red"), obs_red.points_world),
-            Observation(ObjectDescription("mug", "blue"), obs_blue.points_world),
-        ],
-        0.0,
-    )
+    for stamp_s in (0.0, 1.0):  # two frames: the evidence a target needs
+        r_red, r_blue = objects.integrate(
+            [
+                Observation(ObjectDescription("mug", "red"), obs_red.points_world),
+                Observation(ObjectDescription("mug", "blue"), obs_blue.points_world),
+            ],
+            stamp_s,
+        )
     assert objects.find_target("red cup").object_id == r_red.object_id
     assert objects.find_target("blue mug").object_id == r_blue.object_id
     assert objects.find_target("tennis ball") is None
@@ -182,6 +199,7 @@ def test_a_generic_look_alike_does_not_confirm_a_specific_target() -> None:
     assert query_similarity("red cup", "red mug") == pytest.approx(0.8)
     objects = ObjectList()
     soda = Prim("red can", (200, 0, 0), (0.0, 0.0, 0.0), radius=0.033, size=(0, 0, 0.12))
-    [r] = objects.integrate([observe(soda, 180.0, "red can")], 0.0)
+    objects.integrate([observe(soda, 180.0, "red can")], 0.0)
+    [r] = objects.integrate([observe(soda, 170.0, "red can")], 1.0)
     assert objects.find_target("pringles can") is None  # the paper's look-alike: not the target
     assert objects.find_target("red can").object_id == r.object_id

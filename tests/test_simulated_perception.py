@@ -130,7 +130,8 @@ def test_pipeline_merges_five_views_within_the_issue_target() -> None:
     for k, az in enumerate((180.0, 140.0, 220.0, 100.0, 260.0)):
         frame, _ = view(az, seq=k, holder=holder)
         update = amov.update(frame, "cup")
-        assert update.target_visible and update.target_id is not None
+        # the first naming is one vote; the target is confirmed from the second frame on
+        assert update.target_visible == (k > 0) and (update.target_id is not None) == (k > 0)
         assert set(update.timings_s) == {"observe", "describe", "detect", "segment", "lift", "merge"}
     objs = amov.objects.objects()
     assert {o.label for o in objs} == {"pringles can", "cup", "jello box", "cereal box"}

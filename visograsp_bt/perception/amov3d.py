@@ -29,7 +29,6 @@ from visograsp_bt.perception.interfaces import (
     Segmenter,
     VisionLanguageModel,
 )
-from visograsp_bt.perception.labels import query_similarity
 from visograsp_bt.perception.lifting import LiftingParams, lift_mask
 from visograsp_bt.perception.object_list import MergeResult, ObjectList, ObjectListParams, Observation
 
@@ -50,7 +49,7 @@ class Amov3DParams:
     Attributes:
         lifting: mask lifting and box fitting.
         object_list: association, votes and memory of O'.
-        target_min_similarity: a detection is the target when its prompt matches the target this well.
+        target_min_similarity: an object detected now is the target when O' names it this well.
 
     """
 
@@ -159,7 +158,7 @@ class Amov3D:
         visible = {r.object_id: o.visible_px for r, o in zip(results, observations, strict=True)}
         self._last_image = frame.color
         self._last_visible_px = visible
-        target_now = self._target_in(results, observations, target)
+        target_now = self._target_in(results, target)
         known = self.objects.find_target(target)
         target_id = target_now if target_now is not None else (known.object_id if known else None)
         return PerceptionUpdate(
@@ -226,16 +225,15 @@ class Amov3D:
             observations.append(Observation(im.detection.description, pts, im.detection.score, n_px))
         return observations, skipped
 
-    def _target_in(
-        self, results: list[MergeResult], observations: list[Observation], target: str
-    ) -> int | None:
-        """Id of the object whose detection in this frame best matches the target, or None."""
+    def _target_in(self, results: list[MergeResult], target: str) -> int | None:
+        """Id of the object detected in this frame that O' names the target, or None.
+
+        This frame's naming counts only as one more vote (O's target evidence): a look-alike named as the
+        target once is not the target.
+        """
         best: tuple[float, int] | None = None
-        for r, o in zip(results, observations, strict=True):
-            s = max(
-                query_similarity(target, o.description.prompt()),
-                self.objects.target_similarity(target, r.object_id),
-            )
+        for r in results:
+            s = self.objects.target_similarity(target, r.object_id)
             if s >= self.params.target_min_similarity and (best is None or s > best[0]):
                 best = (s, r.object_id)
         return best[1] if best else None

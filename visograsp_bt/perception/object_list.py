@@ -24,6 +24,13 @@ Label votes: every merge adds ``score * min(1, n_points / vote_full_points)`` to
 (clear, large views count more). The object's label is the label of largest weight; ties go to the label
 seen first. Colour and pattern are voted the same way.
 
+Target evidence: a label names the object for a target prompt only when it was voted in at least
+``target_min_frames`` frames and holds at least ``target_min_vote_share`` of the object's label votes. A
+VLM that names a look-alike as the target in one frame (the blue box called "pink box") thus adds a vote
+but never makes that object the target on its own; a second naming confirms it, and the object's own
+votes soon outweigh a confusion. A systematic confusion (the Pringles can called "red can" half the time)
+keeps its share and still finds the object.
+
 Support completion: boxes are extended down to the surface they rest on
 (:mod:`~visograsp_bt.perception.support`); the box fitted to the points alone is kept for association.
 
@@ -69,6 +76,8 @@ class ObjectListParams:
         target_min_similarity: minimum :func:`~visograsp_bt.perception.labels.query_similarity` for
             :meth:`ObjectList.find_target`.
         alternative_label_discount: factor on the score of a target that matches only a minority label.
+        target_min_frames: a label names the object for a target only after this many frames voted it.
+        target_min_vote_share: ... and only while it holds at least this share of the label votes.
         support: support completion of the boxes (``SupportParams(table_z_m=None)`` disables it).
         fuse_min_label_similarity: label similarity above which touching objects are one object.
         fuse_gap_m: boxes closer than this touch, for fusing duplicates (m).
@@ -86,6 +95,8 @@ class ObjectListParams:
     max_points: int = 4000
     target_min_similarity: float = 0.6
     alternative_label_discount: float = 0.9
+    target_min_frames: int = 2
+    target_min_vote_share: float = 0.3
     support: SupportParams = field(default_factory=SupportParams)
     fuse_min_label_similarity: float = 0.8
     fuse_gap_m: float = 0.01
@@ -126,6 +137,8 @@ class _Track:
     color_votes: dict[str, float]
     pattern_votes: dict[str, float]
     frames: set[int]
+    label_frames: dict[str, int]
+    """Label -> number of frames that voted it."""
     index: NearPointIndex | None = None
     """Near-point index of ``obj.points_world``, built on first use after the points changed."""
 
@@ -261,6 +274,8 @@ class ObjectList:
         ):
             for key, w in src.items():
                 dst[key] = dst.get(key, 0.0) + w
+        for key, n in gone.label_frames.items():
+            keep.label_frames[key] = keep.label_frames.get(key, 0) + n
         keep.obj.label = _winner(keep.label_votes)
         keep.obj.color = _winner(keep.color_votes)
         keep.obj.pattern = _winner(keep.pattern_votes)
@@ -290,7 +305,8 @@ class ObjectList:
         """The object that best matches the target prompt, or None when nothing matches well enough.
 
         The prompt is compared with each object's "colour label" (voted label and colour); a minority
-        label voted for the object counts with ``alternative_label_discount``. Ties: more views, lower id.
+        label voted for the object counts with ``alternative_label_discount``; only labels with enough
+        evidence count (module docstring, "Target evidence"). Ties: more views, lower id.
         """
         best: tuple[float, int, int] | None = None
         for oid, t in self._tracks.items():
@@ -300,13 +316,21 @@ class ObjectList:
         return self.get(-best[2]) if best else None
 
     def target_similarity(self, target: str, object_id: int) -> float:
-        """How well ``target`` names the object ``object_id`` (0 for an unknown id)."""
+        """How well ``target`` names the object ``object_id`` by labels with enough evidence (0: none)."""
         t = self._tracks.get(object_id)
         if t is None:
             return 0.0
-        main = query_similarity(target, _with_color(t.obj.label, t.obj.color))
-        others = [query_similarity(target, lbl) for lbl in t.label_votes if lbl != t.obj.label]
-        return max([main] + [self.params.alternative_label_discount * s for s in others])
+        p = self.params
+        total = sum(t.label_votes.values())
+        scores = [0.0]
+        for lbl, w in t.label_votes.items():
+            if t.label_frames.get(lbl, 0) < p.target_min_frames or w < p.target_min_vote_share * total:
+                continue
+            if lbl == t.obj.label:
+                scores.append(query_similarity(target, _with_color(lbl, t.obj.color)))
+            else:
+                scores.append(p.alternative_label_discount * query_similarity(target, lbl))
+        return max(scores)
 
     def known_objects(self, visible_px: dict[int, int] | None = None) -> list[KnownObject]:
         """What a VLM may be told about O' (perception only), with pixels visible now per object id."""
@@ -366,7 +390,9 @@ class ObjectList:
         w = self._weight(obs)
         d = obs.description
         obj = SceneObject(oid, d.label, d.color, d.pattern, d.relation, box, obs.points_world, 1, stamp_s)
-        self._tracks[oid] = _Track(obj, box, {d.label: w}, {d.color: w}, {d.pattern: w}, {self._frame})
+        self._tracks[oid] = _Track(
+            obj, box, {d.label: w}, {d.color: w}, {d.pattern: w}, {self._frame}, {d.label: 1}
+        )
         return oid
 
     def _merge(self, track: _Track, obs: Observation, stamp_s: float) -> None:
@@ -374,6 +400,7 @@ class ObjectList:
         d = obs.description
         obj = track.obj
         obj.label = _vote(track.label_votes, d.label, w)
+        track.label_frames[d.label] = track.label_frames.get(d.label, 0) + 1
         obj.color = _vote(track.color_votes, d.color, w)
         obj.pattern = _vote(track.pattern_votes, d.pattern, w)
         obj.relation = d.relation or obj.relation

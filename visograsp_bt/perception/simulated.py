@@ -160,9 +160,7 @@ def _neighbour(instance: _InstanceGeometry, instances: Sequence[_InstanceGeometr
 def _lookalike(instance_id: int, labels: Mapping[int, str], seq: int, params: SimulatedParams) -> int | None:
     """The visible instance this one is mistaken for in frame ``seq`` (same noun), or None."""
     noun = labels[instance_id].rsplit(" ", 1)[-1]
-    alikes = sorted(
-        j for j, label in labels.items() if j != instance_id and label.rsplit(" ", 1)[-1] == noun
-    )
+    alikes = sorted(j for j, label in labels.items() if j != instance_id and label.rsplit(" ", 1)[-1] == noun)
     rng = _rng(params, seq, instance_id, 2)
     if not alikes or rng.random() >= params.lookalike_probability:
         return None
