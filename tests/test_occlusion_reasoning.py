@@ -50,6 +50,19 @@ def test_spatial_expert_prefers_stacked_objects_without_a_known_target() -> None
     assert expert_votes("baseball", [BOWL, BALL_ON_BOWL, TALL])["spatial"].label == "tennis ball"
 
 
+def test_a_cover_seen_only_above_the_table_hides_what_lies_under_it() -> None:
+    # occluded-under-1002: a sponge lies on a hidden box; support completion extends its box to the
+    # table, but its lowest seen point is 3.7 cm up and nothing known lies below it
+    sponge = KnownObject("red sponge", "red", (0.02, 0.0, 0.0275), (0.13, 0.064, 0.055), 0.055, 900, False, 0.037)
+    big = obj("white box", (0.13, 0.11, 0.065), (0.05, 0.1, 0.13))
+    on_table = KnownObject("red box", "red", (-0.1, 0.12, 0.06), (0.064, 0.062, 0.12), 0.12, 900, False, 0.002)
+    answer = find_occluder("blue box", [sponge, big, on_table])
+    assert answer.rationale["spatial"].startswith("red sponge: seen only from 0.04 m up")
+    assert answer.occluder_label == "red sponge"  # 1 vote each: its confidence beats the largest box
+    lying = KnownObject("red sponge", "red", (0.02, 0.0, 0.009), (0.13, 0.064, 0.018), 0.018, 900, False, 0.001)
+    assert expert_votes("blue box", [lying, big, on_table])["spatial"].label == "white box"  # the tallest
+
+
 def test_majority_vote_and_deterministic_ties() -> None:
     answer = find_occluder("baseball", [BOWL, BLOCK, TALL])
     assert answer.votes[answer.occluder_label] >= 2

@@ -96,6 +96,9 @@ class KnownObject:
         top_z_m: estimated highest point (m).
         visible_px: pixels of the object in the current image (0 if not in view now).
         is_container: whether its label/shape suggests an open container (cup, bowl, box ...).
+        seen_bottom_z_m: lowest point seen of the object (m), before the box was extended down to its
+            support; None when unknown. Well above the table with nothing known below, the object rests
+            on something unseen.
     """
 
     label: str
@@ -105,6 +108,7 @@ class KnownObject:
     top_z_m: float
     visible_px: int
     is_container: bool = False
+    seen_bottom_z_m: float | None = None
 
 
 class VisionLanguageModel(Protocol):

@@ -347,6 +347,7 @@ class ObjectList:
                     top_z_m=b.max_z,
                     visible_px=int(visible_px.get(oid, 0)),
                     is_container=is_container_label(t.obj.label),
+                    seen_bottom_z_m=t.raw_box.min_z,
                 )
             )
         return out

@@ -7,7 +7,9 @@ nothing is visible, any known object):
 
 * **spatial** – if the target was seen before (it is in the list but not visible now), the nearest
   candidate standing higher than the target, weighted by xy distance; otherwise an object resting on
-  another one (covering stacks), else the tallest candidate (largest line-of-sight shadow).
+  another one (covering stacks), else an object seen only well above the table with nothing known below
+  it (a lid or a box lying on something unseen: its support-completed box reaches the table, its lowest
+  seen point does not), else the tallest candidate (largest line-of-sight shadow).
 * **material** – an open container (cup, bowl, basket ...) whose opening fits the target; soft covers
   (cloth, towel) fit anything.
 * **geometric** – a candidate that could cover the target: both footprint sides at least the target's
@@ -100,6 +102,11 @@ def _bottom(o: KnownObject) -> float:
     return o.top_z_m - o.extent_m[2]
 
 
+def _seen_bottom(o: KnownObject) -> float:
+    """The lowest point seen of the object (its box bottom when that is unknown)."""
+    return _bottom(o) if o.seen_bottom_z_m is None else o.seen_bottom_z_m
+
+
 def _xy_overlap(a: KnownObject, b: KnownObject) -> bool:
     return all(
         abs(a.center_world[k] - b.center_world[k]) <= 0.5 * (a.extent_m[k] + b.extent_m[k]) for k in (0, 1)
@@ -149,6 +156,12 @@ def spatial_expert(
     if stacked:
         o = max(stacked, key=lambda c: (_bottom(c), c.label))
         return ExpertVote(o.label, 0.6, "rests on another object and may cover what lies below")
+    raised = [o for o in candidates if _seen_bottom(o) > params.on_top_gap_m]
+    if raised:
+        o = max(raised, key=lambda c: (_seen_bottom(c), c.label))
+        return ExpertVote(
+            o.label, 0.6, f"seen only from {_seen_bottom(o):.2f} m up: rests on something unseen below it"
+        )
     o = max(candidates, key=lambda c: (c.top_z_m, c.label))
     return ExpertVote(o.label, 0.4, "tallest object, largest line-of-sight shadow")
 

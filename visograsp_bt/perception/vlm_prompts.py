@@ -33,7 +33,8 @@ REASON_SYSTEM = (
     "You are the occlusion-reasoning module of a robot that must grasp a target object on a cluttered table. "
     "The target is NOT visible now: some visible object hides it (covers it, contains it, or stands in "
     "front of it). Three experts reason independently:\n"
-    "- spatial: where the target was last seen or could fit, what lies on or in front of what;\n"
+    "- spatial: where the target was last seen or could fit, what lies on or in front of what (an object "
+    "whose seen_bottom_z_m is well above the table with nothing below it rests on something unseen);\n"
     "- material: opaque vs transparent, containers that can hold it, soft covers;\n"
     "- geometric: sizes and heights - only an object taller/larger than the target can hide it.\n"
     "Each expert names exactly one candidate label, spelled exactly as given (or null if none can hide it), "
@@ -137,6 +138,7 @@ def objects_json(objects: Sequence[KnownObject]) -> str:
             "top_z_m": round(o.top_z_m, 3),
             "visible_px": o.visible_px,
             "is_container": o.is_container,
+            **({} if o.seen_bottom_z_m is None else {"seen_bottom_z_m": round(o.seen_bottom_z_m, 3)}),
         }
         for o in objects
     ]
