@@ -76,7 +76,8 @@ def test_label_confusion_with_strong_overlap_merges_and_votes_decide_the_label()
 def test_a_look_alike_named_as_the_target_in_one_frame_is_not_the_target() -> None:
     objects = ObjectList()
     [r] = objects.integrate([observe(BOX, 180.0, "pink box")], 0.0)
-    assert objects.find_target("pink box") is None and objects.target_similarity("pink box", r.object_id) == 0.0
+    assert objects.find_target("pink box") is None
+    assert objects.target_similarity("pink box", r.object_id) == 0.0
     objects.integrate([observe(BOX, 170.0, "blue box")], 1.0)
     assert objects.find_target("pink box") is None
     objects.integrate([observe(BOX, 190.0, "pink box")], 2.0)

@@ -21,8 +21,10 @@ def obj(
     visible_px: int = 500,
     container: bool = False,
     color: str = "unknown",
+    seen_bottom: float | None = None,
 ) -> KnownObject:
-    return KnownObject(label, color, center, extent, center[2] + extent[2] / 2, visible_px, container)
+    top = center[2] + extent[2] / 2
+    return KnownObject(label, color, center, extent, top, visible_px, container, seen_bottom)
 
 
 BOWL = obj("bowl", (0.0, 0.0, 0.03), (0.16, 0.16, 0.06), container=True)
@@ -53,13 +55,13 @@ def test_spatial_expert_prefers_stacked_objects_without_a_known_target() -> None
 def test_a_cover_seen_only_above_the_table_hides_what_lies_under_it() -> None:
     # occluded-under-1002: a sponge lies on a hidden box; support completion extends its box to the
     # table, but its lowest seen point is 3.7 cm up and nothing known lies below it
-    sponge = KnownObject("red sponge", "red", (0.02, 0.0, 0.0275), (0.13, 0.064, 0.055), 0.055, 900, False, 0.037)
+    sponge = obj("red sponge", (0.02, 0.0, 0.0275), (0.13, 0.064, 0.055), seen_bottom=0.037)
     big = obj("white box", (0.13, 0.11, 0.065), (0.05, 0.1, 0.13))
-    on_table = KnownObject("red box", "red", (-0.1, 0.12, 0.06), (0.064, 0.062, 0.12), 0.12, 900, False, 0.002)
+    on_table = obj("red box", (-0.1, 0.12, 0.06), (0.064, 0.062, 0.12), seen_bottom=0.002)
     answer = find_occluder("blue box", [sponge, big, on_table])
     assert answer.rationale["spatial"].startswith("red sponge: seen only from 0.04 m up")
     assert answer.occluder_label == "red sponge"  # 1 vote each: its confidence beats the largest box
-    lying = KnownObject("red sponge", "red", (0.02, 0.0, 0.009), (0.13, 0.064, 0.018), 0.018, 900, False, 0.001)
+    lying = obj("red sponge", (0.02, 0.0, 0.009), (0.13, 0.064, 0.018), seen_bottom=0.001)
     assert expert_votes("blue box", [lying, big, on_table])["spatial"].label == "white box"  # the tallest
 
 
