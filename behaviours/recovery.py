@@ -20,7 +20,14 @@ from py_trees.common import Status
 
 from behaviours.base import ErrorCode, Leaf, Port
 from visograsp_bt.core.types import RGBDFrame, SceneObject
-from visograsp_bt.planning.failure_memory import NoGraspAt, recorded, summary, tried_from_view, tried_here
+from visograsp_bt.planning.failure_memory import (
+    NoGraspAt,
+    recorded,
+    summary,
+    tried_anywhere,
+    tried_from_view,
+    tried_here,
+)
 
 
 def _attempt(leaf: Leaf) -> int:
@@ -175,6 +182,30 @@ class ViewUntried(Leaf):
         return self.succeed(f"not yet tried from the {self.params.view} view")
 
 
+class ObjectUntried(Leaf):
+    """Condition: the object to grasp now has had no final view without a grasp since the last grasp
+    attempt (no record in ``no_grasp_at``). SUCCESS or FAILURE.
+
+    The tree asks it before following V-NBV: once the field about an object stagnated without a grasp,
+    a look from another fixed view is final there instead of following the same field again.
+    Usage in YAML: ``- ObjectUntried: {name: FieldNotFollowedYet}``
+    """
+
+    READS = {
+        "current_target_id": Port(object, "id in O' of the object to grasp now"),
+        "no_grasp_at": Port(list, "objects without an executable grasp, by view (NoGraspAt)"),
+        "grasp_attempt": Port(dict, "the latest grasp attempt (records older than it are stale)"),
+    }
+
+    def update(self) -> Status:
+        """Look the object up in the memory."""
+        target = self.read("current_target_id", None)
+        if target is not None and tried_anywhere(self.read("no_grasp_at", []), target, _attempt(self)):
+            self.feedback_message = "already had no grasp at a final view since the last attempt"
+            return Status.FAILURE
+        return self.succeed("not yet tried since the last attempt")
+
+
 class ReportEverythingTried(Leaf):
     """Everything was tried: write the reason into ``gave_up`` and FAILURE (NOTHING_LEFT), so that the
     tree stops instead of repeating a failing cycle (see SomethingLeftToTry).
@@ -220,6 +251,7 @@ LEAVES: tuple[type[Leaf], ...] = (
     ChooseBlockingObject,
     ChooseNextRemoval,
     ViewUntried,
+    ObjectUntried,
     ReportEverythingTried,
     SomethingLeftToTry,
 )

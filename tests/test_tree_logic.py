@@ -113,7 +113,10 @@ def test_high_occluder_follows_vnbv_until_it_stagnates_then_grasps_at_the_final_
         },
     )
     run.tick(4)
-    improve = ["CriteriaHoldAlready", "ViewFinal", "ViewPlanningOn", "HighOccluderNear", "MoveAlongField"]
+    improve = [
+        "CriteriaHoldAlready", "ViewFinal", "ViewPlanningOn", "HighOccluderNear", "FieldNotFollowedYet",
+        "MoveAlongField",
+    ]  # fmt: skip
     for tick in (0, 1):
         assert run.script.ran(tick)[-len(improve) :] == improve
         assert run.script.status(tick, "MoveAlongField") == "RUNNING"
@@ -196,7 +199,7 @@ def test_every_shipped_strategy_shares_the_same_recovery() -> None:
 LOGIC = (
     "TargetKnown", "SetFocus", "SetGraspTarget", "FocusBelowObject", "TargetObjectAbove", "HighOccluderNear",
     "ViewFinal", "RecordNoGraspHere", "ChooseBlockingObject", "ChooseNextRemoval", "ViewUntried",
-    "ReportEverythingTried", "SomethingLeftToTry",
+    "ObjectUntried", "ReportEverythingTried", "SomethingLeftToTry",
 )  # fmt: skip
 
 TARGET, BOWL, SPONGE = 1, 5, 6
@@ -349,12 +352,14 @@ def test_a_grasp_attempt_makes_the_memory_stale_so_the_next_cycle_may_try_again(
     }
 
 
-def test_a_vnbv_view_reached_again_from_the_fallback_view_counts_that_view_as_tried() -> None:
-    # V-NBV converges to the same next-best view from the start view and from the top view: the
-    # record made there from the top must name the top view, or the tree would go back up forever.
+def test_vnbv_runs_once_per_object_then_the_look_from_the_fallback_view_is_final() -> None:
+    # The field about the target stagnates without a grasp; the top view is looked from as it is (no
+    # second run of the same field), then the ranked removal order; V-NBV runs again for another object.
     nbv_pose = make_transform(np.eye(3), np.array([0.35, 0.1, 0.35]))
+    followed: list[object] = []
 
     def follow_field(leaf: Leaf) -> Status:
+        followed.append(leaf.read("current_target_id"))
         leaf.write("at_stagnation", True)
         Blackboard.set("/frame", _frame_at(nbv_pose))
         return Status.SUCCESS
@@ -365,11 +370,12 @@ def test_a_vnbv_view_reached_again_from_the_fallback_view_counts_that_view_as_tr
         {
             "AMOV3D": writes(objects=[*OBJECTS, occluder], target_id=TARGET),
             "MoveAlongField": follow_field,
-            "AskRemovalOrder": writes(removal_order=[]),
+            "AskRemovalOrder": writes(removal_order=[BOWL]),
         }
     )
     assert run.tick(40) == Status.FAILURE
-    assert run.script.all_ran().count("MoveToFallbackView") == 1
     target_records = [(r.view, r.position_m) for r in run.bb("no_grasp_at") if r.object_id == TARGET]
-    assert target_records == [("initial", (0.35, 0.1, 0.35)), ("top_down", (0.35, 0.1, 0.35))]
+    assert target_records == [("initial", (0.35, 0.1, 0.35)), ("top_down", (0.5, 0.0, 0.5))]
+    assert run.script.status(1, "FieldNotFollowedYet") == "FAILURE"  # at the top view: final as it is
+    assert followed.count(TARGET) == 1
     assert "everything tried" in run.bb("gave_up")

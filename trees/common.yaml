@@ -123,7 +123,9 @@ subtrees:
         - SetGraspTarget: {name: GraspFocus, inputs: {object_id: focus_id}}
 
   # §IV-C/D: no better view is needed once criteria i and ii hold; a final view stays final; High
-  # occluders (rule iv) -> follow V-NBV until it stagnates; otherwise the current view is final.
+  # occluders (rule iv) -> follow V-NBV until it stagnates, once per object between grasp attempts (a
+  # look from another fixed view after the field stagnated without a grasp is final there); otherwise
+  # the current view is final.
   ImproveViewUntilFinal:
     Selector:
       name: ImproveViewUntilFinal
@@ -141,6 +143,7 @@ subtrees:
             children:
               - Enabled: {name: ViewPlanningOn, flag: "${view_planning}"}
               - HighOccluderNear: {name: HighOccluderNear}
+              - ObjectUntried: {name: FieldNotFollowedYet}
               - MoveAlongField: {name: MoveAlongField, radius_m: "${radius_m}"}
         - SetBlackboard: {name: NothingToPlan, key: at_stagnation, value: true}
 

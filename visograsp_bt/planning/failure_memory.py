@@ -108,6 +108,11 @@ def tried_from_view(records: Sequence[NoGraspAt], object_id: int, view: str, att
     return any(r.object_id == object_id and r.view == view for r in current(records, attempt))
 
 
+def tried_anywhere(records: Sequence[NoGraspAt], object_id: int, attempt: int) -> bool:
+    """Whether ``object_id`` already had no grasp at some final view since the last attempt."""
+    return any(r.object_id == object_id for r in current(records, attempt))
+
+
 def like_failed(
     failures: Sequence[FailedGrasp],
     object_id: int,
