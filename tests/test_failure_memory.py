@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from visograsp_bt.planning.failure_memory import (
@@ -40,7 +42,20 @@ def test_after_a_stop_on_the_way_every_grasp_on_the_object_repeats_it_until_a_re
     assert like_failed(failed, 3, np.array([0.58, 0.04, 0.05]), np.array([0.0, 0.1, -1.0]))  # elsewhere
     assert like_failed(failed, 3, np.array([0.5, 0.0, 0.05]), np.array([1.0, 0.0, -0.3]))  # other side
     assert not like_failed(failed, 5, np.array([0.5, 0.0, 0.05]), np.array(DOWN))  # other object
-    assert after_removal(failed) == failed[1:]  # the grasp's own failure stays
+    assert after_removal(failed) == [replace(failed[1], before_removal=True)]  # its own failure stays
+
+
+def test_two_failures_on_an_object_block_it_until_another_object_is_removed() -> None:
+    elsewhere, side = np.array([0.58, 0.04, 0.05]), np.array([1.0, 0.0, -0.3])
+    once = [FailedGrasp(3, (0.5, 0.0, 0.05), DOWN)]
+    assert not like_failed(once, 3, elsewhere, side)
+    twice = [*once, FailedGrasp(3, (0.45, 0.0, 0.05), DOWN)]
+    assert like_failed(twice, 3, elsewhere, side)  # any grasp on it now
+    assert not like_failed(twice, 4, elsewhere, side)
+    kept = after_removal(twice)
+    assert not like_failed(kept, 3, elsewhere, side)  # the scene changed: try it again ...
+    assert like_failed(kept, 3, np.array([0.5, 0.0, 0.05]), np.array(DOWN))  # ... but not where it failed
+    assert like_failed([*kept, *once, *once], 3, elsewhere, side)  # and two new failures block it again
 
 
 def test_repeated_failures_count_consecutive_alike_attempts_only() -> None:

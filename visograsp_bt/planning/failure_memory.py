@@ -9,6 +9,10 @@ Two records, both kept on the blackboard by the tree's leaves:
   later grasp on the same object must lie elsewhere or come from another side. After an attempt
   that a protective stop ended on the way to the grasp (the arm's path, not the grasp, was blocked)
   the object is not grasped again until another object was removed (the path may be free then).
+  After :data:`MAX_FAILED_PER_OBJECT` failed attempts on one object since the last removal, it is not
+  grasped again until another object was removed either: what defeats two different grasps on it (a
+  neighbour the fingers hit, a ball that rolls away) is likely to defeat a third, and the trial's
+  failures are better spent on another object.
 
 Plain values and functions (no py_trees): the leaves in ``behaviours/`` read and write them.
 """
@@ -16,7 +20,7 @@ Plain values and functions (no py_trees): the leaves in ``behaviours/`` read and
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,6 +33,9 @@ SAME_REGION_M = 0.02
 
 SAME_APPROACH_DEG = 30.0
 """... and an approach within this angle of the failed one comes from the same side (deg)."""
+
+MAX_FAILED_PER_OBJECT = 2
+"""Failed attempts on one object since the last removal after which it waits for another removal."""
 
 
 @dataclass(frozen=True)
@@ -62,6 +69,8 @@ class FailedGrasp:
         approach: (3,) unit approach direction (world).
         on_the_way: the arm stopped on a contact before the fingers reached the grasp (hover or
             pre-grasp move): every grasp on the object repeats it, until another object is removed.
+        before_removal: made before the last removal of an object: its region and side still count,
+            not towards :data:`MAX_FAILED_PER_OBJECT`.
 
     """
 
@@ -69,6 +78,7 @@ class FailedGrasp:
     center_m: tuple[float, float, float]
     approach: tuple[float, float, float]
     on_the_way: bool = False
+    before_removal: bool = False
 
 
 def current(records: Sequence[NoGraspAt], attempt: int) -> list[NoGraspAt]:
@@ -120,11 +130,15 @@ def like_failed(
     approach: NDArray[np.float64],
 ) -> bool:
     """Whether a grasp at ``center_m`` approaching along ``approach`` repeats a failed one on the object:
-    the same region and side, or any grasp after a stop on the way (:attr:`FailedGrasp.on_the_way`).
+    the same region and side, or any grasp after a stop on the way (:attr:`FailedGrasp.on_the_way`) or
+    after :data:`MAX_FAILED_PER_OBJECT` failures on it since the last removal.
     """
     c, a = np.asarray(center_m, dtype=float), np.asarray(approach, dtype=float)
     a = a / max(float(np.linalg.norm(a)), 1e-12)
     cos_max = float(np.cos(np.radians(SAME_APPROACH_DEG)))
+    recent = sum(1 for f in failures if f.object_id == object_id and not f.before_removal)
+    if recent >= MAX_FAILED_PER_OBJECT:
+        return True
     for f in failures:
         if f.object_id != object_id:
             continue
@@ -139,8 +153,10 @@ def like_failed(
 
 
 def after_removal(failures: Sequence[FailedGrasp]) -> list[FailedGrasp]:
-    """The failures that still hold once an object was removed: a blocked path may be free now."""
-    return [f for f in failures if not f.on_the_way]
+    """The failures that still hold once an object was removed: a blocked path may be free now, and an
+    object that failed repeatedly may be graspable (only the regions and sides of its failures stay).
+    """
+    return [replace(f, before_removal=True) for f in failures if not f.on_the_way]
 
 
 def repeated_failures(failures: Sequence[FailedGrasp]) -> int:
