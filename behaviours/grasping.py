@@ -8,6 +8,7 @@ Services (``setup`` kwargs): ``world`` (arm, gripper), ``grasp_generator``
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
@@ -20,10 +21,11 @@ from drivers.protocols import MotionError
 from visograsp_bt.core.transforms import Mat4
 from visograsp_bt.core.types import GraspPose, GraspSet, OrientedBox, RGBDFrame, SceneObject
 from visograsp_bt.core.view_change import NEW_VIEW_DEG, NEW_VIEW_M, NewViewRule, ViewCounter
-from visograsp_bt.executive.param_types import NON_NEGATIVE, UNIT_INTERVAL
+from visograsp_bt.executive.param_types import NON_NEGATIVE, UNIT_INTERVAL, FileOf
 from visograsp_bt.grasping.criteria import ExecutionCriteria, should_execute
 from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
+from visograsp_bt.grasping.learning.calibration import SuccessCalibration
 from visograsp_bt.grasping.poses import PoseParams, select_pose
 from visograsp_bt.perception.amov3d import Amov3D
 from visograsp_bt.planning.failure_memory import FailedGrasp, after_removal, like_failed
@@ -175,6 +177,23 @@ class GraspCriteriaMet(Leaf):
         """Baseline-precision threshold kappa_max (criterion ii)."""
         kappa_criterion: bool = True
         """False: criterion ii never holds, a grasp is executed only at a final view (w/o GF)."""
+        success_calibration: Annotated[str, FileOf("grasp calibration", SuccessCalibration.load)] = ""
+        """A ``grasps calibrate`` JSON file: criteria i and ii become p(success | q*, kappa*) >=
+        p_success_min ("": the thresholds)."""
+        p_success_min: Annotated[float, UNIT_INTERVAL] = ExecutionCriteria.p_success_min
+        """Smallest calibrated success probability to grasp before a final view."""
+
+    def setup(self, **kwargs: Any) -> None:
+        """Read the calibration file, if one is named (the tree loader checked it already)."""
+        super().setup(**kwargs)
+        path = self.params.success_calibration
+        self.criteria = ExecutionCriteria(
+            q_max=self.params.q_max,
+            kappa_max=self.params.kappa_max,
+            kappa_criterion=self.params.kappa_criterion,
+            success_calibration=SuccessCalibration.load(Path(path)) if path else None,
+            p_success_min=self.params.p_success_min,
+        )
 
     def update(self) -> Status:
         """Check the criteria."""
@@ -184,14 +203,10 @@ class GraspCriteriaMet(Leaf):
             return self.fail(ErrorCode.NO_GRASP, "no fused grasp on the current target")
         q, kappa = best
         at_stagnation = bool(self.read("at_stagnation", False))
-        criteria = ExecutionCriteria(
-            q_max=self.params.q_max,
-            kappa_max=self.params.kappa_max,
-            kappa_criterion=self.params.kappa_criterion,
-        )
-        if should_execute(q, kappa, at_stagnation, criteria=criteria):
+        if should_execute(q, kappa, at_stagnation, criteria=self.criteria):
             return self.succeed("grasp criteria met" + (" at stagnation" if at_stagnation else ""))
-        return self.fail(ErrorCode.NO_GRASP, "best grasp below q_max/kappa_max")
+        below = "p_success_min" if self.criteria.success_calibration else "q_max/kappa_max"
+        return self.fail(ErrorCode.NO_GRASP, f"best grasp below {below}")
 
 
 FINGER_REACH_M = 0.08

@@ -35,6 +35,7 @@ def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]
         (["--set", "q_max=nan"], "--set q_max=nan: expected a number, got 'nan'"),
         (["--set", "q_max=-1"], "parameter 'q_max' (from --set q_max) must be in [0, 1], got -1.0"),
         (["--set", "q_max=${kappa_max}"], "--set q_max=${kappa_max}: a value cannot refer to parameters"),
+        (["--set", "success_calibration=/no/cal.json"], "grasp calibration '/no/cal.json': [Errno 2]"),
     ],
 )
 def test_bad_run_values_are_refused(

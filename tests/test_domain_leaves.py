@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 from py_trees.blackboard import Blackboard
 from py_trees.common import Status
 
@@ -27,7 +29,9 @@ from drivers.grasp_execution import GraspOutcome
 from drivers.protocols import MotionError, MotionState
 from visograsp_bt.core.transforms import make_transform
 from visograsp_bt.core.types import GraspPose, GraspSet, OrientedBox, RGBDFrame, SceneObject
+from visograsp_bt.errors import UserInputError
 from visograsp_bt.grasping.fusion import GraspBuffer
+from visograsp_bt.grasping.learning.calibration import SuccessCalibration
 from visograsp_bt.perception.interfaces import OccluderAnswer
 
 
@@ -152,10 +156,31 @@ def test_grasp_criteria_thresholds_and_stagnation() -> None:
     _bb(grasp_quality={3: (0.4, 100.0)})
     assert _tick(leaf) == [Status.FAILURE]  # q* below q_max never executes
     no_kappa = GraspCriteriaMet("NoKappa", GraspCriteriaMet.Params(kappa_criterion=False))
+    no_kappa.setup(world=FakeWorld())
     _bb(grasp_quality={3: (0.7, 1000.0)}, at_stagnation=False)
     assert _tick(no_kappa) == [Status.FAILURE]  # criterion ii switched off: only a final view executes
     _bb(at_stagnation=True)
     assert _tick(no_kappa) == [Status.SUCCESS]
+
+
+def test_a_calibrated_success_map_replaces_the_two_thresholds(tmp_path: Path) -> None:
+    # p = sigmoid(-4 + 2 q + 1.5 log(1 + kappa)) at q 0.7: kappa 10 -> 0.73, kappa 20 -> 0.88
+    path = tmp_path / "cal.json"
+    SuccessCalibration(-4.0, 2.0, 1.5, n=40, successes=30).save(path)
+    leaf = GraspCriteriaMet(
+        "Calibrated", GraspCriteriaMet.Params(q_max=0.5, success_calibration=str(path), p_success_min=0.8)
+    )
+    leaf.setup(world=FakeWorld())
+    _bb(current_target_id=3, grasp_quality={3: (0.7, 20.0)}, at_stagnation=False)
+    assert _tick(leaf) == [Status.SUCCESS]  # kappa* below kappa_max, but likely to succeed
+    _bb(grasp_quality={3: (0.7, 10.0)})
+    assert _tick(leaf) == [Status.FAILURE] and "p_success_min" in leaf.feedback_message
+    _bb(at_stagnation=True)
+    assert _tick(leaf) == [Status.SUCCESS]  # criterion iii is unchanged
+    gone = str(tmp_path / "no.json")
+    missing = GraspCriteriaMet("Missing", GraspCriteriaMet.Params(success_calibration=gone))
+    with pytest.raises(UserInputError, match="grasp calibration .*no.json"):
+        missing.setup(world=FakeWorld())
 
 
 def test_find_occluder_asks_off_thread_and_writes_the_occluder() -> None:

@@ -14,6 +14,8 @@ parameters:
   q_max: 0.5              # execution criterion i: quality of the best fused grasp
   kappa_max: 30.0         # execution criterion ii: vMF precision of its baseline
   kappa_criterion: true   # false: criterion ii never holds, grasp only at a final view (w/o GF)
+  success_calibration: "" # `grasps calibrate` JSON: criteria i+ii become p(success|q*,kappa*) >= p_success_min
+  p_success_min: 0.8      # with a calibration: smallest predicted success probability before a final view
   fuse: true              # RT-UMGF fusion across views (false: latest frame only)
   seek_budget_s: 30.0     # sim time to find a grasp in one cycle before starting over
   start_view: initial     # view each cycle starts from: initial (45 deg) or top_down
@@ -136,6 +138,8 @@ subtrees:
             q_max: "${q_max}"
             kappa_max: "${kappa_max}"
             kappa_criterion: "${kappa_criterion}"
+            success_calibration: "${success_calibration}"
+            p_success_min: "${p_success_min}"
         - ViewFinal: {name: ViewFinal}
         - Sequence:
             name: FollowVNBV
@@ -159,6 +163,8 @@ subtrees:
             q_max: "${q_max}"
             kappa_max: "${kappa_max}"
             kappa_criterion: "${kappa_criterion}"
+            success_calibration: "${success_calibration}"
+            p_success_min: "${p_success_min}"
         - SelectGrasp: {name: ExecutableGraspExists}
 
   # Recovery at a final view without a grasp ready: remember that this object had none here, then try

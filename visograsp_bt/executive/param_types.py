@@ -2,8 +2,9 @@
 
 Supported declared types: ``bool``, ``int``, ``float`` (ints accepted; never NaN; ``.inf`` is allowed,
 e.g. to switch a threshold off), ``str``, ``Literal[...]``, ``tuple[T, ...]``, ``tuple[A, B]``,
-``list[T]``, ``T | None``, ``Any`` and ``Annotated[float, Range(...)]`` (or int) for a bounded number,
-e.g. ``duration_s: Annotated[float, POSITIVE]``.
+``list[T]``, ``T | None``, ``Any``, ``Annotated[float, Range(...)]`` (or int) for a bounded number,
+e.g. ``duration_s: Annotated[float, POSITIVE]``, and ``Annotated[str, FileOf(...)]`` for a file that must
+exist and be readable as what it claims to be ("" names none), checked when the tree is loaded.
 """
 
 from __future__ import annotations
@@ -11,10 +12,14 @@ from __future__ import annotations
 import math
 import types
 import typing
+from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import yaml
+
+from visograsp_bt.errors import UserInputError
 
 TRUE_WORDS = ("true", "yes", "on", "1")
 FALSE_WORDS = ("false", "no", "off", "0")
@@ -50,6 +55,32 @@ class Range:
         return f"<= {self.high:g}" if self.high is not None else "any number"
 
 
+@dataclass(frozen=True)
+class FileOf:
+    """A parameter naming a file, declared as ``Annotated[str, FileOf(...)]``; "" names none.
+
+    Attributes:
+        what: what the file holds, for messages ("grasp calibration").
+        read: reads the file; raises :class:`~visograsp_bt.errors.UserInputError` when it cannot.
+
+    """
+
+    what: str
+    read: Callable[[Path], object]
+
+    def check(self, value: str) -> None:
+        """Raise TypeError "must name ..." when ``value`` names a file ``read`` refuses."""
+        if value == "":
+            return
+        try:
+            self.read(Path(value))
+        except UserInputError as err:
+            raise TypeError(f"must name a {self.what} file: {err}") from err
+
+    def __str__(self) -> str:
+        return f"naming a {self.what} file"
+
+
 POSITIVE = Range(0.0, low_open=True)
 NON_NEGATIVE = Range(0.0)
 UNIT_INTERVAL = Range(0.0, 1.0)
@@ -59,7 +90,7 @@ def type_label(tp: Any) -> str:
     """Readable name of a declared type (``float``, ``tuple[str, ...]``, ``float >= 0``)."""
     if typing.get_origin(tp) is typing.Annotated:
         base, *extras = typing.get_args(tp)
-        return " ".join([type_label(base), *(str(e) for e in extras if isinstance(e, Range))])
+        return " ".join([type_label(base), *(str(e) for e in extras if isinstance(e, Range | FileOf))])
     if isinstance(tp, type) and not typing.get_args(tp):
         return tp.__name__
     return str(tp).replace("typing.", "")
@@ -110,7 +141,7 @@ def _coerce_annotated(value: Any, tp: Any) -> Any:
     base, *extras = typing.get_args(tp)
     value = coerce(value, base)
     for extra in extras:
-        if isinstance(extra, Range):
+        if isinstance(extra, Range | FileOf):
             extra.check(value)
     return value
 

@@ -1,8 +1,15 @@
-"""Grasp execution criteria of RT-UMGF (paper §IV-D, termination criteria i-iii)."""
+"""Grasp execution criteria of RT-UMGF (paper §IV-D, termination criteria i-iii).
+
+Criteria i and ii are hand-set thresholds on q* and kappa*; a calibrated map
+(:class:`~visograsp_bt.grasping.learning.calibration.SuccessCalibration`, fitted by ``visograsp grasps
+calibrate`` on executed grasps) may replace both by one threshold on the predicted success probability.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+from visograsp_bt.grasping.learning.calibration import SuccessCalibration
 
 
 @dataclass(frozen=True)
@@ -20,12 +27,17 @@ class ExecutionCriteria:
             100 % after two or three (n = 19, 30). Below it the tree keeps moving to better views.
         kappa_criterion: whether criterion ii applies at all; without it a grasp is executed only at a
             stagnation point (criterion iii; the *w/o GF* ablation, whose single-frame kappa means nothing).
+        success_calibration: when given (and ``kappa_criterion`` holds), criteria i and ii become
+            p(success | q*, kappa*) >= ``p_success_min``; criterion iii is unchanged.
+        p_success_min: the smallest calibrated success probability worth executing before a final view.
 
     """
 
     q_max: float = 0.5
     kappa_max: float = 30.0
     kappa_criterion: bool = True
+    success_calibration: SuccessCalibration | None = None
+    p_success_min: float = 0.8
 
 
 def should_execute(
@@ -37,8 +49,9 @@ def should_execute(
 ) -> bool:
     """Whether to execute the current best grasp now.
 
-    Criteria i and ii: q* > q_max and kappa* > kappa_max. Criterion iii: at a stagnation point of the
-    V-NBV field (||x_dot|| ~ 0) the grasp is executed if criterion i alone holds.
+    Criteria i and ii: q* > q_max and kappa* > kappa_max, or with a calibration p(success | q*, kappa*)
+    >= p_success_min. Criterion iii: at a stagnation point of the V-NBV field (||x_dot|| ~ 0) the grasp
+    is executed if criterion i alone holds.
 
     Args:
         q_star: quality of the best fused grasp on the target.
@@ -51,5 +64,10 @@ def should_execute(
 
     """
     good_quality = q_star > criteria.q_max
-    precise = criteria.kappa_criterion and kappa_star > criteria.kappa_max
+    if not criteria.kappa_criterion:
+        return at_stagnation and good_quality
+    if criteria.success_calibration is not None:
+        p = float(criteria.success_calibration.probability(q_star, kappa_star))
+        return p >= criteria.p_success_min or (at_stagnation and good_quality)
+    precise = kappa_star > criteria.kappa_max
     return (good_quality and precise) or (at_stagnation and good_quality)
