@@ -252,7 +252,7 @@ def test_balanced_gradients_give_graspness_its_share_of_the_shared_features() ->
 
     # Reference: graspness's gradient at the shared features rescaled to the others', pulled back by hand.
     z = model.encode(pts, nrm)
-    losses = vmf_contact_loss(model.decode(z), tg, weights=weights)
+    losses = vmf_contact_loss(model.decode(z, nrm), tg, weights=weights)
     g_rest = torch.autograd.grad(losses["total"] - 3.0 * losses["graspness"], z, retain_graph=True)[0]
     g_q = torch.autograd.grad(losses["graspness"], z, retain_graph=True)[0]
     grad_z = g_rest + 3.0 * g_rest.norm() / g_q.norm() * g_q

@@ -132,3 +132,27 @@ def test_checkpoint_of_another_architecture_is_refused(tmp_path: Path) -> None:
     torch.save(data, path)
     with pytest.raises(UserInputError, match="mismatch.pt.*do not fit"):
         LearnedGraspGenerator(str(path))
+
+
+def test_baseline_from_normal_turns_with_the_surface() -> None:
+    """With the correction head at zero mu is the inward normal, whatever the normal; the checkpoints
+    trained before the option (baseline_from_normal False) still read mu from the head alone.
+    """
+    torch.manual_seed(2)
+    net = VMFContactNet(NetConfig(num_bins=7, hidden=16, global_dim=32, baseline_from_normal=True))
+    with torch.no_grad():
+        net.head.weight[0:3].zero_()
+        net.head.bias[0:3].zero_()
+    pts = torch.randn(1, 40, 3) * 0.05
+    nrm = torch.nn.functional.normalize(torch.randn(1, 40, 3), dim=-1)
+    with torch.no_grad():
+        mu = net(pts, nrm)["mu"]
+        turned = net(pts, -nrm)["mu"]
+    assert torch.allclose(mu, -nrm, atol=1e-6)
+    assert torch.allclose(turned, nrm, atol=1e-6)
+    free = VMFContactNet(NetConfig(num_bins=7, hidden=16, global_dim=32))
+    with torch.no_grad():
+        free.head.bias[0:3] = torch.tensor([0.0, 0.0, 2.0])
+        free.head.weight[0:3].zero_()
+        up = free(pts, nrm)["mu"]
+    assert torch.allclose(up, torch.tensor([0.0, 0.0, 1.0]).expand_as(up))

@@ -36,6 +36,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument(
         "--baseline-weight", type=float, default=1.0, help="weight of the baseline vMF NLL (default 1)"
     )
+    p.add_argument(
+        "--baseline",
+        choices=["normal", "free"],
+        default="normal",
+        help="normal: the baseline head corrects the inward normal (default); free: it predicts the "
+        "direction itself (the checkpoints before this option)",
+    )
     p.add_argument("--log-kappa-min", type=float, default=-2.0, help="lower clamp of log kappa (default -2)")
     p.add_argument("--seed", type=seed_arg, default=0, help="seed (default 0)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
@@ -81,6 +88,7 @@ def run_train(args: argparse.Namespace) -> int:
             hidden=args.hidden,
             global_dim=2 * args.hidden,
             log_kappa_min=args.log_kappa_min,
+            baseline_from_normal=args.baseline == "normal",
         ),
     )
     meta = {"data": str(args.data), "views": len(data), "command": " ".join(sys.argv[1:])}

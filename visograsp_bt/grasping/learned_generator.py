@@ -50,6 +50,11 @@ class NetConfig:
         log_kappa_max: upper clamp of log kappa.
         max_width_m: widths are predicted in (0, max_width_m).
         scale_m: point coordinates are divided by this before the network (m).
+        baseline_from_normal: the baseline head predicts a correction r of the inward normal,
+            mu = (-n + r) / ||-n + r||: an antipodal contact's baseline lies in the friction cone about
+            -n, so the direction turns with the surface by construction instead of having to be learned
+            from sparse labels under random turns. False (checkpoints trained before this option):
+            mu = r / ||r||.
 
     """
 
@@ -62,6 +67,7 @@ class NetConfig:
     log_kappa_max: float = 8.0
     max_width_m: float = ROBOTIQ_2F85_STROKE_M
     scale_m: float = 0.05
+    baseline_from_normal: bool = False
 
 
 def knn_indices(points: torch.Tensor, k: int, dilation: int = 1) -> torch.Tensor:
@@ -129,8 +135,9 @@ class VMFContactNet(nn.Module):
         gfeat = self.globl(local).max(dim=1, keepdim=True).values.expand(-1, local.shape[1], -1)
         return self.fuse(torch.cat([local, gfeat], dim=-1))
 
-    def decode(self, features: torch.Tensor) -> dict[str, torch.Tensor]:
-        """The heads on the shared features of :meth:`encode` (each head is its own rows of ``head``).
+    def decode(self, features: torch.Tensor, normals: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The heads on the shared features of :meth:`encode` (each head is its own rows of ``head``);
+        ``normals`` (B, N, 3) as given to :meth:`encode` (see ``NetConfig.baseline_from_normal``).
 
         Returns:
             ``mu`` (B, N, 3) unit, ``kappa`` (B, N), ``bin_logits`` (B, N, K), ``width`` (B, N) in m,
@@ -140,8 +147,9 @@ class VMFContactNet(nn.Module):
         c = self.config
         out = self.head(features)
         K = c.num_bins
+        r = out[..., 0:3]
         return {
-            "mu": F.normalize(out[..., 0:3], dim=-1),
+            "mu": F.normalize(r - normals if c.baseline_from_normal else r, dim=-1),
             "kappa": torch.exp(out[..., 3].clamp(c.log_kappa_min, c.log_kappa_max)),
             "bin_logits": out[..., 4 : 4 + K],
             "width": c.max_width_m * torch.sigmoid(out[..., 4 + K]),
@@ -150,7 +158,7 @@ class VMFContactNet(nn.Module):
 
     def forward(self, points: torch.Tensor, normals: torch.Tensor) -> dict[str, torch.Tensor]:
         """Per-point predictions: :meth:`decode` of :meth:`encode` (same arguments and outputs)."""
-        return self.decode(self.encode(points, normals))
+        return self.decode(self.encode(points, normals), normals)
 
 
 def log_vmf_normalizer(kappa: torch.Tensor) -> torch.Tensor:

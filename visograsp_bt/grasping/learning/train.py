@@ -152,7 +152,7 @@ def balanced_backward(
     """
     z = model.encode(points, normals)
     z_head = z.detach().requires_grad_(True)
-    losses = vmf_contact_loss(model.decode(z_head), targets, weights=weights)
+    losses = vmf_contact_loss(model.decode(z_head, normals), targets, weights=weights)
     rest = losses["total"] - weights.graspness * losses["graspness"]
     (g_rest,) = torch.autograd.grad(rest, z_head, retain_graph=True)
     grad_z = g_rest.clone()
