@@ -47,8 +47,10 @@ def test_bad_run_values_are_refused(
 
 def _tree(tmp_path: Path, params: str, node: str = "WaitSimTime: {name: W, duration_s: 1.0}") -> Path:
     path = tmp_path / "t.yaml"
-    path.write_text(f"parameters:\n{params}root:\n  Sequence:\n    name: M\n    memory: true\n"
-                    f"    children:\n      - {node}\n")
+    path.write_text(
+        f"parameters:\n{params}root:\n  Sequence:\n    name: M\n    memory: true\n"
+        f"    children:\n      - {node}\n"
+    )
     return path
 
 
@@ -57,10 +59,16 @@ def _tree(tmp_path: Path, params: str, node: str = "WaitSimTime: {name: W, durat
     [
         ("  d: .nan\n", "WaitSimTime: {name: W, duration_s: '${d}'}", "must be a number, got nan"),
         ("", "WaitSimTime: {name: W, duration_s: -5}", "parameter 'duration_s' must be >= 0, got -5.0"),
-        ("", "Timeout: {name: T, duration_s: 0, child: {WaitSimTime: {name: W, duration_s: 1}}}",
-         "parameter 'duration_s' must be > 0"),
-        ("  label: 'cup ${undefined}'\n", "WaitSimTime: {name: W, duration_s: 1}",
-         "parameter 'label' = 'cup ${undefined}': a parameter's value cannot refer to parameters"),
+        (
+            "",
+            "Timeout: {name: T, duration_s: 0, child: {WaitSimTime: {name: W, duration_s: 1}}}",
+            "parameter 'duration_s' must be > 0",
+        ),
+        (
+            "  label: 'cup ${undefined}'\n",
+            "WaitSimTime: {name: W, duration_s: 1}",
+            "parameter 'label' = 'cup ${undefined}': a parameter's value cannot refer to parameters",
+        ),
         ("", "WaitSimTime: {name: 'W ${undefined}', duration_s: 1}", "unknown parameter '${undefined}'"),
         ("", "WaitSimTime: {name: 'W ${1d}', duration_s: 1}", "starts no parameter"),
     ],
@@ -174,3 +182,24 @@ def test_each_command_imports_only_its_module_and_no_simulator() -> None:
         [sys.executable, "-c", "import drivers.pybullet.world"], capture_output=True, text=True, timeout=120
     )
     assert quiet.stdout == "" and quiet.stderr == ""
+
+
+def test_a_reader_that_closes_the_pipe_gets_no_traceback() -> None:
+    """`visograsp ... | head`: a closed pipe ends the command quietly with 141 (128 + SIGPIPE)."""
+    import os
+    import subprocess
+    import sys
+
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader is gone before anything is printed: every write meets EPIPE
+    code = "import sys; from visograsp_bt.cli import main; sys.exit(main(sys.argv[1:]))"
+    cmd = [sys.executable, "-c", code, "tree", "show", "trees/viso_grasp.yaml", "--json"]
+    try:
+        done = subprocess.run(
+            cmd, stdout=write_end, stderr=subprocess.PIPE, cwd=Path(__file__).parents[1], timeout=120
+        )
+    finally:
+        os.close(write_end)
+    err = done.stderr.decode()
+    assert done.returncode == 141, err
+    assert "Traceback" not in err
