@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -60,6 +61,20 @@ def _tick(leaf: Leaf, times: int = 1) -> list[Status]:
         if leaf.status != Status.RUNNING:
             break
     return out
+
+
+def _tick_until_done(leaf: Leaf, timeout_s: float = 10.0) -> list[Status]:
+    """Tick every 5 ms until a tick is not RUNNING or ``timeout_s`` of wall time passed: for leaves whose
+    answer comes from a worker thread (its scheduling, not the tick count, sets when it is ready).
+    """
+    out = []
+    deadline = time.monotonic() + timeout_s
+    while True:
+        leaf.tick_once()
+        out.append(leaf.status)
+        if leaf.status != Status.RUNNING or time.monotonic() > deadline:
+            return out
+        time.sleep(0.005)
 
 
 @dataclass
@@ -189,7 +204,7 @@ def test_find_occluder_asks_off_thread_and_writes_the_occluder() -> None:
     _bb(target_label="red cup", vlm_log=[])
     leaf = FindOccluder("AskVLM")
     leaf.setup(world=FakeWorld(), amov3d=stub, vlm_blocking=False)
-    statuses = _tick(leaf, 50)  # bounded: the worker answers within a few ticks
+    statuses = _tick_until_done(leaf)  # bounded in wall time: the worker thread answers when scheduled
     # Expect: RUNNING ... then SUCCESS with the occluder's id and a log entry
     assert statuses[-1] == Status.SUCCESS
     assert _get("occluder_id") == 5
