@@ -96,11 +96,23 @@ def test_checkpoint_round_trip_and_inference(tmp_path: Path) -> None:
         CameraIntrinsics.femto_mega(320, 240),
         view_on_sphere([0.0, 0.0, 0.03], 0.45, 45.0, 180.0),
     )
+    raw = LearnedGraspGenerator(
+        str(path), params=LearnedParams(min_graspness=0.0, max_grasps=64, check_collisions=False)
+    ).generate(frame)
+    assert len(raw) == 64
+    np.testing.assert_allclose(np.linalg.norm(raw.baseline_mu, axis=1), 1.0, rtol=1e-5)
+    assert np.all((raw.approach_scores > 0.0) & (raw.approach_scores < 1.0))  # per-bin probabilities
     gen = LearnedGraspGenerator(str(path), params=LearnedParams(min_graspness=0.0, max_grasps=64))
     g = gen.generate(frame)
     assert gen.num_bins == 19 and len(g) == 64
-    np.testing.assert_allclose(np.linalg.norm(g.baseline_mu, axis=1), 1.0, rtol=1e-5)
-    assert np.all((g.approach_scores > 0.0) & (g.approach_scores < 1.0))  # per-bin probabilities
+    np.testing.assert_array_equal(g.contacts, raw.contacts)
+    # The collision test keeps a predicted bin's probability where the gripper fits, zeroes it elsewhere.
+    kept = g.approach_scores > 0.0
+    np.testing.assert_allclose(g.approach_scores[kept], raw.approach_scores[kept])
+    assert not kept.all()
+    stuck = ~kept.any(axis=1)
+    assert np.all(g.quality[stuck] == 0.0)
+    np.testing.assert_allclose(g.quality[~stuck], raw.quality[~stuck])
     assert np.all((g.quality >= 0.0) & (g.quality <= 1.0))
 
 

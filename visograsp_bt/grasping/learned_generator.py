@@ -10,7 +10,7 @@ file (``models/vmf_contact.pt`` is shipped, see ``models/MODEL_CARD.md``).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -22,9 +22,10 @@ from torch.nn import functional as F
 from visograsp_bt import REPO_ROOT
 from visograsp_bt.core.types import GraspSet, OrientedBox, RGBDFrame
 from visograsp_bt.errors import UserInputError
+from visograsp_bt.grasping.approach_bins import ApproachCheck, free_approach_bins
 from visograsp_bt.grasping.generator import NUM_APPROACH_BINS
-from visograsp_bt.grasping.gripper import ROBOTIQ_2F85_STROKE_M
-from visograsp_bt.grasping.pointcloud import CloudParams, in_roi, surface_cloud
+from visograsp_bt.grasping.gripper import ROBOTIQ_2F85_STROKE_M, GripperModel
+from visograsp_bt.grasping.pointcloud import CloudParams, in_roi, surface_cloud, voxel_subsample
 
 LOG_4PI = math.log(4.0 * math.pi)
 
@@ -287,7 +288,16 @@ class LearnedParams:
         max_grasps: most grasps returned per frame (highest graspness first).
         roi_margin_m: growth of a region of interest (m).
         seed: seed of the point subsampling.
+        check_collisions: multiply each bin's predicted probability by the box-model test against the
+            frame's whole cloud and the table (:func:`free_approach_bins`): the network learned its bins
+            from objects alone and in pairs, and in clutter it sends fingers into neighbours.
+        collision_cell_m: voxel size of the cloud that test uses (m).
+        collision_margin_m: growth of the gripper boxes in that test (m).
+        table_clearance_m: fingers and palm stay this high above the table (m).
+        min_free_bins: free bins needed for the full quality; fewer scale the graspness down
+            linearly (0 free bins: quality 0, as nothing can reach the grasp).
         cloud: depth-image to cloud settings.
+        gripper: the gripper model of the collision test.
 
     """
 
@@ -296,7 +306,13 @@ class LearnedParams:
     max_grasps: int = 512
     roi_margin_m: float = 0.02
     seed: int = 0
-    cloud: CloudParams = CloudParams()
+    check_collisions: bool = True
+    collision_cell_m: float = 0.007
+    collision_margin_m: float = 0.005
+    table_clearance_m: float = 0.003
+    min_free_bins: int = 1
+    cloud: CloudParams = field(default_factory=CloudParams)
+    gripper: GripperModel = field(default_factory=GripperModel)
 
 
 class LearnedGraspGenerator:
@@ -309,6 +325,12 @@ class LearnedGraspGenerator:
         self.device = device
         self.params = params
         self.model = load_checkpoint(checkpoint_path, device)
+        self.approach_check = ApproachCheck(
+            num_bins=self.model.config.num_bins,
+            margin_m=params.collision_margin_m,
+            table_min_z_m=params.cloud.table_z_m + params.table_clearance_m,
+            gripper=params.gripper,
+        )
 
     @property
     def num_bins(self) -> int:
@@ -319,10 +341,11 @@ class LearnedGraspGenerator:
     def generate(self, frame: RGBDFrame, *, roi: OrientedBox | None = None) -> GraspSet:
         """Grasps at the points the network finds graspable, see the generator protocol."""
         p = self.params
-        cloud = surface_cloud(frame, params=p.cloud)
-        if len(cloud) == 0:
+        full = surface_cloud(frame, params=p.cloud)
+        if len(full) == 0:
             return GraspSet.empty(self.num_bins)
         rng = np.random.default_rng(p.seed)
+        cloud = full
         if len(cloud) > p.max_points:
             cloud = cloud.take(rng.choice(len(cloud), size=p.max_points, replace=False))
         mean = cloud.points.mean(axis=0)
@@ -333,11 +356,19 @@ class LearnedGraspGenerator:
         ok = (graspness >= p.min_graspness) & in_roi(cloud.points, roi, p.roi_margin_m)
         idx = np.flatnonzero(ok)
         idx = idx[np.argsort(-graspness[idx])[: p.max_grasps]]
+        contacts, mu, widths = cloud.points[idx], out["mu"][idx], out["width"][idx]
+        scores = 1.0 / (1.0 + np.exp(-out["bin_logits"][idx]))
+        quality = graspness[idx]
+        if p.check_collisions and len(idx):
+            obstacles = full.points[voxel_subsample(full.points, p.collision_cell_m)]
+            free = free_approach_bins(contacts, mu, widths, obstacles, self.approach_check)
+            scores = scores * free
+            quality = quality * np.minimum(1.0, free.sum(axis=1) / max(p.min_free_bins, 1))
         return GraspSet(
-            contacts=cloud.points[idx],
-            baseline_mu=out["mu"][idx],
+            contacts=contacts,
+            baseline_mu=mu,
             kappa=out["kappa"][idx],
-            approach_scores=1.0 / (1.0 + np.exp(-out["bin_logits"][idx])),
-            widths=out["width"][idx],
-            quality=graspness[idx],
+            approach_scores=scores,
+            widths=widths,
+            quality=quality,
         )

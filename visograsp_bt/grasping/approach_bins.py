@@ -1,0 +1,136 @@
+"""Which approach bins of a contact grasp are free: the gripper's box model against a cloud and the table.
+
+The approach directions of a grasp (c, mu, w) lie in the plane perpendicular to its baseline mu, at
+angles 2 pi k / K from :func:`~visograsp_bt.core.types.approach_reference` (paper §IV-D, the Delta of
+each grasp). Bin k is free when, approaching along it, neither finger, the palm nor the wrist camera
+(the boxes of :class:`~visograsp_bt.grasping.gripper.GripperModel`, grown by a margin) contains a point
+of the observed cloud, and the gripper can stay above the table. Both generators use it: the geometric
+one as its collision score, the learned one to veto bins its network, trained without clutter, would
+send into a neighbour.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from visograsp_bt.core.types import approach_reference
+from visograsp_bt.grasping.gripper import GripperModel
+
+BIN_TEST_GRASPS = 8
+"""Grasps whose approach bins are tested together (keeps the per-bin temporaries in cache)."""
+
+
+@dataclass(frozen=True)
+class ApproachCheck:
+    """The collision model of the approach-bin test.
+
+    Attributes:
+        num_bins: K approach bins.
+        margin_m: the gripper boxes are grown by this on their outer sides (not the fingers' inner
+            faces): a collision cloud voxelised to one point per cell may lie up to half a cell inside
+            the obstacle's surface (m).
+        table_min_z_m: fingers and palm must stay above this height (m): the table plus a clearance.
+        gripper: the gripper model.
+
+    """
+
+    num_bins: int
+    margin_m: float
+    table_min_z_m: float
+    gripper: GripperModel = field(default_factory=GripperModel)
+
+
+def free_approach_bins(
+    c: NDArray[np.float64],
+    mu: NDArray[np.float64],
+    width: NDArray[np.float64],
+    points: NDArray[np.float64],
+    check: ApproachCheck,
+) -> NDArray[np.float64]:
+    """(N, K) 1 for the approach bins of grasps (c, mu, width) where the gripper boxes touch neither
+    ``points`` (M, 3, world) nor the table, else 0.
+
+    The camera is checked on both sides of the palm (the jaws are symmetric, see :class:`GripperModel`).
+    """
+    g = check.gripper
+    e = check.margin_m
+    K = check.num_bins
+    half_open = 0.5 * np.minimum(g.stroke_m, width + g.width_margin_m)
+    center = c + 0.5 * width[:, None] * mu
+    r = approach_reference(mu)
+    s = np.cross(mu, r)
+    theta = 2.0 * np.pi * np.arange(K) / K
+    cos_t, sin_t = np.cos(theta).astype(np.float32), np.sin(theta).astype(np.float32)
+    # Every (point, grasp) coordinate in the grasp's frame at once: three (P, N) products beat a
+    # radius search plus per-pair gathers, as most points near a grasp lie outside its closing slab.
+    rel_x = points @ mu.T - np.einsum("ij,ij->i", center, mu)
+    rel_u = points @ r.T - np.einsum("ij,ij->i", center, r)
+    rel_s = points @ s.T - np.einsum("ij,ij->i", center, s)
+    x_all = np.abs(rel_x)
+    ho_all = half_open[None, :]
+    cam_c, cam_h = g.camera_center_m, g.camera_half_extents_m
+    reach = g.reach_m() + abs(g.tcp_depth_m) + e
+    radial = np.hypot(rel_u, rel_s)
+    # Between the fingers only the palm and the camera, which lie behind the palm face, can be hit.
+    behind_face = radial >= -(g.palm_face_m + g.tcp_depth_m)
+    x_max = max(g.palm_half_x_m, abs(cam_c[0]) + cam_h[0])
+    near = (
+        (x_all <= np.maximum(ho_all + g.finger_thickness_m, x_max) + e)
+        & ((x_all >= ho_all) | behind_face)
+        & (x_all * x_all + radial * radial <= reach * reach)
+    )
+    # Grasp-major pairs, a few grasps at a time: the (pairs, K) temporaries then stay in cache, and each
+    # grasp's pairs are contiguous, so "any point hits bin k" is one OR-reduction per grasp.
+    qi, pj = np.nonzero(near.T)
+    hits = np.zeros((len(c), K), dtype=bool)
+    tcp = np.float32(g.tcp_depth_m)
+    bounds = np.searchsorted(qi, np.arange(0, len(c) + BIN_TEST_GRASPS, BIN_TEST_GRASPS))
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        if a == b:
+            continue
+        q, pp = qi[a:b], pj[a:b]
+        x, ho = x_all[pp, q][:, None], half_open[q][:, None]
+        ru, rs = rel_u[pp, q][:, None].astype(np.float32), rel_s[pp, q][:, None].astype(np.float32)
+        z = ru * cos_t
+        z += rs * sin_t
+        z -= tcp
+        y = ru * sin_t
+        y -= rs * cos_t
+        abs_y = np.abs(y)
+        slab = (x >= ho) & (x <= ho + g.finger_thickness_m + e)
+        hit = slab & (abs_y <= 0.5 * g.finger_width_m + e) & (z <= g.tip_m + e) & (z >= g.palm_face_m)
+        hit |= (  # palm
+            (x <= g.palm_half_x_m + e)
+            & (abs_y <= g.palm_half_y_m + e)
+            & (z < g.palm_face_m)
+            & (z >= g.palm_face_m - g.palm_checked_depth_m - e)
+        )
+        hit |= (  # camera
+            (np.abs(x - cam_c[0]) <= cam_h[0] + e)
+            & (np.abs(abs_y - abs(cam_c[1])) <= cam_h[1] + e)
+            & (np.abs(z - cam_c[2]) <= cam_h[2] + e)
+        )
+        starts = np.flatnonzero(np.r_[True, q[1:] != q[:-1]])
+        hits[q[starts]] = np.logical_or.reduceat(hit, starts, axis=0)
+    return (~hits & _above_table(center, mu, r, s, half_open, cos_t, sin_t, check)).astype(np.float64)
+
+
+def _above_table(
+    center: NDArray[np.float64],
+    mu: NDArray[np.float64],
+    r: NDArray[np.float64],
+    s: NDArray[np.float64],
+    half_open: NDArray[np.float64],
+    cos_t: NDArray[np.float32],
+    sin_t: NDArray[np.float32],
+    check: ApproachCheck,
+) -> NDArray[np.bool_]:
+    """(N, K) whether the gripper clears the table for every approach bin (backing off if allowed)."""
+    g = check.gripper
+    a = cos_t[None, :, None] * r[:, None, :] + sin_t[None, :, None] * s[:, None, :]
+    yz = np.cross(a, mu[:, None, :])[..., 2]
+    low = g.lowest_z_m(center[:, 2:3], half_open[:, None], mu[:, 2:3], yz, a[..., 2])
+    return np.isfinite(g.tcp_rise_m(low, a[..., 2], check.table_min_z_m))
