@@ -29,6 +29,13 @@ def box_grasps():
     return GeometricGraspGenerator().generate(render_depth([BOX], INTR, VIEW))
 
 
+def inferred_box_widths() -> np.ndarray:
+    """BOX's x and y extents as one view infers them: plus the safety extra, within the near clearance."""
+    p = GeometricParams()
+    widest = p.gripper.stroke_m - 2.0 * p.min_near_clearance_m
+    return np.minimum(np.array(BOX.size_m[:2]) + p.inferred_width_extra_m, widest)
+
+
 def test_box_yields_grasps_across_both_visible_faces_with_matching_widths(box_grasps) -> None:
     g = box_grasps
     assert len(g) > 10
@@ -38,8 +45,9 @@ def test_box_yields_grasps_across_both_visible_faces_with_matching_widths(box_gr
     on_y = along[:, 1] > 0.95
     assert on_x.sum() >= 3 and on_y.sum() >= 3
     assert (on_x | on_y).mean() > 0.9
-    # From one view the far faces are hidden: widths are the measured extent plus the safety extra.
-    expected = np.array(BOX.size_m[:2]) + GeometricParams().inferred_width_extra_m
+    # From one view the far faces are hidden: widths are the measured extent plus the safety extra,
+    # but not so wide that the near finger loses its clearance within the stroke.
+    expected = inferred_box_widths()
     np.testing.assert_allclose(np.median(g.widths[on_x]), expected[0], atol=0.004)
     np.testing.assert_allclose(np.median(g.widths[on_y]), expected[1], atol=0.004)
 
@@ -76,7 +84,7 @@ def test_a_view_from_straight_above_grasps_under_the_rims() -> None:
     good = g.quality > 0.5
     assert good.sum() >= 10
     along = np.abs(g.baseline_mu[good] @ box_axes(BOX).T)
-    expected = np.array(BOX.size_m[:2]) + GeometricParams().inferred_width_extra_m
+    expected = inferred_box_widths()
     for axis in (0, 1):
         on = along[:, axis] > 0.95
         assert on.sum() >= 3

@@ -18,7 +18,8 @@ a circle fitted to it gives the far side at the contact's height, beyond the vie
 near part is a thin wall facing a far rim across a cavity (a cup seen over its rim), the width spans
 the cavity to the far rim, so both fingers stay outside. Otherwise
 the width w is the measured extent plus ``inferred_width_extra_m`` when the far side was only inferred
-(the grasp centre c + w/2 mu then sits a little deeper on the hidden side).
+(the grasp centre c + w/2 mu then sits a little deeper on the hidden side; near the stroke, only as far
+as the near finger keeps ``min_near_clearance_m``).
 Approach bins are scored by a box model of the gripper against the cloud and the table; quality is
 antipodality x grasp depth (how far the face rises above the contact) x clearance x
 width margin; kappa is the vMF concentration implied by the normals'
@@ -97,6 +98,8 @@ class GeometricParams:
         arc_min_span_deg: ... and its points span at least this angle around the centre (deg).
         curved_edge_min_tilt: a far edge whose mean normal has at least this horizontal part is curved;
             its horizontal direction then stands in for the hidden far normal in the antipodality.
+        min_near_clearance_m: where the stroke clips the pre-shape, an inferred width is cut (not below
+            the measured extent) so that the finger on the seen side keeps this much clearance (m).
         full_spare_stroke_m: a grasp whose measured width leaves this much of the stroke spare earns the
             full width score; less spare scores linearly less (m).
         full_depth_m: a face rising this far above the contact earns the full grasp-depth score (m).
@@ -149,6 +152,7 @@ class GeometricParams:
     arc_min_radius_m: float = 0.015
     arc_min_span_deg: float = 60.0
     curved_edge_min_tilt: float = 0.3
+    min_near_clearance_m: float = 0.006
     full_spare_stroke_m: float = 0.01
     full_depth_m: float = 0.03
     depth_weight: float = 0.2
@@ -298,9 +302,14 @@ class GeometricGraspGenerator:
         c, mu, width, nominal_width, antipodal, kappa = self._opposites(contacts, search, tree, frame)
         if len(c) == 0:
             return GraspSet.empty(p.num_bins)
+        g = p.gripper
+        # Near the stroke the pre-shape opening is clipped, and an inferred width's safety extra would
+        # move the centre to the hidden side until the near finger, beside a face that was seen, grazes
+        # it: keep that finger's clearance and give the hidden side what is left, down to the measured
+        # extent (a 74 mm lid: 2 mm near and 9 mm far before, 6 and 5 mm now).
+        width = np.maximum(nominal_width, np.minimum(width, g.stroke_m - 2.0 * p.min_near_clearance_m))
         obstacles = search.points[voxel_subsample(search.points, p.collision_cell_m)]
         scores = free_approach_bins(c, mu, width, obstacles, self.approach_check)
-        g = p.gripper
         clearance = np.minimum(1.0, scores.sum(axis=1) / p.min_free_bins)
         # The safety extra of inferred widths is not the object's: judge the stroke on the measured width.
         width_margin = np.clip((g.stroke_m - nominal_width) / p.full_spare_stroke_m, 0.0, 1.0)
