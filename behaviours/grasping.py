@@ -22,10 +22,12 @@ from visograsp_bt.core.transforms import Mat4
 from visograsp_bt.core.types import GraspPose, GraspSet, OrientedBox, RGBDFrame, SceneObject
 from visograsp_bt.core.view_change import NEW_VIEW_DEG, NEW_VIEW_M, NewViewRule, ViewCounter
 from visograsp_bt.executive.param_types import NON_NEGATIVE, UNIT_INTERVAL, FileOf
+from visograsp_bt.grasping.approach_bins import ApproachCheck, bins_freed_by_removal
 from visograsp_bt.grasping.criteria import ExecutionCriteria, should_execute
 from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
 from visograsp_bt.grasping.learning.calibration import SuccessCalibration
+from visograsp_bt.grasping.pointcloud import voxel_subsample
 from visograsp_bt.grasping.poses import PoseParams, select_pose
 from visograsp_bt.perception.amov3d import Amov3D
 from visograsp_bt.planning.failure_memory import FailedGrasp, after_removal, like_failed
@@ -357,9 +359,12 @@ class SelectGrasp(Leaf):
         if boxes_block:
             center = grasps.contacts[i] + 0.5 * grasps.widths[i] * grasps.baseline_mu[i]
             self.buffer.forbid(center, grasps.baseline_mu[i])
-        elif select_pose(
-            grasps, i, params=params, obstacles=neighbours.boxes(), obstacle_points=neighbours.points()
-        ) is not None:
+        elif (
+            select_pose(
+                grasps, i, params=params, obstacles=neighbours.boxes(), obstacle_points=neighbours.points()
+            )
+            is not None
+        ):
             return False
         for object_id in neighbours.removable:
             one = select_pose(
@@ -372,6 +377,85 @@ class SelectGrasp(Leaf):
             if one is None:
                 hits[object_id] = hits.get(object_id, 0) + 1
         return True
+
+
+MAX_BLOCKER_GRASPS = 32
+"""Fused grasps of the object to grasp now whose approach bins FindApproachBlockers tests, best first."""
+
+
+class FindApproachBlockers(Leaf):
+    """Find the neighbours that crowd the approach of the object to grasp now.
+
+    For its best fused grasps (approachable or not), count the acceptable approach bins that each other
+    object's seen surface blocks and that would be free without it (the gripper's box model against the
+    points of O' and the table, the test the generators make on every frame). A grasp's quality falls
+    with its blocked bins, so this is what to remove when the criteria do not hold although the object
+    is in view. Writes ``approach_blockers`` (most bins freed first; never a container of the object):
+    SUCCESS when some neighbour blocks a bin; FAILURE (NO_GRASP) when none does or the object has no
+    fused grasp.
+    Usage in YAML: ``- FindApproachBlockers: {name: WhatCrowdsTheApproach}``
+    """
+
+    READS = {
+        "current_target_id": Port(object, "id in O' of the object to grasp now"),
+        "objects": Port(list, "the object list O': the neighbours' surface points"),
+    }
+    WRITES = {
+        "approach_blockers": Port(dict, "{'object_id': target, 'blockers': ids, most bins freed first}"),
+    }
+
+    @dataclass(frozen=True)
+    class Params:
+        """Parameters of FindApproachBlockers."""
+
+        max_tilt_deg: float = PoseParams.max_tilt_deg
+        """Only approach bins within this angle of world down count (deg)."""
+        margin_m: float = 0.005
+        """Growth of the gripper boxes in the test (m), as the generators'."""
+        cell_m: float = 0.007
+        """Voxel size the object list's points are thinned to for the test (m)."""
+
+    def setup(self, **kwargs: Any) -> None:
+        """Receive the ``grasp_buffer``."""
+        super().setup(**kwargs)
+        self.buffer: GraspBuffer = self.require(kwargs, "grasp_buffer")
+
+    def update(self) -> Status:
+        """Count the bins each neighbour blocks."""
+        target = self.read("current_target_id", None)
+        objects: list[SceneObject] = self.read("objects", [])
+        own = next((o for o in objects if o.object_id == target), None)
+        rows = self.buffer.ranked_indices(target, approachable=False)[:MAX_BLOCKER_GRASPS]
+        if own is None or len(rows) == 0:
+            return self.fail(ErrorCode.NO_GRASP, "no fused grasp on the object to grasp now")
+        g = self.buffer.grasps().take(rows)
+        neighbours = _Neighbours(objects, int(own.object_id))
+        near = {j: self._thin(neighbours.points(j)) for j in (o.object_id for o in objects) if j != target}
+        check = ApproachCheck(
+            num_bins=self.buffer.num_bins,
+            margin_m=self.params.margin_m,
+            table_min_z_m=PoseParams.table_z_m + PoseParams.table_clearance_m,
+        )
+        own_points = self._thin(np.asarray(own.points_world, dtype=float).reshape(-1, 3))
+        freed = bins_freed_by_removal(
+            g.contacts,
+            g.baseline_mu,
+            g.widths,
+            own_points,
+            {j: p for j, p in near.items() if len(p)},
+            check,
+            max_tilt_deg=self.params.max_tilt_deg,
+        )
+        order = sorted((j for j in neighbours.removable if freed.get(j, 0) > 0), key=lambda j: (-freed[j], j))
+        self.write("approach_blockers", {"object_id": target, "blockers": order})
+        if not order:
+            return self.fail(ErrorCode.NO_GRASP, "no neighbour blocks an approach bin")
+        labels = {o.object_id: o.label for o in objects}
+        most = ", ".join(f"{labels.get(j, j)} ({freed[j]} bins)" for j in order[:3])
+        return self.succeed(f"approach bins blocked by {most}")
+
+    def _thin(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
+        return points[voxel_subsample(points, self.params.cell_m)] if len(points) else points
 
 
 class ExecuteGrasp(Leaf):
@@ -546,8 +630,8 @@ LEAVES: tuple[type[Leaf], ...] = (
     FuseGrasps,
     GraspCriteriaMet,
     SelectGrasp,
+    FindApproachBlockers,
     ExecuteGrasp,
     ReleaseObject,
 )
 """Leaves registered by :func:`visograsp_bt.executive.registry.default_registry`."""
-

@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from visograsp_bt.grasping.approach_bins import ApproachCheck, free_approach_bins
+from visograsp_bt.grasping.approach_bins import (
+    ApproachCheck,
+    acceptable_bins,
+    bins_freed_by_removal,
+    free_approach_bins,
+)
 from visograsp_bt.grasping.gripper import GripperModel
 
 K = 8
@@ -45,3 +50,19 @@ def test_a_point_where_a_finger_descends_blocks_the_top_approach_only() -> None:
 def test_a_point_beyond_the_finger_and_its_margin_blocks_nothing() -> None:
     beside = (FINGER_X + 0.5 * GRIPPER.finger_thickness_m + CHECK.margin_m + 0.002, 0.0, 0.13)
     np.testing.assert_array_equal(bins([beside]), bins([]))
+
+
+def test_removal_frees_the_bins_only_the_removed_neighbour_blocked() -> None:
+    over_finger = np.array([[FINGER_X, 0.0, 0.13]])  # blocks the top approach
+    far_away = np.array([[0.3, 0.3, 0.05]])
+    own = np.array([[-0.02, 0.0, 0.1], [0.02, 0.0, 0.1]])
+    freed = bins_freed_by_removal(C, MU, WIDTH, own, {7: over_finger, 8: far_away}, CHECK, max_tilt_deg=80.0)
+    assert freed[7] >= 1 and freed[8] == 0
+    # two neighbours blocking the same bin: removing either alone frees nothing
+    both = bins_freed_by_removal(C, MU, WIDTH, own, {7: over_finger, 9: over_finger + 0.001}, CHECK)
+    assert both == {7: 0, 9: 0}
+
+
+def test_only_bins_near_world_down_count() -> None:
+    ok = acceptable_bins(MU, K, 80.0)[0]
+    assert ok[0] and not ok[K // 2] and not ok[K // 4]  # down yes; from below and horizontal no

@@ -13,7 +13,14 @@ from py_trees.blackboard import Blackboard
 from py_trees.common import Status
 
 from behaviours.base import ErrorCode, Leaf
-from behaviours.grasping import ExecuteGrasp, FuseGrasps, GenerateGrasps, GraspCriteriaMet, ReleaseObject
+from behaviours.grasping import (
+    ExecuteGrasp,
+    FindApproachBlockers,
+    FuseGrasps,
+    GenerateGrasps,
+    GraspCriteriaMet,
+    ReleaseObject,
+)
 from behaviours.perception import CaptureFrame, FindOccluder
 from behaviours.planning import (
     FocusBelowObject,
@@ -258,6 +265,45 @@ def test_fuse_grasps_fuses_new_views_only() -> None:
     _bb(grasp_attempt={"number": 1})  # the scene may have changed: fuse again
     _tick(leaf)
     assert np.all(buffer.grasps().kappa > kappa_once)
+
+
+def test_find_approach_blockers_names_the_neighbour_over_the_fingers_never_the_container() -> None:
+    """A grasp closing along x on a 4 cm object at 10 cm: a lamp-like neighbour's point hangs over the
+    finger's path from above (it blocks the top approaches), a far object blocks nothing, and the bowl the
+    object stands in is never named, whatever its points block.
+    """
+    K = 8
+    c = np.array([[-0.02, 0.0, 0.10]])
+    grasps = GraspSet(c, np.array([[1.0, 0.0, 0.0]]), np.array([20.0]), np.zeros((1, K)), np.array([0.04]),
+                      np.array([0.3]))  # fmt: skip
+    buffer = GraspBuffer(K)
+    buffer.update(grasps, 0.0)
+
+    def with_points(obj: SceneObject, *points: tuple[float, float, float]) -> SceneObject:
+        return SceneObject(obj.object_id, obj.label, "red", "plain", "", obj.box, np.array(points))
+
+    target = with_points(
+        _obj(1, "red cup", (0.0, 0.0, 0.1), (0.04,) * 3), (-0.02, 0.0, 0.1), (0.02, 0.0, 0.1)
+    )
+    over = with_points(_obj(2, "lamp", (0.036, 0.0, 0.15), (0.01, 0.01, 0.05)), (0.036, 0.0, 0.13))
+    far = with_points(_obj(3, "box", (0.4, 0.4, 0.05), (0.05,) * 3), (0.4, 0.4, 0.05))
+    bowl_box = OrientedBox(np.array([0.0, 0.0, 0.08]), np.eye(3), np.array([0.2, 0.2, 0.16]))
+    bowl = SceneObject(4, "bowl", "red", "plain", "", bowl_box, np.array([[0.0, 0.0, 0.0]]))  # its floor
+    objects = [target, over, far, bowl]
+    buffer.attribute(objects)
+    leaf = FindApproachBlockers("WhatCrowdsTheApproach")
+    leaf.setup(world=FakeWorld(), grasp_buffer=buffer)
+    _bb(current_target_id=1, objects=objects)
+    assert _tick(leaf) == [Status.SUCCESS]
+    assert _get("approach_blockers") == {"object_id": 1, "blockers": [2]}
+    assert "lamp" in leaf.feedback_message
+    # the lamp gone and the bowl's rim over the other finger: only the bowl blocks, and it is never removed
+    bowl = SceneObject(4, "bowl", "red", "plain", "", bowl_box, np.array([[-0.036, 0.0, 0.13]]))
+    _bb(objects=[target, far, bowl])
+    assert _tick(leaf) == [Status.FAILURE]
+    assert _get("approach_blockers") == {"object_id": 1, "blockers": []}
+    _bb(current_target_id=3)  # no fused grasp on it
+    assert _tick(leaf) == [Status.FAILURE] and leaf.feedback_message.startswith("no fused grasp")
 
 
 def test_execute_grasp_then_release_marks_target_held() -> None:

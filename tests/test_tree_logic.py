@@ -188,7 +188,8 @@ def test_every_shipped_strategy_shares_the_same_recovery() -> None:
     base = recovery("viso_grasp.yaml")
     assert [t for _, t in base] == [
         "RecordNoGraspHere", "ChooseBlockingObject", "ViewUntried", "MoveToView", "ViewUntried", "MoveToView",
-        "AskRemovalOrder", "ChooseNextRemoval", "ReportEverythingTried",
+        "FindApproachBlockers", "ChooseBlockingObject", "AskRemovalOrder", "ChooseNextRemoval",
+        "ReportEverythingTried",
     ]  # fmt: skip
     for tree in SHIPPED[1:]:
         assert recovery(tree) == base
@@ -238,6 +239,7 @@ def _recovery_run(behaviours: dict[str, Any], tree: str = "viso_grasp.yaml") -> 
         "CriteriaHoldAlready": "FAILURE",
         "CriteriaHold": "FAILURE",
         "ExecutableGraspExists": "FAILURE",
+        "WhatCrowdsTheApproach": "FAILURE",
         "AskRemovalOrder": writes(removal_order=[BOWL, SPONGE]),
         "ExecuteGrasp": "RUNNING",
     }
@@ -277,6 +279,36 @@ def test_no_executable_grasp_removes_what_blocks_the_best_approach_then_replans(
     assert run.script.ran(1)[-3:] == ["CriteriaHold", "ExecutableGraspExists", "ExecuteGrasp"]
 
 
+def test_a_crowded_target_seen_from_both_views_loses_the_neighbour_that_blocks_most_bins() -> None:
+    """Criteria fail at both views (every grasp's quality fell with its blocked bins): the neighbour whose
+    surface blocks the most approach bins is removed before the VLM's ranking is asked; once it had no
+    grasp at a view, the ranking decides there.
+    """
+
+    def crowded(leaf: Leaf) -> Status:
+        leaf.write("approach_blockers", {"object_id": leaf.read("current_target_id"), "blockers": [SPONGE]})
+        return Status.SUCCESS
+
+    run = _recovery_run({"WhatCrowdsTheApproach": crowded})
+    run.tick(2)
+    steps = [_recovery_steps(run, t) for t in range(2)]
+    assert steps[0][-2:] == ["FallbackViewUntried", "MoveToFallbackView"]
+    assert steps[1][-4:] == [
+        "FallbackViewUntried", "StartViewUntried", "WhatCrowdsTheApproach", "RemoveTheMostCrowding",
+    ]  # fmt: skip
+    assert "AskRemovalOrder" not in run.script.ran(1)
+    assert run.bb("removal_id") == SPONGE
+    assert run.bb("approach_blockers") == {}  # its own key: SelectGrasp's finding stays SelectGrasp's
+    run.tick(2)
+    assert _grasp_target(run, 2) == "GraspRemovalTarget" and run.bb("current_target_id") == SPONGE
+    # the sponge has no grasp from the top (tick 2) nor the start view (tick 3): the crowding choice
+    # cannot repeat it there, so the ranking names the next object
+    assert run.script.ran(2)[-2:] == ["StartViewUntried", "MoveToStartView"]
+    assert run.script.status(3, "RemoveTheMostCrowding") == "FAILURE"
+    assert run.script.ran(3)[-2:] == ["AskRemovalOrder", "NextInRemovalOrder"]
+    assert run.bb("removal_id") == BOWL
+
+
 def test_without_grasps_each_object_is_looked_at_from_both_views_before_the_next_then_it_stops() -> None:
     run = _recovery_run({})
     status = run.tick(20)
@@ -286,8 +318,9 @@ def test_without_grasps_each_object_is_looked_at_from_both_views_before_the_next
         "RememberNoGraspHere", "RemoveWhatBlocksTheApproach", "FallbackViewUntried", "MoveToFallbackView",
     ]  # fmt: skip
     # tick 1, from the top: none either, and the start view was tried -> the first object of the ranking
-    assert steps[1][-4:] == [
-        "FallbackViewUntried", "StartViewUntried", "AskRemovalOrder", "NextInRemovalOrder",
+    assert steps[1][-5:] == [
+        "FallbackViewUntried", "StartViewUntried", "WhatCrowdsTheApproach", "AskRemovalOrder",
+        "NextInRemovalOrder",
     ]  # fmt: skip
     assert run.script.status(1, "NextInRemovalOrder") == "SUCCESS"
     assert run.bb("no_grasp_at")[1].view == "top_down"

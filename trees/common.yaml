@@ -197,6 +197,18 @@ subtrees:
                   children:
                     - ViewUntried: {name: StartViewUntried, view: "${start_view}"}
                     - MoveToView: {name: MoveToStartView, view: "${start_view}"}
+              # In view from both, but its grasps' approaches are crowded (their quality fell with the
+              # blocked bins): remove the neighbour whose seen surface blocks the most bins, then re-plan.
+              - Sequence:
+                  name: RemoveWhatCrowdsTheApproach
+                  memory: true
+                  children:
+                    - FindApproachBlockers:
+                        name: WhatCrowdsTheApproach
+                        outputs: {approach_blockers: crowding_blockers}
+                    - ChooseBlockingObject:
+                        name: RemoveTheMostCrowding
+                        inputs: {approach_blockers: crowding_blockers}
               # No grasp on it from either view: the next object of the VLM's ranked removal order
               # that was not tried at this view.
               - Sequence:
@@ -217,6 +229,7 @@ blackboard:
   removal_id: null
   removal_order: []
   approach_blockers: {}
+  crowding_blockers: {}
   no_grasp_at: []
   failed_grasps: []
   gave_up: null

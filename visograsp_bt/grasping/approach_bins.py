@@ -134,3 +134,53 @@ def _above_table(
     yz = np.cross(a, mu[:, None, :])[..., 2]
     low = g.lowest_z_m(center[:, 2:3], half_open[:, None], mu[:, 2:3], yz, a[..., 2])
     return np.isfinite(g.tcp_rise_m(low, a[..., 2], check.table_min_z_m))
+
+
+def acceptable_bins(mu: NDArray[np.float64], num_bins: int, max_tilt_deg: float) -> NDArray[np.bool_]:
+    """(N, K) whether bin k of each baseline approaches within ``max_tilt_deg`` of world down."""
+    r = approach_reference(mu)
+    s = np.cross(mu, r)
+    theta = 2.0 * np.pi * np.arange(num_bins) / num_bins
+    down = -(np.cos(theta)[None, :] * r[:, 2:3] + np.sin(theta)[None, :] * s[:, 2:3])
+    return down >= np.cos(np.radians(max_tilt_deg)) - 1e-12
+
+
+def bins_freed_by_removal(
+    c: NDArray[np.float64],
+    mu: NDArray[np.float64],
+    width: NDArray[np.float64],
+    own_points: NDArray[np.float64],
+    neighbour_points: dict[int, NDArray[np.float64]],
+    check: ApproachCheck,
+    *,
+    max_tilt_deg: float = 90.0,
+) -> dict[int, int]:
+    """For each neighbour, how many acceptable approach bins of the grasps (c, mu, width) would be free
+    without its points that are blocked with them (the object's own points and the table stay).
+
+    Args:
+        c: (N, 3) contacts of grasps on one object (world frame, m).
+        mu: (N, 3) their unit baselines.
+        width: (N,) their widths (m).
+        own_points: (M, 3) surface points of that object.
+        neighbour_points: surface points of each other object, by id.
+        check: the collision model.
+        max_tilt_deg: only bins within this angle of world down count.
+
+    Returns:
+        Bins freed per neighbour id, 0 for those that block nothing.
+
+    """
+    if len(c) == 0:
+        return dict.fromkeys(neighbour_points, 0)
+    ok = acceptable_bins(mu, check.num_bins, max_tilt_deg)
+    every = np.vstack([own_points.reshape(-1, 3), *(p.reshape(-1, 3) for p in neighbour_points.values())])
+    blocked = (free_approach_bins(c, mu, width, every, check) == 0.0) & ok
+    freed: dict[int, int] = {}
+    for object_id in neighbour_points:
+        rest = [own_points.reshape(-1, 3)] + [
+            p.reshape(-1, 3) for j, p in neighbour_points.items() if j != object_id
+        ]
+        free = free_approach_bins(c, mu, width, np.vstack(rest), check) > 0.0
+        freed[object_id] = int((blocked & free).sum())
+    return freed

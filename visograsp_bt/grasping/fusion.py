@@ -498,15 +498,16 @@ class GraspBuffer:
         near[obj.object_id] = entry
         return entry.distances
 
-    def ranked_indices(self, object_id: int | None = None) -> NDArray[np.int64]:
+    def ranked_indices(self, object_id: int | None = None, *, approachable: bool = True) -> NDArray[np.int64]:
         """Rows of :meth:`grasps` with an approachable bin, by quality (ties: higher kappa), best first.
 
         Args:
             object_id: restrict to this object of O'; None considers every grasp.
+            approachable: False includes the grasps whose every bin is blocked.
 
         """
         n = self._n
-        ok = self._delta[:n].max(axis=1, initial=0.0) > 0.0
+        ok = self._delta[:n].max(axis=1, initial=0.0) > 0.0 if approachable else np.ones(n, dtype=bool)
         if object_id is not None:
             ok &= self._object[:n] == object_id
         idx = np.flatnonzero(ok)
