@@ -9,8 +9,11 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 
 COMMAND_MODULES: tuple[str, ...] = (
     "visograsp_bt.cli.scenes_cmd",
@@ -63,12 +66,32 @@ def build_parser(modules: Sequence[str] = COMMAND_MODULES) -> argparse.ArgumentP
     return parser
 
 
+@contextmanager
+def _ctrl_c_noted() -> Iterator[list[int]]:
+    """While the sub-commands are imported (seconds: torch, open3d, pybullet), note a Ctrl-C instead of
+    raising it: a library that catches every exception around an import of its own would swallow the
+    KeyboardInterrupt, and the command would run on as if nothing had been pressed. Main thread only.
+    """
+    noted: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield noted
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, _frame: noted.append(signum))
+    try:
+        yield noted
+    finally:
+        signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``visograsp`` console script."""
-    try:  # Ctrl-C while the sub-commands are imported (seconds: torch, open3d) gives a message too
+    try:  # Ctrl-C while the sub-commands are imported gives a message too
         argv = list(sys.argv[1:] if argv is None else argv)
         module = command_module(argv[0]) if argv else None
-        parser = build_parser((module,) if module is not None else COMMAND_MODULES)
+        with _ctrl_c_noted() as pressed:
+            parser = build_parser((module,) if module is not None else COMMAND_MODULES)
+        if pressed:
+            raise KeyboardInterrupt
         args = parser.parse_args(argv)
         return int(args.func(args))
     except KeyboardInterrupt:
