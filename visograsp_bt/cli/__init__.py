@@ -69,8 +69,11 @@ def build_parser(modules: Sequence[str] = COMMAND_MODULES) -> argparse.ArgumentP
 @contextmanager
 def _ctrl_c_noted() -> Iterator[list[int]]:
     """While the sub-commands are imported (seconds: torch, open3d, pybullet), note a Ctrl-C instead of
-    raising it: a library that catches every exception around an import of its own would swallow the
-    KeyboardInterrupt, and the command would run on as if nothing had been pressed. Main thread only.
+    raising it mid-import; ``main`` reports it once the imports are done. A noted press cannot be lost
+    to code that catches exceptions around an import, and it is seen also when the process started with
+    SIGINT ignored (a background job of a non-interactive shell, where Python installs no
+    KeyboardInterrupt handler). In fresh-clone CI runs started that way a Ctrl-C 1 s after start was
+    lost and the run went on (exit 0); which of the two it was is not known. Main thread only.
     """
     noted: list[int] = []
     if threading.current_thread() is not threading.main_thread():
