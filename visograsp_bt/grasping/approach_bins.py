@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from visograsp_bt.core.types import approach_reference
+from visograsp_bt.core.types import approach_directions, approach_reference
 from visograsp_bt.grasping.gripper import GripperModel
 
 BIN_TEST_GRASPS = 8
@@ -138,10 +138,7 @@ def _above_table(
 
 def acceptable_bins(mu: NDArray[np.float64], num_bins: int, max_tilt_deg: float) -> NDArray[np.bool_]:
     """(N, K) whether bin k of each baseline approaches within ``max_tilt_deg`` of world down."""
-    r = approach_reference(mu)
-    s = np.cross(mu, r)
-    theta = 2.0 * np.pi * np.arange(num_bins) / num_bins
-    down = -(np.cos(theta)[None, :] * r[:, 2:3] + np.sin(theta)[None, :] * s[:, 2:3])
+    down = -approach_directions(mu, num_bins)[..., 2]
     return down >= np.cos(np.radians(max_tilt_deg)) - 1e-12
 
 
