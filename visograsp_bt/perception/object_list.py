@@ -5,13 +5,12 @@ Association of a new observation O_i^t with a known object O_j (the φ of Eq. 4)
 * **Geometry agrees** when the new box and the known box overlap (intersection over the smaller box
   >= ``merge_min_overlap``), or when a fraction >= ``merge_min_overlap`` of the new points lies within
   ``point_near_m`` of the object's accumulated points (a partial view that re-sees a face), or when the
-  box centres are closer than ``merge_center_distance_m``. Near points count only when the labels
-  agree better than a conflict of colour or kind allows (similarity >= ``near_points_min_similarity``):
-  objects that touch share surfaces, so a white box lying on a yellow box has its points near the
-  yellow box's top face, and a "white box" / "yellow box" pair (similarity 0.5) is two objects unless
-  their boxes overlap.
+  box centres are closer than ``merge_center_distance_m``.
 * **Semantics agree** when :func:`~visograsp_bt.perception.labels.label_similarity` of the new label to
-  any label voted for the object is >= ``label_min_similarity`` ("red mug" joins "red cup").
+  any label voted for the object is >= ``label_min_similarity`` ("red mug" joins "red cup"). A conflict
+  of colour or kind (0.5: "yellow box" and "gray box", "jello box" and "sugar box") does not agree:
+  stacked boxes touch, their partly seen boxes come within ``merge_center_distance_m`` and their
+  points within ``point_near_m``, and were merged into one object whose grasp lifted both.
 * Merge when both agree, or when the boxes overlap *strongly* (box overlap >= ``strong_overlap`` and
   volume ratio >= ``strong_volume_ratio``; near points do not count, touching objects share surfaces)
   whatever the labels: two objects cannot fill the same space, so this
@@ -72,10 +71,8 @@ class ObjectListParams:
         merge_center_distance_m: box centres closer than this count as the same place (m).
         merge_min_overlap: minimum box overlap (of the smaller) or near-point fraction for geometry to agree.
         point_near_m: a new point within this distance of an accumulated point re-sees the object (m).
-        near_points_min_similarity: the near-point fraction counts for geometry only when the label
-            similarity reaches this; below it (a colour or kind conflict, 0.5) only the boxes' overlap
-            or centre distance can agree.
-        label_min_similarity: minimum label similarity for semantics to agree.
+        label_min_similarity: minimum label similarity for semantics to agree (above a single conflict
+            of colour or kind, 0.5; at least a generic word with a shared colour, 0.6).
         strong_overlap: overlap above which a merge ignores the labels (label confusion).
         strong_volume_ratio: ... provided the smaller box has at least this fraction of the larger volume.
         vote_full_points: an observation with this many points casts a full-weight label vote.
@@ -95,8 +92,7 @@ class ObjectListParams:
     merge_center_distance_m: float = 0.03
     merge_min_overlap: float = 0.3
     point_near_m: float = 0.008
-    near_points_min_similarity: float = 0.6
-    label_min_similarity: float = 0.5
+    label_min_similarity: float = 0.6
     strong_overlap: float = 0.6
     strong_volume_ratio: float = 0.3
     vote_full_points: int = 200
@@ -383,11 +379,7 @@ class ObjectList:
         overlap = overlap_of_smaller(box, old, grids=grids)
         if semantic < p.label_min_similarity and overlap < p.strong_overlap:
             return None
-        near = (
-            track.near_index(p).near_fraction(obs.points_world)
-            if overlap < 1.0 and semantic >= p.near_points_min_similarity
-            else 0.0
-        )
+        near = track.near_index(p).near_fraction(obs.points_world) if overlap < 1.0 else 0.0
         geometry = max(overlap, near)
         close = vector_norm(box.center_world - old.center_world) <= p.merge_center_distance_m
         if geometry < p.merge_min_overlap and not close:
