@@ -323,7 +323,7 @@ class SelectGrasp(Leaf):
         """The target's box reaching this far below its lowest seen point means its lower part was never
         seen (m)."""
         unseen_floor_clearance_m: float = 0.003
-        """How far above that lowest seen point the fingers stay (m)."""
+        """... by this much (m)."""
 
     def setup(self, **kwargs: Any) -> None:
         """Receive the ``grasp_buffer``."""
