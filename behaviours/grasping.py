@@ -286,8 +286,7 @@ class SelectGrasp(Leaf):
     """Find an executable grasp on the current target: the best fused grasps turned into 6-DoF gripper
     poses that are reachable (IK), approach through a free bin, keep the fingers out of the other
     objects' boxes in O' and clear of the surface points seen of them (a container the target lies in:
-    only its points), keep out of the unseen space below a target whose lower part was never seen
-    (:func:`unseen_floor_z`), and do not repeat a failed grasp (``failed_grasps``: same region, same side).
+    only its points), and do not repeat a failed grasp (``failed_grasps``: same region, same side).
     SUCCESS with ``grasp_pose``; FAILURE (NO_GRASP / NO_IK) when there is none.
 
     Writes ``approach_blockers``: the objects whose boxes the fingers of the best grasps would enter,
