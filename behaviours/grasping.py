@@ -216,26 +216,6 @@ FINGER_REACH_M = 0.08
 finger of a grasp on it (half the 2F-85 stroke plus a finger, or the finger length; m)."""
 
 
-def unseen_floor_z(
-    own: SceneObject, *, in_container: bool, unseen_below_m: float, clearance_m: float
-) -> float:
-    """Height the fingers of a grasp on ``own`` must stay above: its lowest seen point plus
-    ``clearance_m`` when its box (completed down to its support) reaches more than ``unseen_below_m``
-    below that point, i.e. its lower part was never seen; -inf otherwise, or inside a container (whose
-    seen walls bound what lies beside it).
-
-    Fingers that close below the seen part of a box on a stack meet whatever is hidden there (a wider box
-    under it: both are lifted), and a hidden-target scene hides the target exactly there.
-    """
-    pts = np.asarray(own.points_world, dtype=float).reshape(-1, 3)
-    if in_container or len(pts) == 0:
-        return -np.inf
-    seen_bottom = float(pts[:, 2].min())
-    if seen_bottom - float(own.box.min_z) <= unseen_below_m:
-        return -np.inf
-    return seen_bottom + clearance_m
-
-
 class _Neighbours:
     """What the fingers of a grasp on ``target`` must stay out of: the other objects' boxes, except the
     box of a container of the target (a bowl it lies in: that box holds the target itself), and the
@@ -257,17 +237,11 @@ class _Neighbours:
             near = pts if own is None else pts[own.box.contains(pts, margin_m=FINGER_REACH_M)]
             if len(near):
                 self._points[o.object_id] = near
-        self.own = own
         self.removable = [o.object_id for o in others if o.object_id not in self._containers]
         """The neighbours a recovery may remove to free an approach (containers excluded)."""
         self._all_points = (
             np.vstack(list(self._points.values())) if self._points else np.zeros((0, 3), dtype=float)
         )
-
-    @property
-    def in_container(self) -> bool:
-        """Whether the target lies in a container of O'."""
-        return bool(self._containers)
 
     def boxes(self, object_id: int | None = None) -> list[OrientedBox]:
         """The boxes to stay out of (of one neighbour, or of all)."""
@@ -315,14 +289,6 @@ class SelectGrasp(Leaf):
         """Largest angle between the approach and world down (deg)."""
         min_bin_score: float = PoseParams.min_bin_score
         """Smallest collision-free score of an approach bin."""
-        keep_out_of_unseen: bool = True
-        """Whether the fingers stay above the target's lowest seen point when its lower part was never
-        seen (:func:`unseen_floor_z`)."""
-        unseen_below_m: float = 0.01
-        """The target's box reaching this far below its lowest seen point means its lower part was never
-        seen (m)."""
-        unseen_floor_clearance_m: float = 0.003
-        """... by this much (m)."""
 
     def setup(self, **kwargs: Any) -> None:
         """Receive the ``grasp_buffer``."""
@@ -348,23 +314,9 @@ class SelectGrasp(Leaf):
             repeat = like_failed(failures, int(target), T_world_tcp[:3, 3], T_world_tcp[:3, 2])
             return not repeat and reachable(T_world_tcp)
 
+        params = PoseParams(min_bin_score=self.params.min_bin_score, max_tilt_deg=self.params.max_tilt_deg)
         objects: list[SceneObject] = self.read("objects", [])
         neighbours = _Neighbours(objects, int(target))
-        floor = (
-            -np.inf
-            if neighbours.own is None or not self.params.keep_out_of_unseen
-            else unseen_floor_z(
-                neighbours.own,
-                in_container=neighbours.in_container,
-                unseen_below_m=self.params.unseen_below_m,
-                clearance_m=self.params.unseen_floor_clearance_m,
-            )
-        )
-        params = PoseParams(
-            min_bin_score=self.params.min_bin_score,
-            max_tilt_deg=self.params.max_tilt_deg,
-            finger_floor_z_m=floor,
-        )
         hits: dict[int, int] = {}
         blocked = 0
         chosen: GraspPose | None = None
