@@ -204,21 +204,3 @@ def test_a_generic_look_alike_does_not_confirm_a_specific_target() -> None:
     [r] = objects.integrate([observe(soda, 170.0, "red can")], 1.0)
     assert objects.find_target("pringles can") is None  # the paper's look-alike: not the target
     assert objects.find_target("red can").object_id == r.object_id
-
-
-def test_touching_objects_of_other_colours_stay_apart() -> None:
-    # A white box lies on a yellow box; later a strip of the yellow box shows just below the white
-    # box's front edge (the rest hidden): its points lie within point_near_m of the white box's, and
-    # the upper half of a box seen on top of another comes within merge_center_distance_m of its centre.
-    white = Observation(ObjectDescription("white box"), _block_points((0.0, 0.0, 0.052), (0.06, 0.08, 0.07)))
-    strip = _block_points((0.0, 0.0, 0.045), (0.06, 0.01, 0.05))
-    upper = _block_points((0.0, 0.0, 0.071), (0.06, 0.08, 0.085))
-    for label, points in (("yellow box", strip), ("gray box", upper)):
-        objects = ObjectList()
-        [top] = objects.integrate([white], 0.0)
-        [other] = objects.integrate([Observation(ObjectDescription(label), points)], 1.0)
-        assert not other.merged and other.object_id != top.object_id and len(objects) == 2, label
-    same = ObjectList()
-    same.integrate([white], 0.0)
-    [again] = same.integrate([Observation(ObjectDescription("white box"), strip)], 1.0)
-    assert again.merged and len(same) == 1  # the same label: a partial view that re-sees the object

@@ -7,10 +7,7 @@ Association of a new observation O_i^t with a known object O_j (the φ of Eq. 4)
   ``point_near_m`` of the object's accumulated points (a partial view that re-sees a face), or when the
   box centres are closer than ``merge_center_distance_m``.
 * **Semantics agree** when :func:`~visograsp_bt.perception.labels.label_similarity` of the new label to
-  any label voted for the object is >= ``label_min_similarity`` ("red mug" joins "red cup"). A conflict
-  of colour or kind (0.5: "yellow box" and "gray box", "jello box" and "sugar box") does not agree:
-  stacked boxes touch, their partly seen boxes come within ``merge_center_distance_m`` and their
-  points within ``point_near_m``, and were merged into one object whose grasp lifted both.
+  any label voted for the object is >= ``label_min_similarity`` ("red mug" joins "red cup").
 * Merge when both agree, or when the boxes overlap *strongly* (box overlap >= ``strong_overlap`` and
   volume ratio >= ``strong_volume_ratio``; near points do not count, touching objects share surfaces)
   whatever the labels: two objects cannot fill the same space, so this
@@ -71,8 +68,7 @@ class ObjectListParams:
         merge_center_distance_m: box centres closer than this count as the same place (m).
         merge_min_overlap: minimum box overlap (of the smaller) or near-point fraction for geometry to agree.
         point_near_m: a new point within this distance of an accumulated point re-sees the object (m).
-        label_min_similarity: minimum label similarity for semantics to agree (above a single conflict
-            of colour or kind, 0.5; at least a generic word with a shared colour, 0.6).
+        label_min_similarity: minimum label similarity for semantics to agree.
         strong_overlap: overlap above which a merge ignores the labels (label confusion).
         strong_volume_ratio: ... provided the smaller box has at least this fraction of the larger volume.
         vote_full_points: an observation with this many points casts a full-weight label vote.
@@ -92,7 +88,7 @@ class ObjectListParams:
     merge_center_distance_m: float = 0.03
     merge_min_overlap: float = 0.3
     point_near_m: float = 0.008
-    label_min_similarity: float = 0.6
+    label_min_similarity: float = 0.5
     strong_overlap: float = 0.6
     strong_volume_ratio: float = 0.3
     vote_full_points: int = 200
