@@ -1,7 +1,7 @@
 """``visograsp bench``: every tree on every scene, several trials each, the paper's Tables I and II.
 
 ``visograsp bench [--trees FILE,...] [--suite paper|occluded-dev|occluded-test|random |
---scenes paper|random-pile|random-packed|NAME|PATH,...] [--trials 5] [--seed 0] [--rearrange on|off]
+--scenes paper|random-pile|random-packed|NAME|GENERATED|PATH,...] [--trials 5] [--seed 0] [--rearrange on|off]
 [--workers N] [--address HOST:PORT|auto] [--trial-timeout S] [--out DIR] [--resume DIR]
 [--random-count 8] [--record]`` plus the trial options of ``visograsp run`` (``--set``, ``--perception``,
 ``--perception-profile``, ``--grasp-checkpoint``, ``--depth-noise``, ``--max-sim-time``). ``--resume DIR``
@@ -80,7 +80,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "--scenes",
         metavar="SET,...",
         help="paper (the 8 paper scenes), random-pile, random-packed (--random-count generated "
-        "scenes each), a bundled name, random-pile:SEED[:N], or a scene file (default: paper)",
+        "scenes each), a bundled name, random-pile:SEED[:N] / random-packed:SEED[:N], "
+        "occluded:KIND:SEED, or a scene file (default: paper)",
     )
     parser.add_argument(
         "--suite",
