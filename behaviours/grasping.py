@@ -216,6 +216,27 @@ FINGER_REACH_M = 0.08
 finger of a grasp on it (half the 2F-85 stroke plus a finger, or the finger length; m)."""
 
 
+def unseen_floor_z(own: SceneObject, *, in_container: bool, unseen_below_m: float, reach_m: float) -> float:
+    """Height the fingers of a grasp on ``own`` must stay above: ``reach_m`` below its lowest seen
+    point when its box (completed down to its support) reaches more than ``unseen_below_m`` below that
+    point, i.e. its lower part was never seen; -inf otherwise, or inside a container (whose seen walls
+    bound what lies beside it).
+
+    A grasp from above on a box lying on a hidden, wider box put the pads 20 mm below the rim, the
+    fingertips 20 mm deeper, past the top box's bottom edge: they closed on the box under it and both
+    were lifted (dev occluded-stacked-9, -6). The reach lets a grasp at a ball's equator pass: a ball's
+    own underside is never seen, but from a side view its lowest seen point lies within a few mm of
+    the table.
+    """
+    pts = np.asarray(own.points_world, dtype=float).reshape(-1, 3)
+    if in_container or len(pts) == 0:
+        return -np.inf
+    seen_bottom = float(pts[:, 2].min())
+    if seen_bottom - float(own.box.min_z) <= unseen_below_m:
+        return -np.inf
+    return seen_bottom - reach_m
+
+
 class _Neighbours:
     """What the fingers of a grasp on ``target`` must stay out of: the other objects' boxes, except the
     box of a container of the target (a bowl it lies in: that box holds the target itself), and the
@@ -237,11 +258,17 @@ class _Neighbours:
             near = pts if own is None else pts[own.box.contains(pts, margin_m=FINGER_REACH_M)]
             if len(near):
                 self._points[o.object_id] = near
+        self.own = own
         self.removable = [o.object_id for o in others if o.object_id not in self._containers]
         """The neighbours a recovery may remove to free an approach (containers excluded)."""
         self._all_points = (
             np.vstack(list(self._points.values())) if self._points else np.zeros((0, 3), dtype=float)
         )
+
+    @property
+    def in_container(self) -> bool:
+        """Whether the target lies in a container of O'."""
+        return bool(self._containers)
 
     def boxes(self, object_id: int | None = None) -> list[OrientedBox]:
         """The boxes to stay out of (of one neighbour, or of all)."""
@@ -260,7 +287,8 @@ class SelectGrasp(Leaf):
     """Find an executable grasp on the current target: the best fused grasps turned into 6-DoF gripper
     poses that are reachable (IK), approach through a free bin, keep the fingers out of the other
     objects' boxes in O' and clear of the surface points seen of them (a container the target lies in:
-    only its points), and do not repeat a failed grasp (``failed_grasps``: same region, same side).
+    only its points), keep out of the unseen space below a target whose lower part was never seen
+    (:func:`unseen_floor_z`), and do not repeat a failed grasp (``failed_grasps``: same region, same side).
     SUCCESS with ``grasp_pose``; FAILURE (NO_GRASP / NO_IK) when there is none.
 
     Writes ``approach_blockers``: the objects whose boxes the fingers of the best grasps would enter,
@@ -289,6 +317,14 @@ class SelectGrasp(Leaf):
         """Largest angle between the approach and world down (deg)."""
         min_bin_score: float = PoseParams.min_bin_score
         """Smallest collision-free score of an approach bin."""
+        keep_out_of_unseen: bool = True
+        """Whether the fingers stay near the target's lowest seen point when its lower part was never
+        seen (:func:`unseen_floor_z`)."""
+        unseen_below_m: float = 0.01
+        """The target's box reaching this far below its lowest seen point means its lower part was never
+        seen (m)."""
+        unseen_reach_m: float = 0.01
+        """How far below that lowest seen point the fingers may reach (m)."""
 
     def setup(self, **kwargs: Any) -> None:
         """Receive the ``grasp_buffer``."""
@@ -314,9 +350,23 @@ class SelectGrasp(Leaf):
             repeat = like_failed(failures, int(target), T_world_tcp[:3, 3], T_world_tcp[:3, 2])
             return not repeat and reachable(T_world_tcp)
 
-        params = PoseParams(min_bin_score=self.params.min_bin_score, max_tilt_deg=self.params.max_tilt_deg)
         objects: list[SceneObject] = self.read("objects", [])
         neighbours = _Neighbours(objects, int(target))
+        floor = (
+            -np.inf
+            if neighbours.own is None or not self.params.keep_out_of_unseen
+            else unseen_floor_z(
+                neighbours.own,
+                in_container=neighbours.in_container,
+                unseen_below_m=self.params.unseen_below_m,
+                reach_m=self.params.unseen_reach_m,
+            )
+        )
+        params = PoseParams(
+            min_bin_score=self.params.min_bin_score,
+            max_tilt_deg=self.params.max_tilt_deg,
+            finger_floor_z_m=floor,
+        )
         hits: dict[int, int] = {}
         blocked = 0
         chosen: GraspPose | None = None

@@ -20,6 +20,7 @@ from behaviours.grasping import (
     GenerateGrasps,
     GraspCriteriaMet,
     ReleaseObject,
+    unseen_floor_z,
 )
 from behaviours.perception import CaptureFrame, FindOccluder
 from behaviours.planning import (
@@ -523,3 +524,15 @@ def test_ask_removal_order_writes_the_ranking_as_known_ids_without_the_target() 
     assert _get("vlm_log")[-1]["answer"] == list(stub.labels)
     stub.labels = ("red cup", "ghost")
     assert _tick(leaf) == [Status.FAILURE] and _get("error_code") is ErrorCode.NO_OCCLUDER
+
+
+def test_the_finger_floor_lies_below_the_lowest_seen_point_of_an_object_seen_only_in_part() -> None:
+    # seen from z 0.045 up; its box, completed down to the table, reaches z 0
+    pts = np.stack(np.meshgrid([0.0, 0.05], [0.0, 0.08], np.linspace(0.045, 0.09, 10)), -1).reshape(-1, 3)
+    box = OrientedBox(np.array([0.025, 0.04, 0.045]), np.eye(3), np.array([0.05, 0.08, 0.09]))
+    on_stack = SceneObject(1, "yellow box", "", "", "", box, pts)
+    kw = {"unseen_below_m": 0.01, "reach_m": 0.01}
+    assert unseen_floor_z(on_stack, in_container=False, **kw) == pytest.approx(0.035)
+    assert unseen_floor_z(on_stack, in_container=True, **kw) == -np.inf  # a bowl's walls bound it
+    seen_down = SceneObject(1, "yellow box", "", "", "", box, np.vstack([pts, [[0.0, 0.0, 0.005]]]))
+    assert unseen_floor_z(seen_down, in_container=False, **kw) == -np.inf

@@ -9,6 +9,7 @@ from visograsp_bt.core.types import GraspSet, OrientedBox, approach_directions
 from visograsp_bt.grasping.gripper import GripperModel
 from visograsp_bt.grasping.poses import (
     PoseParams,
+    fingers_below,
     fingers_enter,
     fingers_near,
     grasp_pose,
@@ -152,3 +153,16 @@ def test_fingers_keep_clear_of_the_surface_points_seen_of_neighbours() -> None:
     # Every approach of this grasp passes the rim point: no pose; without the points there is one
     assert select_pose(g, 0, obstacle_points=rim) is None
     assert select_pose(g, 0) is not None
+
+
+def test_a_finger_floor_keeps_every_finger_above_it() -> None:
+    g = one_grasp()  # contact at z 0.08, 40 mm wide: from above the fingertips reach 20 mm lower
+    gripper = GripperModel()
+    free = select_pose(g, 0)
+    assert free is not None and free.T_world_grasp[2, 2] == pytest.approx(-1.0)
+    assert fingers_below(free, 0.065, gripper=gripper) and not fingers_below(free, 0.055, gripper=gripper)
+    assert not fingers_below(free, -np.inf, gripper=gripper)
+    low_floor = select_pose(g, 0, params=PoseParams(finger_floor_z_m=0.055))
+    assert low_floor is not None and np.allclose(low_floor.T_world_grasp, free.T_world_grasp)
+    # 15 mm below the contact: every acceptable approach (within 80 deg of down) reaches lower
+    assert select_pose(g, 0, params=PoseParams(finger_floor_z_m=0.065)) is None

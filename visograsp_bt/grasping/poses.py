@@ -33,6 +33,9 @@ class PoseParams:
             this on every side (m): a box from a few views is a little larger than the object.
         point_clearance_m: ... and this far from every surface point seen of the other objects (m): a
             box shrunk for its own uncertainty lets a finger graze a rim the camera saw.
+        finger_floor_z_m: no part of the fingers may reach below this height (m); -inf (the default)
+            sets no floor beyond the table. A grasp on an object whose lower part was never seen keeps
+            its fingers out of the unseen space below it (what hides there may be the target).
 
     """
 
@@ -42,6 +45,7 @@ class PoseParams:
     table_clearance_m: float = 0.003
     obstacle_shrink_m: float = 0.005
     point_clearance_m: float = 0.002
+    finger_floor_z_m: float = -np.inf
 
 
 def grasp_pose(
@@ -140,6 +144,8 @@ def select_pose(
             pose, obstacle_points, gripper=gripper, clearance_m=params.point_clearance_m
         ):
             continue
+        if fingers_below(pose, params.finger_floor_z_m, gripper=gripper):
+            continue
         if reachable is None or reachable(pose.T_world_grasp):
             return pose
     return None
@@ -157,6 +163,13 @@ def fingers_enter(
         return False
     points = gripper.finger_points(pose.T_world_grasp, pose.width_m)
     return any(bool(box.contains(points, margin_m=-shrink_m).any()) for box in boxes)
+
+
+def fingers_below(pose: GraspPose, floor_z_m: float, *, gripper: GripperModel = DEFAULT_GRIPPER) -> bool:
+    """Whether any part of the space the fingers of ``pose`` sweep lies below ``floor_z_m``."""
+    if not np.isfinite(floor_z_m):
+        return False
+    return bool(gripper.finger_points(pose.T_world_grasp, pose.width_m)[:, 2].min() < floor_z_m)
 
 
 def fingers_near(
