@@ -64,36 +64,40 @@ def free_approach_bins(
     s = np.cross(mu, r)
     theta = 2.0 * np.pi * np.arange(K) / K
     cos_t, sin_t = np.cos(theta).astype(np.float32), np.sin(theta).astype(np.float32)
-    # Every (point, grasp) coordinate in the grasp's frame at once: three (P, N) products beat a
-    # radius search plus per-pair gathers, as most points near a grasp lie outside its closing slab.
-    rel_x = points @ mu.T - np.einsum("ij,ij->i", center, mu)
-    rel_u = points @ r.T - np.einsum("ij,ij->i", center, r)
-    rel_s = points @ s.T - np.einsum("ij,ij->i", center, s)
-    x_all = np.abs(rel_x)
-    ho_all = half_open[None, :]
+    # Every (grasp, point) coordinate in the grasp's frame at once: three (N, P) products beat a radius
+    # search plus per-pair gathers, as most points near a grasp lie outside its closing slab. Grasp-major
+    # rows make each grasp's near points contiguous, so the pairs come from one flat index.
+    pts = points.T
+    x_all = np.abs(mu @ pts - np.einsum("ij,ij->i", center, mu)[:, None])
+    rel_u = r @ pts - np.einsum("ij,ij->i", center, r)[:, None]
+    rel_s = s @ pts - np.einsum("ij,ij->i", center, s)[:, None]
+    ho_all = half_open[:, None]
     cam_c, cam_h = g.camera_center_m, g.camera_half_extents_m
     reach = g.reach_m() + abs(g.tcp_depth_m) + e
-    radial = np.hypot(rel_u, rel_s)
+    radial_sq = rel_u * rel_u
+    radial_sq += rel_s * rel_s
     # Between the fingers only the palm and the camera, which lie behind the palm face, can be hit.
-    behind_face = radial >= -(g.palm_face_m + g.tcp_depth_m)
+    face = max(0.0, -(g.palm_face_m + g.tcp_depth_m))
     x_max = max(g.palm_half_x_m, abs(cam_c[0]) + cam_h[0])
-    near = (
-        (x_all <= np.maximum(ho_all + g.finger_thickness_m, x_max) + e)
-        & ((x_all >= ho_all) | behind_face)
-        & (x_all * x_all + radial * radial <= reach * reach)
-    )
-    # Grasp-major pairs, a few grasps at a time: the (pairs, K) temporaries then stay in cache, and each
-    # grasp's pairs are contiguous, so "any point hits bin k" is one OR-reduction per grasp.
-    qi, pj = np.nonzero(near.T)
+    near = x_all <= np.maximum(ho_all + g.finger_thickness_m, x_max) + e
+    near &= (x_all >= ho_all) | (radial_sq >= face * face)
+    near &= x_all * x_all + radial_sq <= reach * reach
+    flat = np.flatnonzero(near)
+    qi = flat // near.shape[1]
     hits = np.zeros((len(c), K), dtype=bool)
     tcp = np.float32(g.tcp_depth_m)
+    x_near = x_all.ravel()[flat]
+    u_near = rel_u.ravel()[flat].astype(np.float32)
+    s_near = rel_s.ravel()[flat].astype(np.float32)
+    # A few grasps at a time: the (pairs, K) temporaries then stay in cache, and "any point hits bin k"
+    # is one OR-reduction per grasp.
     bounds = np.searchsorted(qi, np.arange(0, len(c) + BIN_TEST_GRASPS, BIN_TEST_GRASPS))
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
         if a == b:
             continue
-        q, pp = qi[a:b], pj[a:b]
-        x, ho = x_all[pp, q][:, None], half_open[q][:, None]
-        ru, rs = rel_u[pp, q][:, None].astype(np.float32), rel_s[pp, q][:, None].astype(np.float32)
+        q = qi[a:b]
+        x, ho = x_near[a:b, None], half_open[q][:, None]
+        ru, rs = u_near[a:b, None], s_near[a:b, None]
         z = ru * cos_t
         z += rs * sin_t
         z -= tcp
