@@ -43,7 +43,8 @@ limits:
   max_tcp_angular_speed_radps: 0.8
   max_joint_speed_radps: 1.0
   max_joint_acceleration_radps2: 1.5
-  joint_min_deg: [-200.0, -180.0, -160.0, -360.0, -270.0, -360.0]
+  # elbow (3rd) >= 12 deg: elbow-up only, so the forearm never swings down into the clutter (as in simulation)
+  joint_min_deg: [-200.0, -180.0, 12.0, -360.0, -270.0, -360.0]
   joint_max_deg: [160.0, 0.0, 160.0, 90.0, 90.0, 360.0]
 joints:
   home_deg: [0.0, -68.8, 91.7, -112.9, -90.0, 0.0]

@@ -9,6 +9,7 @@ import pytest
 
 from drivers.fake import FakeWorld
 from drivers.protocols import MotionError, World
+from drivers.pybullet.robot import HOME_JOINTS_RAD
 from drivers.pybullet.world import SimWorldConfig
 from visograsp_bt.cli import main
 from visograsp_bt.core.transforms import make_transform
@@ -22,7 +23,7 @@ def test_dry_run_logs_every_motion_command_and_sends_none() -> None:
     assert isinstance(cast(object, world), World)
     T = make_transform(np.diag([1.0, -1.0, -1.0]), [0.1, 0.2, 0.3])
     assert world.arm.move_to_pose(T, linear=True).message.startswith("dry run")
-    assert world.arm.move_to_joints(np.zeros(6)).error is MotionError.NONE
+    assert world.arm.move_to_joints(np.asarray(HOME_JOINTS_RAD)).error is MotionError.NONE
     assert world.arm.command_velocity(np.array([0.0, 0.0, 0.01]), np.zeros(3)).error is MotionError.NONE
     world.gripper.open(0.05)
     world.gripper.close(60.0)

@@ -11,7 +11,7 @@ import pytest
 
 from drivers.protocols import Arm, Camera, Gripper, MotionError, World
 from drivers.pybullet.camera import NO_INSTANCE, SimCameraConfig
-from drivers.pybullet.kinematics import JOINT_LOWER_RAD, JOINT_UPPER_RAD, forward_kinematics
+from drivers.pybullet.kinematics import ELBOW_UP_MIN_RAD, JOINT_LOWER_RAD, JOINT_UPPER_RAD, forward_kinematics
 from drivers.pybullet.robot import SimArmConfig
 from drivers.pybullet.world import SimWorld, SimWorldConfig
 from visograsp_bt.core.transforms import from_pos_quat, make_transform, rotation_angle_rad
@@ -233,3 +233,36 @@ def test_velocity_command_is_clipped_at_a_joint_limit(world: SimWorld) -> None:
     assert state.error is MotionError.JOINT_LIMIT and "joints [5]" in state.message
     q_now = world.arm.joint_state().positions
     assert q[5] + 0.05 < q_now[5] <= JOINT_UPPER_RAD[5]
+
+
+def _elbow_height_m(world: SimWorld) -> float:
+    return float(pb.getLinkState(world.robot_body_id, 2, physicsClientId=world.client_id)[4][2])
+
+
+def test_ik_stays_elbow_up_even_from_an_elbow_down_start(world: SimWorld) -> None:
+    # The top-down view pose of the same TCP has an elbow-down solution with the elbow near the table.
+    elbow_down = np.array([-0.22, 0.04, -1.5, -0.13, -1.57, -0.22])
+    T_world_tcp = forward_kinematics(elbow_down, world.T_world_base)
+    world.teleport_to_joints(elbow_down)
+    low = _elbow_height_m(world)
+    q = world.arm.solve_ik(T_world_tcp)
+    assert q is not None and q[2] >= ELBOW_UP_MIN_RAD
+    world.teleport_to_joints(q)
+    assert _elbow_height_m(world) > low + 0.3
+    assert world.arm.move_to_joints(elbow_down).error is MotionError.JOINT_LIMIT
+
+
+def test_velocity_command_stops_at_the_elbow_up_bound(world: SimWorld) -> None:
+    q = np.asarray(world.config.home_joints_rad, dtype=float).copy()
+    world.teleport_to_joints(q)
+    T = world.arm.tcp_pose()
+    away = T[:3, 3] - world.T_world_base[:3, 3]
+    away[2] = 0.0
+    world.arm.command_velocity(0.25 * away / np.linalg.norm(away), np.zeros(3))
+    for _ in range(80):
+        world.step(TICK_S)
+        if world.arm.motion_state().error is not MotionError.NONE:
+            break
+    state = world.arm.motion_state()
+    assert state.error is MotionError.JOINT_LIMIT and "joints [2]" in state.message, state
+    assert world.arm.joint_state().positions[2] >= ELBOW_UP_MIN_RAD

@@ -21,7 +21,14 @@ from drivers.pybullet.assets.ur10e_2f85 import (
 )
 from visograsp_bt.core.transforms import Mat3, Mat4, make_transform
 
+ELBOW_UP_MIN_RAD = 0.2
+"""The simulated cell runs elbow-up: the elbow joint stays in [this, pi] (rad). Elbow-down solutions of
+the same TCP pose put the elbow at clutter height on the robot's side of the table, where the forearm
+swept objects on the way to a grasp; the two branches meet only at the stretched-arm singularity (elbow
+0), which velocity commands could otherwise cross. 0.2 rad costs 6 mm of reach. A real cell sets the
+same bound in its joint limits (``cells/example.yaml``)."""
 JOINT_LOWER_RAD = -np.asarray(ARM_JOINT_LIMIT_RAD)
+JOINT_LOWER_RAD[2] = ELBOW_UP_MIN_RAD
 JOINT_UPPER_RAD = np.asarray(ARM_JOINT_LIMIT_RAD)
 T_FLANGE_TCP = make_transform(t=[0.0, 0.0, FLANGE_TO_TCP_M])
 NEAR_PI_RAD = np.pi - 1e-3
