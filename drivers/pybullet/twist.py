@@ -1,4 +1,4 @@
-"""Cartesian TCP twist to joint velocities, clipped at the workspace box and the joint limits."""
+"""Cartesian TCP twist to joint velocities: clipped at the workspace box, slowed to a stop at joint limits."""
 
 from __future__ import annotations
 
@@ -62,8 +62,9 @@ def joint_velocity_for_twist(
     """Joint velocities for the next step of a TCP twist.
 
     The linear velocity loses the components that would carry the TCP out of the workspace box within
-    ``lookahead_s``; the joint velocities (damped pseudo-inverse of the Jacobian) lose those that would
-    cross a joint limit; the result is scaled to the joint speed limits and rate-limited by the joint
+    ``lookahead_s``; the joint velocities (damped pseudo-inverse of the Jacobian) are scaled down together
+    so that none crosses a joint limit within ``lookahead_s`` (the TCP slows along the commanded twist and
+    stops at the limit); the result is scaled to the joint speed limits and rate-limited by the joint
     acceleration over ``dt_s``.
 
     Args:
@@ -93,12 +94,16 @@ def joint_velocity_for_twist(
     if np.any(np.abs(v_clipped - v) > 1e-9):
         error, message = MotionError.OUTSIDE_WORKSPACE, "velocity clipped at the workspace box"
     qd_des = damped_pinv_step(jacobian(q, T_world_base), np.concatenate([v_clipped, w]), limits.damping)
-    lo = (JOINT_LOWER_RAD + limits.joint_limit_margin_rad - q) / h
-    hi = (JOINT_UPPER_RAD - limits.joint_limit_margin_rad - q) / h
-    qd_lim = np.clip(qd_des, np.minimum(lo, 0.0), np.maximum(hi, 0.0))
-    if np.any(np.abs(qd_lim - qd_des) > 1e-9):
-        joints = np.nonzero(np.abs(qd_lim - qd_des) > 1e-9)[0].tolist()
-        error, message = MotionError.JOINT_LIMIT, f"velocity clipped at the limits of joints {joints}"
+    lo = np.minimum((JOINT_LOWER_RAD + limits.joint_limit_margin_rad - q) / h, 0.0)
+    hi = np.maximum((JOINT_UPPER_RAD - limits.joint_limit_margin_rad - q) / h, 0.0)
+    # Scale all joints together: clipping only the limited ones would move the TCP in a direction nobody
+    # commanded (a stretched arm with its elbow at the limit sank toward the table).
+    with np.errstate(divide="ignore", invalid="ignore"):
+        room = np.where(qd_des < lo, lo / qd_des, np.where(qd_des > hi, hi / qd_des, 1.0))
+    qd_lim = qd_des * float(np.min(room))
+    if np.any(room < 1.0):
+        joints = np.flatnonzero(room < 1.0).tolist()
+        error, message = MotionError.JOINT_LIMIT, f"velocity scaled down at the limits of joints {joints}"
     qd_lim = qd_lim / max(1.0, float(np.max(np.abs(qd_lim) / max_velocity)))
     step = limits.max_joint_acceleration_radps2 * dt_s
     return qd + np.clip(qd_lim - qd, -step, step), error, message
