@@ -263,6 +263,12 @@ def test_velocity_command_stops_at_the_elbow_up_bound(world: SimWorld) -> None:
         world.step(TICK_S)
         if world.arm.motion_state().error is not MotionError.NONE:
             break
+    for _ in range(10):  # keep commanding into the limit: the TCP must stay where it stopped
+        world.step(TICK_S)
     state = world.arm.motion_state()
     assert state.error is MotionError.JOINT_LIMIT and "joints [2]" in state.message, state
     assert world.arm.joint_state().positions[2] >= ELBOW_UP_MIN_RAD
+    moved = world.arm.tcp_pose()[:3, 3] - T[:3, 3]
+    along = float(moved @ away) / float(np.linalg.norm(away))
+    off_line = np.linalg.norm(moved - along * away / np.linalg.norm(away))
+    assert along > 0.05 and off_line < 0.05 * along and moved[2] > -0.005, moved  # on the line, not sinking

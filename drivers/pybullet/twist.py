@@ -28,7 +28,8 @@ class TwistLimits:
         max_joint_acceleration_radps2: joint acceleration while the commanded twist changes (rad/s^2).
         damping: lambda of the damped pseudo-inverse near singularities.
         lookahead_s: the workspace and joint limits are checked this far ahead (s), so the arm slows down
-            to stop at a boundary instead of crossing it.
+            to stop at a boundary instead of crossing it (a joint also no faster than it can brake to rest
+            at ``max_joint_acceleration_radps2`` before its limit).
         joint_limit_margin_rad: the arm stops this far inside the joint limits (rad).
 
     """
@@ -94,8 +95,14 @@ def joint_velocity_for_twist(
     if np.any(np.abs(v_clipped - v) > 1e-9):
         error, message = MotionError.OUTSIDE_WORKSPACE, "velocity clipped at the workspace box"
     qd_des = damped_pinv_step(jacobian(q, T_world_base), np.concatenate([v_clipped, w]), limits.damping)
-    lo = np.minimum((JOINT_LOWER_RAD + limits.joint_limit_margin_rad - q) / h, 0.0)
-    hi = np.maximum((JOINT_UPPER_RAD - limits.joint_limit_margin_rad - q) / h, 0.0)
+    # Toward a limit a joint may move at most what reaches it within the lookahead, and at most what it
+    # can still brake to rest from at its acceleration limit (near the stretched-arm singularity the
+    # elbow speeds up fast).
+    room_lo = np.maximum(q - JOINT_LOWER_RAD - limits.joint_limit_margin_rad, 0.0)
+    room_hi = np.maximum(JOINT_UPPER_RAD - limits.joint_limit_margin_rad - q, 0.0)
+    brake = 2.0 * limits.max_joint_acceleration_radps2
+    lo = -np.minimum(room_lo / h, np.sqrt(brake * room_lo))
+    hi = np.minimum(room_hi / h, np.sqrt(brake * room_hi))
     # Scale all joints together: clipping only the limited ones would move the TCP in a direction nobody
     # commanded (a stretched arm with its elbow at the limit sank toward the table).
     with np.errstate(divide="ignore", invalid="ignore"):
