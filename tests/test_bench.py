@@ -262,6 +262,29 @@ def test_report_tables_beside_the_paper(tmp_path: Path) -> None:
     assert (tmp_path / BENCH_FILE).is_file()
 
 
+def test_report_counts_the_attempts_a_motion_error_ended(tmp_path: Path) -> None:
+    settings = BenchSettings(trees=("/t/viso_grasp.yaml",), scenes=("paper-3-pringles",), trials=2)
+    prepare_folder(tmp_path, settings, resume=False)
+
+    def attempt(phase: str, error: str) -> dict[str, object]:
+        return {"kind": "grasp_attempt", "robot": {"phase": phase, "error": error, "message": "m"}}
+
+    rows = []
+    for trial, events in enumerate(
+        [
+            [attempt("hover", "collision"), attempt("hover", "collision"), attempt("lifting", "none")],
+            [attempt("approach", "collision"), {"kind": "scene_restored"}, {"kind": "grasp_attempt"}],
+        ]
+    ):
+        row = json.loads(result_line("viso_grasp", "paper-3-pringles", trial, True, len(events), 1))
+        rows.append(json.dumps({**row, "events": events}))
+    (tmp_path / TRIALS_FILE).write_text("\n".join(rows) + "\n", encoding="utf-8")
+    write_report(tmp_path)
+    table = (tmp_path / TABLE_FILE).read_text(encoding="utf-8")
+    # 5 attempts (one from before the robot outcome was recorded), 3 ended by a motion error
+    assert "| viso_grasp | 5 | 3 | hover: collision (2), approach: collision (1) |" in table
+
+
 def test_report_all_paper_scenes_show_the_paper_table_two(tmp_path: Path) -> None:
     scenes = expand_scenes("paper", seed=0, random_count=1)
     prepare_folder(

@@ -19,3 +19,7 @@ def test_viso_grasp_holds_the_target(scene_name: str) -> None:
     )
     assert result.final_success, result.abort_reason
     assert not result.aborted and result.grasp_attempts >= 1 and result.sim_time_s < 25.0
+    # Each attempt carries what the robot itself reported beside the referee's verdict.
+    last = [e for e in result.events if e["kind"] == "grasp_attempt"][-1]
+    assert last["target_grasped"], last
+    assert (last["robot"]["phase"], last["robot"]["error"]) == ("lifting", "none"), last  # ended lifting

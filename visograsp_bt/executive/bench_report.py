@@ -11,6 +11,7 @@ from __future__ import annotations
 import platform
 import subprocess
 import time
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -79,12 +80,25 @@ class Repeats:
 
 
 @dataclass(frozen=True)
+class MotionStops:
+    """Per tree: grasp attempts that a motion error ended (a protective stop, an unreachable pose, a phase
+    timeout), by the grasp primitive's phase and error, as the robot reported them (the ``robot`` entry
+    of each attempt in result.json); most frequent first.
+    """
+
+    tree: str
+    attempts: int
+    by_cause: tuple[tuple[str, int], ...]
+
+
+@dataclass(frozen=True)
 class BenchTables:
     """Everything the report shows."""
 
     cells: list[Cell]
     rows: list[Row]
     repeats: list[Repeats]
+    motion_stops: list[MotionStops]
     finished: int
     total: int
     failed: int
@@ -160,6 +174,7 @@ def bench_tables(directory: Path) -> BenchTables:
         cells=cells,
         rows=table_two,
         repeats=repeats,
+        motion_stops=motion_stops(rows, trees),
         finished=len(rows),
         total=len(trees) * len(scenes) * settings.trials,
         failed=sum(1 for r in rows if r.get("end_reason") == EndReason.EXCEPTION.value),
@@ -205,6 +220,36 @@ def table_two_markdown(tables: BenchTables) -> str:
     for r in tables.rows:
         cols = [_fmt(v, 2) for v in (*_tree_values(r.ours), *_tree_values(r.paper))]
         lines.append(f"| {r.suite} ({r.ours.scenes}) | {r.tree} | " + " | ".join(cols) + " |")
+    return "\n".join(lines)
+
+
+def motion_stops(rows: list[dict[str, Any]], trees: list[str]) -> list[MotionStops]:
+    """Per tree, the attempts of ``rows`` (trial results) that ended with a motion error, by cause."""
+    attempts: dict[str, int] = {}
+    causes: dict[str, Counter[str]] = {}
+    for row in rows:
+        tree = row_key(row)[0]
+        for event in row.get("events", []):
+            if event.get("kind") != "grasp_attempt":
+                continue
+            attempts[tree] = attempts.get(tree, 0) + 1
+            robot = event.get("robot") or {}
+            if robot.get("error", "none") != "none":
+                causes.setdefault(tree, Counter())[f"{robot.get('phase')}: {robot['error']}"] += 1
+    return [
+        MotionStops(tree, attempts[tree], tuple(causes.get(tree, Counter()).most_common()))
+        for tree in trees
+        if tree in attempts
+    ]
+
+
+def motion_stops_markdown(tables: BenchTables) -> str:
+    """Per tree: the grasp attempts a motion error ended, and in which phase with which error."""
+    lines = ["| Tree | attempts | ended by a motion error | phase: error (count) |", "|---|---|---|---|"]
+    for m in tables.motion_stops:
+        stopped = sum(n for _, n in m.by_cause)
+        detail = ", ".join(f"{cause} ({n})" for cause, n in m.by_cause) or DASH
+        lines.append(f"| {m.tree} | {m.attempts} | {stopped} | {detail} |")
     return "\n".join(lines)
 
 
@@ -279,6 +324,13 @@ def report_markdown(tables: BenchTables) -> str:
             "trial's result.json; cycle-level repeats: `python -m benchmarks.cycle_repeats DIR`).",
             "",
             repeats_markdown(tables),
+            "",
+            "## Attempts a motion error ended",
+            "",
+            "As the robot reported them (the grasp primitive's phase and motion error, e.g. a protective "
+            "stop on the way to the hover pose): a path blocked by the arm, not a grasp that slipped.",
+            "",
+            motion_stops_markdown(tables),
             "",
             f"![summary]({SUMMARY_FILE})",
             "",

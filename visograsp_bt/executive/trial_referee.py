@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from drivers.grasp_execution import GraspOutcome
 from drivers.pybullet.realtime import RealtimeSimWorld
 from drivers.pybullet.referee import Referee
 from drivers.pybullet.world import SimWorld
@@ -80,7 +81,12 @@ class TrialReferee:
                 self.referee.begin_attempt()
                 self.world.watching = True
             elif attempt.get("phase") == "finished" and self.world.watching:
-                self._finish(info.sim_time_s, bool(attempt.get("held")))
+                outcome = info.written.get("grasp_outcome")
+                self._finish(
+                    info.sim_time_s,
+                    bool(attempt.get("held")),
+                    outcome if isinstance(outcome, GraspOutcome) else None,
+                )
         if self._restore_pending:
             gripper = self.world.gripper
             clear = self.world.arm.tcp_pose()[2, 3] > CLEAR_FOR_RESTORE_M
@@ -89,7 +95,7 @@ class TrialReferee:
                 self._restore_pending = False
                 self.events.append({"t_s": info.sim_time_s, "kind": "scene_restored"})
 
-    def _finish(self, t_s: float, held: bool) -> None:
+    def _finish(self, t_s: float, held: bool, outcome: GraspOutcome | None) -> None:
         self.world.watching = False
         record = self.referee.end_attempt(held)
         event: dict[str, Any] = {
@@ -104,6 +110,12 @@ class TrialReferee:
             "target_grasped": record.target_grasped,
             "clean_success": record.clean_success,
         }
+        if outcome is not None:  # what the robot itself reported, beside the referee's view
+            event["robot"] = {
+                "phase": outcome.phase.value,
+                "error": outcome.error.name.lower(),
+                "message": outcome.message,
+            }
         if record.target_grasped or record.clean_success:
             event["protocol"] = self.referee.apply_protocol(record)
         else:
