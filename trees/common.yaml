@@ -24,6 +24,7 @@ parameters:
   cycles: 12              # failed cycles (no grasp found in budget) tolerated before giving up
   recoveries: 12          # recoveries (another object or view) within one cycle
   fallback_view: top_down # the fixed view a recovery may look from (initial or top_down)
+  keep_out_of_unseen: true # fingers stay near the target's lowest seen point if its lower part was never seen
 
 subtrees:
   FetchTarget:
@@ -165,7 +166,7 @@ subtrees:
             kappa_criterion: "${kappa_criterion}"
             success_calibration: "${success_calibration}"
             p_success_min: "${p_success_min}"
-        - SelectGrasp: {name: ExecutableGraspExists}
+        - SelectGrasp: {name: ExecutableGraspExists, keep_out_of_unseen: "${keep_out_of_unseen}"}
 
   # Recovery at a final view without a grasp ready: remember that this object had none here, then try
   # the first strategy that has something new to try; a success re-plans (SeekGrasp runs again).
