@@ -13,11 +13,11 @@ cycle just before it. Prints, per tree, the trials with at least one repeat and 
 
 from __future__ import annotations
 
-import json
 import sys
 from collections import defaultdict
 from collections.abc import Iterable
-from pathlib import Path
+
+from benchmarks.tick_logs import trial_logs
 
 CYCLE = "/GraspCycle"
 FAILED_ATTEMPT = "ClearFailedAttempt"
@@ -53,13 +53,8 @@ def repeats(failures: list[tuple[str, str] | None]) -> int:
 def main(dirs: list[str]) -> int:
     """Print the counts of each bench folder's trials, per tree."""
     per_tree: dict[str, list[int]] = defaultdict(list)
-    for directory in dirs:
-        for log in sorted(Path(directory).glob("runs/*/*/*/ticks.jsonl")):
-            tree = log.parts[-4]
-            lines = [
-                json.loads(line) for line in log.read_text(encoding="utf-8").splitlines() if line.strip()
-            ]
-            per_tree[tree].append(repeats(cycle_failures(line for line in lines if "tick" in line)))
+    for trial in trial_logs(dirs):
+        per_tree[trial.tree].append(repeats(cycle_failures(trial.ticks)))
     for tree, counts in sorted(per_tree.items()):
         with_repeat = sum(1 for c in counts if c)
         print(

@@ -11,11 +11,11 @@ where it went: looking, V-NBV, or grasping and placing). Works on the shipped tr
 
 from __future__ import annotations
 
-import json
 import sys
 from collections import defaultdict
 from collections.abc import Iterable
-from pathlib import Path
+
+from benchmarks.tick_logs import trial_logs
 
 PHASES = (
     "ReturnToStartView",
@@ -58,15 +58,11 @@ def main(dirs: list[str]) -> int:
     """Print, per tree of each bench folder, the mean sim seconds per phase (all trials, lost trials)."""
     every: dict[str, list[dict[str, float]]] = defaultdict(list)
     lost: dict[str, list[dict[str, float]]] = defaultdict(list)
-    for directory in dirs:
-        for log in sorted(Path(directory).glob("runs/*/*/*/ticks.jsonl")):
-            tree = log.parts[-4]
-            lines = [json.loads(x) for x in log.read_text(encoding="utf-8").splitlines() if x.strip()]
-            seconds = phase_seconds(line for line in lines if "tick" in line)
-            every[tree].append(seconds)
-            result = log.with_name("result.json")
-            if result.is_file() and not json.loads(result.read_text(encoding="utf-8")).get("final_success"):
-                lost[tree].append(seconds)
+    for trial in trial_logs(dirs):
+        seconds = phase_seconds(trial.ticks)
+        every[trial.tree].append(seconds)
+        if not trial.held:
+            lost[trial.tree].append(seconds)
     for tree in sorted(every):
         print(f"{tree}: {len(every[tree])} trials, mean sim s per phase: {_mean(every[tree])}")
         print(f"{tree}: {len(lost[tree])} not held, mean sim s per phase: {_mean(lost[tree])}")

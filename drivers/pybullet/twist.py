@@ -106,10 +106,10 @@ def joint_velocity_for_twist(
     # Scale all joints together: clipping only the limited ones would move the TCP in a direction nobody
     # commanded (a stretched arm with its elbow at the limit sank toward the table).
     with np.errstate(divide="ignore", invalid="ignore"):
-        room = np.where(qd_des < lo, lo / qd_des, np.where(qd_des > hi, hi / qd_des, 1.0))
-    qd_lim = qd_des * float(np.min(room))
-    if np.any(room < 1.0):
-        joints = np.flatnonzero(room < 1.0).tolist()
+        allowed = np.where(qd_des < lo, lo / qd_des, np.where(qd_des > hi, hi / qd_des, 1.0))
+    qd_lim = qd_des * float(np.min(allowed))
+    if np.any(allowed < 1.0):
+        joints = np.flatnonzero(allowed < 1.0).tolist()
         error, message = MotionError.JOINT_LIMIT, f"velocity scaled down at the limits of joints {joints}"
     qd_lim = qd_lim / max(1.0, float(np.max(np.abs(qd_lim) / max_velocity)))
     step = limits.max_joint_acceleration_radps2 * dt_s
