@@ -115,6 +115,28 @@ def test_ctrl_c_during_start_up_gives_a_message_and_its_exit_code(tmp_path: Path
     assert "Traceback" not in err and "visograsp: " in err
 
 
+@pytest.mark.parametrize("stage", ["loading the scene", "running"])
+def test_a_signal_at_any_stage_of_start_up_gives_the_message_not_a_traceback(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], stage: str
+) -> None:
+    """The signal is raised where the start-up stage is, in process: before the run folder exists
+    (loading the scene: CI once saw ``UnboundLocalError: out``) or once it does (nothing ticked).
+    """
+    from visograsp_bt.cli import run_cmd
+
+    def interrupted(*_args: object, **_kwargs: object) -> None:
+        raise StopSignal(signal.SIGINT)
+
+    stage_function = "resolve_scene" if stage == "loading the scene" else "run_trial"
+    monkeypatch.setattr(run_cmd, stage_function, interrupted)
+    out = tmp_path / "run"
+    code = main(["run", "--scene", "paper-1-red-cup", "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == EXIT_INTERRUPTED, err
+    assert "Traceback" not in err and "before the run started; nothing ran" in err
+    assert not out.exists()  # nothing ticked: the folder this command made is gone again
+
+
 def test_a_second_signal_while_stopping_is_reported_not_raised() -> None:
     stream = io.StringIO()
     before = signal.getsignal(signal.SIGTERM)  # not SIG_DFL after another test started Ray in-process

@@ -208,6 +208,11 @@ def run_on_cell_command(args: argparse.Namespace, options: TrialOptions, out: Pa
     return run_on_cell(loaded, cell_options, out, connect=CellWorld.connect)
 
 
+def _has_ticks(out: Path) -> bool:
+    ticks = out / TICKS_FILE
+    return ticks.is_file() and ticks.stat().st_size > 0
+
+
 def run_command(args: argparse.Namespace) -> int:
     """Run the trial; exit 0 when the target was held, 1 when not, 2 on bad input, 130/143 when interrupted.
 
@@ -222,6 +227,7 @@ def run_command(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace, stop: SignalState) -> int:
     created = False
+    out: Path | None = None  # a signal can come before the run folder is chosen
     try:
         check_sources(args)
         if args.out is not None:
@@ -247,13 +253,12 @@ def _run(args: argparse.Namespace, stop: SignalState) -> int:
         print(f"visograsp: the cell did not connect or start: {exc}", file=sys.stderr)
         return 1
     except UserInputError as exc:
-        if created:
+        if created and out is not None:
             shutil.rmtree(out, ignore_errors=True)
         print(f"visograsp: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        ticks = out / TICKS_FILE
-        if created and not (ticks.is_file() and ticks.stat().st_size):  # no tick ran: nothing to keep
+        if created and out is not None and not _has_ticks(out):  # no tick ran: nothing to keep
             shutil.rmtree(out, ignore_errors=True)
         print(f"visograsp: {stop.name} before the run started; nothing ran", file=sys.stderr)
         return stop.exit_code
