@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import textwrap
+import threading
 from pathlib import Path
 
 import py_trees
@@ -13,6 +14,7 @@ from py_trees.common import Status
 from behaviours.generic import StatusQueue
 from visograsp_bt.cli import tree_cmd
 from visograsp_bt.errors import UserInputError
+from visograsp_bt.executive.builtin_nodes import ConcurrentNode
 from visograsp_bt.executive.clock import SimClock
 from visograsp_bt.executive.loader import LoadedTree, load_tree, parse_set_args
 from visograsp_bt.executive.tree_file import TreeFileError
@@ -400,3 +402,86 @@ def test_the_format_example_loads(tmp_path: Path) -> None:
     assert tree.name == "grasp_with_retry" and tree.description.startswith("Perceive")
     types = {leaf.type for leaf in tree.leaves}
     assert types >= {"CaptureFrame", "SelectGrasp", "ExecuteGrasp", "ReleaseObject"}
+
+
+CONCURRENT = """\
+root:
+  Concurrent:
+    name: Root
+    children:
+      - StatusQueue: {name: Perceive, queue: [RUNNING, RUNNING], eventually: SUCCESS}
+      - StatusQueue: {name: Generate, eventually: SUCCESS}
+"""
+
+
+def test_concurrent_succeeds_when_all_did_and_does_not_retick_finished_children(tmp_path: Path) -> None:
+    tree = load_tree(write(tmp_path, "c.yaml", CONCURRENT))
+    perceive, generate = tree.root.children
+    assert tick_to_end(tree) == [Status.RUNNING, Status.RUNNING, Status.SUCCESS]
+    assert isinstance(perceive, StatusQueue) and isinstance(generate, StatusQueue)
+    assert perceive.ticks == 3 and generate.ticks == 1  # Generate succeeded on tick 1 and was left alone
+
+
+def test_concurrent_fails_as_soon_as_a_child_fails_and_stops_the_running_ones(tmp_path: Path) -> None:
+    failing = CONCURRENT.replace("Generate, eventually: SUCCESS", "Generate, queue: [FAILURE]")
+    tree = load_tree(write(tmp_path, "f.yaml", failing))
+    assert tick_to_end(tree) == [Status.FAILURE]
+    perceive, generate = tree.root.children
+    assert perceive.status == Status.INVALID and generate.status == Status.FAILURE
+    assert py_trees.blackboard.Blackboard.get("/error_code").name == "UNKNOWN"
+
+
+class _MeetsTheOther(py_trees.behaviour.Behaviour):
+    """SUCCESS once every child of the test's Concurrent node is inside its update at the same time."""
+
+    def __init__(self, name: str, barrier: threading.Barrier) -> None:
+        super().__init__(name=name)
+        self.barrier = barrier
+        self.thread = ""
+
+    def update(self) -> Status:
+        self.thread = threading.current_thread().name
+        self.barrier.wait()  # ticked one after the other, the first would wait for ever (timeout: broken)
+        return Status.SUCCESS
+
+
+def test_concurrent_ticks_its_children_at_the_same_time_on_different_threads() -> None:
+    barrier = threading.Barrier(3, timeout=10.0)
+    children = [_MeetsTheOther(f"child{i}", barrier) for i in range(3)]
+    root = ConcurrentNode(name="Root", children=children)
+    visited: list[str] = []
+    bt = py_trees.trees.BehaviourTree(root)
+    bt.visitors.append(_NameVisitor(visited))
+    bt.tick()
+    assert root.status == Status.SUCCESS
+    assert children[0].thread == threading.current_thread().name  # the first child runs on the tick thread
+    assert len({c.thread for c in children}) == 3
+    assert visited == ["child0", "child1", "child2", "Root"]  # visitors see child order, then the node
+
+
+class _NameVisitor(py_trees.visitors.VisitorBase):
+    def __init__(self, names: list[str]) -> None:
+        super().__init__(full=True)
+        self.names = names
+
+    def run(self, behaviour: py_trees.behaviour.Behaviour) -> None:
+        self.names.append(behaviour.name)
+
+
+def test_concurrent_children_must_not_share_a_key_one_of_them_writes(tmp_path: Path) -> None:
+    shared = """\
+    root:
+      Concurrent:
+        name: Root
+        children:
+          - SetBlackboard: {name: Mark, key: done, value: true}
+          - Sequence:
+              name: Later
+              memory: true
+              children:
+                - StatusQueue: {name: Wait}
+                - CheckBlackboardFlag: {name: Check, key: done}
+    """
+    assert_error_at(write(tmp_path, "s.yaml", shared), 2, "Concurrent 'Root'", "'Mark' and 'Later'", "'done'")
+    independent = shared.replace("CheckBlackboardFlag: {name: Check, key: done}", "StatusQueue: {name: C}")
+    assert tick_to_end(load_tree(write(tmp_path, "i.yaml", independent))) == [Status.SUCCESS]

@@ -86,8 +86,12 @@ subtrees:
       memory: false
       children:
         - CaptureFrame: {name: Capture}
-        - UpdateObjectList: {name: AMOV3D}
-        - GenerateGrasps: {name: GenerateGrasps}
+        # AMOV3D and grasp generation both work on the frame alone: at the same time on two threads
+        - Concurrent:
+            name: PerceiveFrame
+            children:
+              - UpdateObjectList: {name: AMOV3D}
+              - GenerateGrasps: {name: GenerateGrasps}
         - FuseGrasps: {name: FuseGrasps, fuse: "${fuse}"}
 
   # §IV-B3: the target if it is known in O', else the object the VLM says most likely hides it.

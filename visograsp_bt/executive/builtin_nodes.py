@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import typing
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
@@ -159,6 +160,59 @@ class RecoveryNode(py_trees.composites.Composite):
             self.stop(status)
 
 
+_CONCURRENT_POOL = ThreadPoolExecutor(max_workers=4, thread_name_prefix="visograsp-concurrent")
+"""Worker threads of every :class:`ConcurrentNode` (one tree ticks at a time, so a few suffice)."""
+
+
+def _ticked(child: Behaviour) -> list[Behaviour]:
+    """Tick ``child`` to the end of its traversal; the nodes it yielded, in order."""
+    return list(child.tick())
+
+
+class ConcurrentNode(py_trees.composites.Parallel):
+    """Tick all children at the same time, each on its own thread, and wait for them within the tick.
+
+    For computations on the same inputs (AMOV3D and grasp generation on one frame): the loader refuses
+    children that read or write a blackboard key another child writes, so the outcome is that of ticking
+    them one after the other, only sooner (numpy and scipy release the GIL in their heavy loops). The
+    first child runs on the ticking thread; the tree's visitors see the children's nodes in child order.
+
+    SUCCESS when every child succeeded, FAILURE as soon as one failed (running ones are stopped), RUNNING
+    otherwise; a child that succeeded is not ticked again until the node restarts (py_trees' Parallel
+    with a synchronised SuccessOnAll, whose display and tools it shares).
+    """
+
+    def __init__(self, name: str, children: Sequence[Behaviour]) -> None:
+        policy = py_trees.common.ParallelPolicy.SuccessOnAll(synchronise=True)
+        super().__init__(name=name, policy=policy, children=list(children))
+
+    def tick(self) -> typing.Iterator[Behaviour]:
+        """Tick the unfinished children concurrently, then decide as described above."""
+        Status = py_trees.common.Status
+        if self.status != Status.RUNNING:
+            for child in self.children:
+                if child.status != Status.INVALID:
+                    child.stop(Status.INVALID)
+            self.initialise()
+        pending = [c for c in self.children if c.status != Status.SUCCESS]
+        futures = [_CONCURRENT_POOL.submit(_ticked, c) for c in pending[1:]]
+        traversals = [_ticked(pending[0])] if pending else []
+        traversals += [f.result() for f in futures]
+        for nodes in traversals:
+            yield from nodes
+        failed = [c for c in self.children if c.status == Status.FAILURE]
+        if failed:
+            self.current_child = failed[0]
+            self.stop(Status.FAILURE)
+        elif all(c.status == Status.SUCCESS for c in self.children):
+            self.current_child = self.children[-1]
+            self.stop(Status.SUCCESS)
+        else:
+            self.current_child = next(c for c in self.children if c.status == Status.RUNNING)
+            self.status = Status.RUNNING
+        yield self
+
+
 def _sequence(name: str, params: MemoryParams, children: Sequence[Behaviour]) -> Behaviour:
     return py_trees.composites.Sequence(name=name, memory=params.memory, children=list(children))
 
@@ -189,6 +243,10 @@ def _parallel(name: str, params: ParallelParams, children: Sequence[Behaviour]) 
             children=[by_name[n] for n in params.selected], synchronise=params.synchronise
         )
     return py_trees.composites.Parallel(name=name, policy=policy, children=list(children))
+
+
+def _concurrent(name: str, params: NoParams, children: Sequence[Behaviour]) -> Behaviour:
+    return ConcurrentNode(name=name, children=list(children))
 
 
 def _inverter(name: str, params: NoParams, child: Behaviour) -> Behaviour:
@@ -222,6 +280,7 @@ BUILTIN_COMPOSITES: tuple[BuiltinEntry, ...] = (
     ("Selector", _selector, MemoryParams, "Tick children in order until one does not fail (fallback)."),
     ("Parallel", _parallel, ParallelParams, "Tick every child every tick; policy decides success."),
     ("RecoveryNode", _recovery, RecoveryParams, "Tick main; on its failure tick recovery, then retry main."),
+    ("Concurrent", _concurrent, NoParams, "Tick every child at once on threads; SUCCESS when all succeeded."),
 )
 """(name, build(name, params, children), Params, description) of the built-in composites."""
 
@@ -234,6 +293,9 @@ BUILTIN_DECORATORS: tuple[BuiltinEntry, ...] = (
     ("Guard", _guard, GuardParams, "Run the child only while blackboard key == value (checked every tick)."),
 )
 """(name, build(name, params, child), Params, description) of the built-in decorators."""
+
+CONCURRENT_TYPE = "Concurrent"
+"""The composite whose children must not share written blackboard keys (the loader checks it)."""
 
 GUARD_TYPE = "Guard"
 """The decorator whose ``key`` parameter is a blackboard read (the loader checks it like a port)."""

@@ -22,7 +22,7 @@ from py_trees.behaviour import Behaviour
 
 from behaviours.base import ErrorCode, Leaf
 from visograsp_bt.errors import UserInputError
-from visograsp_bt.executive.builtin_nodes import GUARD_TYPE
+from visograsp_bt.executive.builtin_nodes import CONCURRENT_TYPE, GUARD_TYPE
 from visograsp_bt.executive.param_types import coerce, parse_override, type_label
 from visograsp_bt.executive.registry import NodeKind, NodeType, Registry, default_registry
 from visograsp_bt.executive.tree_file import NodeDef, TreeFile, Value, Where, parse_tree_file
@@ -285,8 +285,14 @@ class _Builder:
                     self.reads.append(_Read(params.key, label, "key", node.where))
                 return node_type.build(name, params, self.build(node.child, path))
             assert node.children is not None
-            children = [self.build(c, path) for c in node.children]
+            children, uses = [], []
+            for child_def in node.children:
+                leaves, reads = len(self.leaves), len(self.reads)
+                children.append(self.build(child_def, path))
+                uses.append(_KeyUse.of(self.leaves[leaves:], self.reads[reads:]))
             _check_unique_names(children, node)
+            if node.type == CONCURRENT_TYPE:
+                _check_independent(children, uses)
             return node_type.build(name, params, children)
         except (ValueError, TypeError, KeyError) as exc:
             raise node.where.error(f"{label}: {exc}") from exc
@@ -337,6 +343,36 @@ class _Builder:
             )
         )
         return leaf
+
+
+@dataclass(frozen=True)
+class _KeyUse:
+    """The blackboard keys a subtree's leaves (and Guards) read and write, less the error ports (every
+    leaf reports through them; when several concurrent children fail, they hold one of the errors).
+    """
+
+    reads: frozenset[str]
+    writes: frozenset[str]
+
+    @staticmethod
+    def of(leaves: Sequence[LeafInfo], reads: Sequence[_Read]) -> _KeyUse:
+        return _KeyUse(
+            frozenset(r.key for r in reads),
+            frozenset(k for leaf in leaves for p, k in leaf.writes.items() if p not in ERROR_DEFAULTS),
+        )
+
+
+def _check_independent(children: list[Behaviour], uses: list[_KeyUse]) -> None:
+    """Children of a Concurrent node must not read or write a key that another of them writes."""
+    for i, (child, use) in enumerate(zip(children, uses, strict=True)):
+        for other, other_use in list(zip(children, uses, strict=True))[i + 1 :]:
+            shared = sorted((use.reads | use.writes) & other_use.writes | use.writes & other_use.reads)
+            if shared:
+                raise ValueError(
+                    f"children '{child.name}' and '{other.name}' share blackboard key(s) "
+                    f"{', '.join(repr(k) for k in shared)} that one of them writes; the children of "
+                    "a Concurrent node run at the same time and must be independent"
+                )
 
 
 def _check_unique_names(children: list[Behaviour], parent: NodeDef) -> None:
