@@ -7,18 +7,16 @@ summary line on stdout with:
 
 - ``frame_tick_p50_ms`` / ``frame_tick_p99_ms``: percentiles over all scenes of the wall time of the ticks
   that captured and processed a frame (render, AMOV3D, grasp generation, fusion, decisions);
-  ``frame_tick_cpu_p50_ms`` / ``frame_tick_cpu_p99_ms``: the same ticks' CPU time in the tree's process
-  (grasp generation runs in a child process unless ``--grasps-inline``: its CPU is not counted here);
+  ``frame_tick_cpu_p50_ms`` / ``frame_tick_cpu_p99_ms``: the same ticks' process CPU time;
 - ``render_ms``: the median bare render (``SimCamera.capture``) of each scene at the same resolution, in
   the same process, so the figures can be read with and without the simulated camera's cost;
 - ``rtf_paper`` / ``rtf_20``: real-time factor (sim seconds per wall second of the whole loop: tree,
   observers and physics), the minimum over the paper scenes and over the 20-object scenes
   (``random-pile:SEED:20``, ``random-packed:SEED:20``); ``rtf_cpu_paper`` / ``rtf_cpu_20``: the same with
-  the tree process's CPU time instead of wall time, what a machine with a core to itself would reach
-  (the wall figures depend on the machine's other load);
+  the process's CPU time instead of wall time, what a machine with a core to itself would reach (the
+  wall figures depend on the machine's other load);
 - ``parts_cpu_ms``: median process CPU time of each part of a frame tick (render, AMOV3D, grasp
-  generation, RT-UMGF fusion; all in this process) on ``PART_VIEWS`` views of ``PART_SCENE`` around its
-  initial view. CPU
+  generation, RT-UMGF fusion) on ``PART_VIEWS`` views of ``PART_SCENE`` around its initial view. CPU
   time hardly depends on what else the machine runs, so these compare across runs on a shared machine
   where the wall-time figures do not.
 
@@ -142,7 +140,7 @@ def parts_cpu_ms(scene_name: str = PART_SCENE) -> dict[str, float]:
     scene, hidden = resolve_scene(scene_name)
     trial = SimTrial.create(scene, seed=0, hidden_target=hidden)
     try:
-        services = build_services(trial, TrialOptions(grasp_process=False))
+        services = build_services(trial, TrialOptions())
         world = trial.world
         T0 = trial.T_world_camera_initial
         center = T0[:3, 3] + 0.5 * T0[:3, 2]
@@ -175,15 +173,11 @@ def parts_cpu_ms(scene_name: str = PART_SCENE) -> dict[str, float]:
         trial.world.close()
 
 
-def run_scene(
-    scene_name: str, sim_time_s: float, *, grasp_process: bool = True
-) -> tuple[dict[str, object], _LoopTimer]:
+def run_scene(scene_name: str, sim_time_s: float) -> tuple[dict[str, object], _LoopTimer]:
     """One trial of viso_grasp on ``scene_name`` for ``sim_time_s``; its figures and the raw timer."""
     scene, hidden = resolve_scene(scene_name)
     timer = _LoopTimer()
-    options = TrialOptions(
-        max_sim_time_s=sim_time_s, progress=False, record=False, grasp_process=grasp_process
-    )
+    options = TrialOptions(max_sim_time_s=sim_time_s, progress=False, record=False)
     with _tick_cpu_time():
         result = run_trial(scene, options, None, hidden_target=hidden, observers=[timer])
     row: dict[str, object] = {
@@ -203,12 +197,12 @@ def run_scene(
     return row, timer
 
 
-def growth(counts: list[int], seed: int, sim_time_s: float, *, grasp_process: bool) -> dict[str, object]:
+def growth(counts: list[int], seed: int, sim_time_s: float) -> dict[str, object]:
     """Frame ticks and real-time factor of random piles and packs of each object count."""
     rows = []
     for n in counts:
         for kind in ("random-pile", "random-packed"):
-            row, _ = run_scene(f"{kind}:{seed}:{n}", sim_time_s, grasp_process=grasp_process)
+            row, _ = run_scene(f"{kind}:{seed}:{n}", sim_time_s)
             print(json.dumps(row), file=sys.stderr, flush=True)
             rows.append({k: row[k] for k in GROWTH_KEYS})
     return {"growth": rows, "sim_time_s": sim_time_s}
@@ -226,13 +220,13 @@ GROWTH_KEYS = (
 )
 
 
-def summary(names: list[str], sim_time_s: float, *, grasp_process: bool) -> dict[str, object]:
+def summary(names: list[str], sim_time_s: float) -> dict[str, object]:
     """Run the scenes (a JSON line each on stderr); the summary figures over all of them."""
     rows: list[dict[str, object]] = []
     wall: list[float] = []
     cpu: list[float] = []
     for name in names:
-        row, timer = run_scene(name, sim_time_s, grasp_process=grasp_process)
+        row, timer = run_scene(name, sim_time_s)
         print(json.dumps(row), file=sys.stderr, flush=True)
         rows.append(row)
         wall += timer.frame_wall_ms
@@ -255,7 +249,6 @@ def summary(names: list[str], sim_time_s: float, *, grasp_process: bool) -> dict
         "parts_cpu_ms": parts_cpu_ms(),
         "scenes": names,
         "sim_time_s": sim_time_s,
-        "grasp_process": grasp_process,
     }
 
 
@@ -271,17 +264,13 @@ def main() -> None:
         help="object counts of --growth (5,10,20,30,40)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the --growth scenes (default 0)")
-    parser.add_argument(
-        "--grasps-inline", action="store_true", help="grasp generation in the tree's process (as run's)"
-    )
     args = parser.parse_args()
-    grasp_process = not args.grasps_inline
     if args.growth:
         counts = [int(n) for n in args.counts.split(",") if n]
-        print(json.dumps(growth(counts, args.seed, args.sim_time, grasp_process=grasp_process)), flush=True)
+        print(json.dumps(growth(counts, args.seed, args.sim_time)), flush=True)
     else:
         names = [n for n in args.scenes.split(",") if n]
-        print(json.dumps(summary(names, args.sim_time, grasp_process=grasp_process)), flush=True)
+        print(json.dumps(summary(names, args.sim_time)), flush=True)
 
 
 if __name__ == "__main__":

@@ -223,11 +223,8 @@ def base_options(settings: BenchSettings) -> TrialOptions:
         perception_profile=settings.perception_profile,
         max_sim_time=settings.max_sim_time_s,
     )
-    # Grasps inline: the bench's workers already keep every core busy, a second process per trial
-    # would only add its start-up.
-    first_tree = Path(settings.trees[0])
     options = trial_options(
-        args, tree=first_tree, seed=0, progress=False, record=settings.record, grasp_process=False
+        args, tree=Path(settings.trees[0]), seed=0, progress=False, record=settings.record
     )
     for tree in settings.trees:
         load_tree(Path(tree), overrides=options.overrides, provided_keys=PROVIDED_KEYS)

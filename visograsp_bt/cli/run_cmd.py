@@ -102,11 +102,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     parser.add_argument("--no-record", action="store_true", help="skip the MCAP recording")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
     parser.add_argument(
-        "--grasps-inline", action="store_true",
-        help="generate grasps in the tree's process (default: a process of its own, so that AMOV3D "
-        "runs meanwhile on a second core; the same grasps); for profilers and single-core machines",
-    )
-    parser.add_argument(
         "--rearrange", type=seed_arg, metavar="SEED",
         help="re-arrange the scene with this seed first, as bench trials k > 0 are (default: as written)",
     )
@@ -144,16 +139,15 @@ def perception_config(path: Path | None) -> PerceptionConfig:
 
 
 def trial_options(
-    args: argparse.Namespace, *, tree: Path, seed: int, progress: bool, record: bool, grasp_process: bool
+    args: argparse.Namespace, *, tree: Path, seed: int, progress: bool, record: bool
 ) -> TrialOptions:
-    """TrialOptions from the shared command-line arguments (``grasp_process``: see TrialOptions)."""
+    """TrialOptions from the shared command-line arguments."""
     return TrialOptions(
         tree=tree,
         seed=seed,
         overrides=parse_set_args(args.overrides),
         perception=perception_config(args.perception),
         grasp_checkpoint=grasp_checkpoint_of(args),
-        grasp_process=grasp_process,
         depth_noise=args.depth_noise,
         perception_profile=args.perception_profile or DEFAULT_PROFILE,
         rearrange_seed=getattr(args, "rearrange", None),
@@ -239,12 +233,7 @@ def _run(args: argparse.Namespace, stop: SignalState) -> int:
         if args.out is not None:
             check_run_folder("--out", args.out, overwrite=args.overwrite)
         options = trial_options(
-            args,
-            tree=args.tree,
-            seed=args.seed,
-            progress=not args.quiet,
-            record=not args.no_record,
-            grasp_process=not args.grasps_inline,
+            args, tree=args.tree, seed=args.seed, progress=not args.quiet, record=not args.no_record
         )
         options = dataclasses.replace(
             options, clock=args.clock or "sim", dry_run=args.dry_run, clock_rate=real_time_factor(args)

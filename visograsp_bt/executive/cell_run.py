@@ -30,9 +30,10 @@ from visograsp_bt.executive.recorder import McapRecorder
 from visograsp_bt.executive.result import RunResult
 from visograsp_bt.executive.run_keys import PROVIDED_KEYS
 from visograsp_bt.executive.runner import EndReason, run_tree
-from visograsp_bt.executive.sim_trial_run import TrialOptions, build_grasp_generator, close_grasp_generator
+from visograsp_bt.executive.sim_trial_run import TrialOptions
 from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
+from visograsp_bt.grasping.geometric_generator import GeometricGraspGenerator
 from visograsp_bt.perception.config import build_amov3d
 
 START_VIEW_TIMEOUT_S = 60.0
@@ -97,13 +98,18 @@ def run_on_cell(
     trial = options.trial
     tree = load_tree(trial.tree, overrides=trial.overrides, provided_keys=PROVIDED_KEYS)
     amov3d = build_amov3d(trial.perception, segmentation_source=None)  # simulated backends are refused
+    generator: GraspGenerator
+    if trial.grasp_checkpoint:
+        from visograsp_bt.grasping.learned_generator import LearnedGraspGenerator
+
+        generator = LearnedGraspGenerator(trial.grasp_checkpoint)
+    else:
+        generator = GeometricGraspGenerator()
     if any(getattr(node, "PRIVILEGED", ()) for node in tree.root.iterate()):
         raise UserInputError(f"{trial.tree}: the tree needs simulation ground truth, which a robot lacks")
     cell = loaded.cell
     world = connect(loaded, dry_run=options.dry_run)
-    generator: GraspGenerator | None = None
     try:
-        generator = build_grasp_generator(trial)
         clock = WallClock()
         move_to_start_view(world, np.radians(np.asarray(cell.joints.start_view_deg, dtype=float)), clock)
         observers: list[Observer] = []
@@ -134,8 +140,6 @@ def run_on_cell(
         )
     finally:
         world.close()
-        if generator is not None:
-            close_grasp_generator(generator)
     board = outcome.blackboard
     held = bool(board.get("target_held", False))
     attempt = board.get("grasp_attempt") or {}

@@ -41,12 +41,11 @@ from visograsp_bt.executive.progress import ProgressPrinter
 from visograsp_bt.executive.recorder import LiveOptions
 from visograsp_bt.executive.result import RunResult
 from visograsp_bt.executive.run_keys import PROVIDED_KEYS
-from visograsp_bt.executive.runner import BLAS_THREADS, EndReason, run_tree
+from visograsp_bt.executive.runner import EndReason, run_tree
 from visograsp_bt.executive.sim_recording import execution_thresholds, trial_recorders
 from visograsp_bt.executive.trial_referee import RefereedWorld, TrialReferee
 from visograsp_bt.grasping.fusion import GraspBuffer
 from visograsp_bt.grasping.generator import GraspGenerator
-from visograsp_bt.grasping.generator_process import GeneratorProcess
 from visograsp_bt.grasping.geometric_generator import GeometricGraspGenerator
 from visograsp_bt.perception.config import PerceptionConfig, build_amov3d
 from visograsp_bt.perception.profiles import DEFAULT_PROFILE, apply_profile, perception_profile
@@ -70,9 +69,6 @@ class TrialOptions:
         overrides: ``--set`` parameter overrides of the tree.
         perception: AMOV3D backends.
         grasp_checkpoint: a learned grasp generator's checkpoint (local path); the geometric one when None.
-        grasp_process: run the grasp generator in a process of its own
-            (:class:`~visograsp_bt.grasping.generator_process.GeneratorProcess`), so that the tree's
-            ``Concurrent`` AMOV3D runs meanwhile on another core; False: in this process.
         depth_noise: switch the simulated depth noise on (VGN's model).
         perception_profile: ``ideal`` or ``realistic`` (:mod:`visograsp_bt.perception.profiles`).
         rearrange_seed: re-arrange the scene with this seed before the trial
@@ -94,7 +90,6 @@ class TrialOptions:
     overrides: Mapping[str, str] = field(default_factory=dict)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     grasp_checkpoint: str | None = None
-    grasp_process: bool = True
     depth_noise: bool = False
     perception_profile: str = DEFAULT_PROFILE
     rearrange_seed: int | None = None
@@ -260,31 +255,8 @@ def camera_config(options: TrialOptions) -> SimCameraConfig:
     return SimCameraConfig(depth_noise=options.depth_noise)
 
 
-def build_grasp_generator(options: TrialOptions) -> GraspGenerator:
-    """The grasp generator the options ask for: learned (``grasp_checkpoint``) or geometric, in a process
-    of its own when ``grasp_process`` (end it with :func:`close_grasp_generator`).
-    """
-    generator: GraspGenerator
-    if options.grasp_checkpoint:
-        from visograsp_bt.grasping.learned_generator import LearnedGraspGenerator
-
-        generator = LearnedGraspGenerator(options.grasp_checkpoint)
-    else:
-        generator = GeometricGraspGenerator()
-    if options.grasp_process:
-        generator = GeneratorProcess(generator, blas_threads=BLAS_THREADS)
-    return generator
-
-
-def close_grasp_generator(generator: GraspGenerator) -> None:
-    """End the process :func:`build_grasp_generator` started, if any."""
-    if isinstance(generator, GeneratorProcess):
-        generator.close()
-
-
 def build_services(trial: SimTrial, options: TrialOptions, camera: Any = None) -> dict[str, Any]:
-    """Build the services the leaves receive in ``setup`` (perception, grasp generation and fusion);
-    :func:`close_services` ends them.
+    """Build the services the leaves receive in ``setup`` (perception, grasp generation and fusion).
 
     Args:
         trial: the trial.
@@ -297,19 +269,19 @@ def build_services(trial: SimTrial, options: TrialOptions, camera: Any = None) -
     perception = apply_profile(options.perception, profile, options.seed)
     source = (camera or trial.world.camera).last_segmentation
     amov3d = build_amov3d(perception, segmentation_source=source)
-    generator = build_grasp_generator(options)
+    generator: GraspGenerator
+    if options.grasp_checkpoint:
+        from visograsp_bt.grasping.learned_generator import LearnedGraspGenerator
+
+        generator = LearnedGraspGenerator(options.grasp_checkpoint)
+    else:
+        generator = GeometricGraspGenerator()
     return {
         "amov3d": amov3d,
         "grasp_generator": generator,
         "grasp_buffer": GraspBuffer(generator.num_bins),
         "vlm_blocking": options.perception.vlm != "http",
     }
-
-
-def close_services(services: Mapping[str, Any]) -> None:
-    """End what :func:`build_services` started (the grasp generator's process)."""
-    if "grasp_generator" in services:
-        close_grasp_generator(services["grasp_generator"])
 
 
 def trial_clock(trial: SimTrial, options: TrialOptions) -> tuple[Clock, RealtimeSimWorld | None, Any]:
@@ -359,7 +331,6 @@ def run_trial(
     trial = SimTrial.create(scene, seed=options.seed, world_config=world_config, hidden_target=hidden_target)
     scene = trial.scene
     clock, realtime, referee = trial_clock(trial, options)
-    services: dict[str, Any] = {}
     try:
         world = RefereedWorld(realtime or trial.world, trial.referee)
         supervisor = TrialReferee(world, referee)
@@ -428,7 +399,6 @@ def run_trial(
                 {"t_s": outcome.sim_time_s, "kind": "exception", "traceback": outcome.traceback}
             )
     finally:
-        close_services(services)
         if realtime is not None:
             realtime.close()
         else:
