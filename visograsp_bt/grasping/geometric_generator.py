@@ -255,10 +255,13 @@ def profile_circles(
 
 
 def _pairs(
-    tree: cKDTree, centers: NDArray[np.float64], radius: float
+    tree: cKDTree, centers: NDArray[np.float64] | cKDTree, radius: float
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """(query index, point index) of every point of ``tree`` within ``radius`` of each centre."""
-    found = cKDTree(centers).sparse_distance_matrix(tree, radius, output_type="ndarray")
+    """(query index, point index) of every point of ``tree`` within ``radius`` of each centre (``centers``
+    may be a tree already: ``tree`` itself for the pairs of a cloud with itself).
+    """
+    queries = centers if isinstance(centers, cKDTree) else cKDTree(centers)
+    found = queries.sparse_distance_matrix(tree, radius, output_type="ndarray")
     return found["i"].astype(np.int64), found["j"].astype(np.int64)
 
 
@@ -405,7 +408,8 @@ class GeometricGraspGenerator:
         fill a half disc (see :data:`STRAIGHT_RIM_OFFSET`).
         """
         p = self.params
-        qi, pj = _pairs(cKDTree(face_points), queries, p.rim_radius_m)
+        faces = cKDTree(face_points)
+        qi, pj = _pairs(faces, faces if queries is face_points else queries, p.rim_radius_m)
         level = np.abs(face_points[pj, 2] - queries[qi, 2]) < p.rim_level_m
         qi, pj = qi[level], pj[level]
         count = np.bincount(qi, minlength=len(queries)).astype(np.float64)

@@ -109,22 +109,22 @@ def surface_cloud(frame: RGBDFrame, *, params: CloudParams = CloudParams()) -> S
         & (np.abs(world[..., 0]) < params.workspace_half_extent_m)
         & (np.abs(world[..., 1]) < params.workspace_half_extent_m)
     )
-    keep[0, :] = keep[-1, :] = keep[:, 0] = keep[:, -1] = False
-    i, j = np.nonzero(keep)
-    dx = pts[i, j + 1] - pts[i, j - 1]
-    dy = pts[i + 1, j] - pts[i - 1, j]
-    zc = z[i, j]
-    jump = 2.0 * params.max_jump_ratio * zc
+    # Central differences on the whole grid's interior (slices, no gathers); (a, b) indexes the interior.
+    dx_grid = pts[1:-1, 2:] - pts[1:-1, :-2]
+    dy_grid = pts[2:, 1:-1] - pts[:-2, 1:-1]
+    jump = 2.0 * params.max_jump_ratio * z[1:-1, 1:-1]
     ok = (
-        (z[i, j + 1] > 0)
-        & (z[i, j - 1] > 0)
-        & (z[i + 1, j] > 0)
-        & (z[i - 1, j] > 0)
-        & (np.abs(dx[:, 2]) < jump)
-        & (np.abs(dy[:, 2]) < jump)
+        keep[1:-1, 1:-1]
+        & (z[1:-1, 2:] > 0)
+        & (z[1:-1, :-2] > 0)
+        & (z[2:, 1:-1] > 0)
+        & (z[:-2, 1:-1] > 0)
+        & (np.abs(dx_grid[..., 2]) < jump)
+        & (np.abs(dy_grid[..., 2]) < jump)
     )
-    i, j, dx, dy = i[ok], j[ok], dx[ok], dy[ok]
-    n = np.cross(dx, dy)
+    a, b = np.nonzero(ok)
+    i, j = a + 1, b + 1
+    n = np.cross(dx_grid[a, b], dy_grid[a, b])
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
     p_cam = pts[i, j]
     n *= np.where(np.einsum("ij,ij->i", n, p_cam) > 0, -1.0, 1.0).astype(np.float32)[:, None]
