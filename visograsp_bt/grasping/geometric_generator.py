@@ -43,6 +43,9 @@ from visograsp_bt.grasping.pointcloud import CloudParams, SurfaceCloud, in_roi, 
 
 WORLD_UP = np.array([0.0, 0.0, 1.0])
 
+SLAB_PREFILTER_MARGIN_M = 1e-9
+"""Margin of the opposite search's cheap lateral prefilter over its rounding error (m)."""
+
 STRAIGHT_RIM_OFFSET = 4.0 / (3.0 * np.pi)
 """Distance of a half disc's centroid from its straight edge, in units of the disc's radius (0.42); a
 quarter disc's (a right-angled corner) lies at 0.60."""
@@ -440,11 +443,20 @@ class GeometricGraspGenerator:
         half = 0.5 * (g.stroke_m + p.band_bin_m * p.band_gap_bins)
         mid = contacts.points + half * d + 0.5 * p.band_height_m * up
         qi, pj = _pairs(tree, mid, float(np.hypot(half + p.band_half_width_m, 0.5 * p.band_height_m)))
+        # Every test below needs the point within the band's half width (or the ray's radius) of the
+        # vertical plane through the contact along d: about 1 in 8 of the sphere's points. They are found
+        # from per-point and per-contact dot products first (e is horizontal; the rounding differs from
+        # the offset's by ~1e-16 m, far inside the margin), the offset itself then on those only.
+        half_slab = max(p.band_half_width_m, p.ray_radius_m)
+        ex, ey = e[:, 0], e[:, 1]
+        along_e = contacts.points[:, 0] * ex + contacts.points[:, 1] * ey
+        sx, sy = search.points[:, 0], search.points[:, 1]
+        rough = sx[pj] * ex[qi] + sy[pj] * ey[qi] - along_e[qi]
+        near = np.flatnonzero(np.abs(rough) < half_slab + SLAB_PREFILTER_MARGIN_M)
+        qi, pj = qi[near], pj[near]
         rel = search.points[pj] - contacts.points[qi]
         lat = np.einsum("ij,ij->i", rel, e[qi])
-        # Every test below needs the point within the band's half width (or the ray's radius) of the
-        # vertical plane through the contact along d: about 1 in 8 of the sphere's points.
-        slab = np.flatnonzero(np.abs(lat) < max(p.band_half_width_m, p.ray_radius_m))
+        slab = np.flatnonzero(np.abs(lat) < half_slab)
         qi, pj, rel, lat = qi[slab], pj[slab], rel[slab], lat[slab]
         t = np.einsum("ij,ij->i", rel, d[qi])
         vert = np.einsum("ij,ij->i", rel, up[qi])
