@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import textwrap
 import threading
+import time
 from pathlib import Path
 
 import py_trees
@@ -485,3 +486,27 @@ def test_concurrent_children_must_not_share_a_key_one_of_them_writes(tmp_path: P
     assert_error_at(write(tmp_path, "s.yaml", shared), 2, "Concurrent 'Root'", "'Mark' and 'Later'", "'done'")
     independent = shared.replace("CheckBlackboardFlag: {name: Check, key: done}", "StatusQueue: {name: C}")
     assert tick_to_end(load_tree(write(tmp_path, "i.yaml", independent))) == [Status.SUCCESS]
+
+
+class _Raises(py_trees.behaviour.Behaviour):
+    def update(self) -> Status:
+        raise RuntimeError("backend down")
+
+
+class _Slow(py_trees.behaviour.Behaviour):
+    def __init__(self, name: str) -> None:
+        super().__init__(name=name)
+        self.finished = False
+
+    def update(self) -> Status:
+        time.sleep(0.3)
+        self.finished = True
+        return Status.SUCCESS
+
+
+def test_an_exception_in_a_concurrent_child_propagates_after_the_others_have_finished() -> None:
+    slow = _Slow("Slow")
+    bt = py_trees.trees.BehaviourTree(ConcurrentNode(name="Root", children=[_Raises("Raises"), slow]))
+    with pytest.raises(RuntimeError, match="backend down"):
+        bt.tick()
+    assert slow.finished  # nothing of the tick still runs when the runner handles the error

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import typing
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
@@ -196,7 +196,10 @@ class ConcurrentNode(py_trees.composites.Parallel):
             self.initialise()
         pending = [c for c in self.children if c.status != Status.SUCCESS]
         futures = [_CONCURRENT_POOL.submit(_ticked, c) for c in pending[1:]]
-        traversals = [_ticked(pending[0])] if pending else []
+        try:
+            traversals = [_ticked(pending[0])] if pending else []
+        finally:  # even when the first child raised: no child may still run once the tick has ended
+            wait(futures)
         traversals += [f.result() for f in futures]
         for nodes in traversals:
             yield from nodes
