@@ -292,6 +292,8 @@ def _tick_info(
             if item.activity_type in WRITE_ACTIVITIES:
                 written[item.key.lstrip("/")] = item.current_value
         stream.clear()
+    # In key order: children of a Concurrent node write from two threads in an order that varies.
+    written = dict(sorted(written.items()))
     blackboard = MappingProxyType({k.lstrip("/"): v for k, v in Blackboard.storage.items()})
     return TickInfo(tick, now_s, wall_ms, bt.root.status, tip, nodes, statuses, changes, written, blackboard)
 
