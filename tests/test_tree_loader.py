@@ -460,6 +460,17 @@ def test_concurrent_ticks_its_children_at_the_same_time_on_different_threads() -
     assert visited == ["child0", "child1", "child2", "Root"]  # visitors see child order, then the node
 
 
+def test_concurrent_nodes_inside_a_concurrent_node_all_run_at_once() -> None:
+    barrier = threading.Barrier(10, timeout=10.0)
+    inner = [
+        ConcurrentNode(name=f"inner{k}", children=[_MeetsTheOther(f"c{k}{i}", barrier) for i in range(2)])
+        for k in range(5)
+    ]
+    root = ConcurrentNode(name="Root", children=inner)
+    py_trees.trees.BehaviourTree(root).tick()  # a broken barrier (threads held up) raises here
+    assert root.status == Status.SUCCESS
+
+
 class _NameVisitor(py_trees.visitors.VisitorBase):
     def __init__(self, names: list[str]) -> None:
         super().__init__(full=True)

@@ -160,10 +160,6 @@ class RecoveryNode(py_trees.composites.Composite):
             self.stop(status)
 
 
-_CONCURRENT_POOL = ThreadPoolExecutor(max_workers=4, thread_name_prefix="visograsp-concurrent")
-"""Worker threads of every :class:`ConcurrentNode` (one tree ticks at a time, so a few suffice)."""
-
-
 def _ticked(child: Behaviour) -> list[Behaviour]:
     """Tick ``child`` to the end of its traversal; the nodes it yielded, in order."""
     return list(child.tick())
@@ -185,6 +181,11 @@ class ConcurrentNode(py_trees.composites.Parallel):
     def __init__(self, name: str, children: Sequence[Behaviour]) -> None:
         policy = py_trees.common.ParallelPolicy.SuccessOnAll(synchronise=True)
         super().__init__(name=name, policy=policy, children=list(children))
+        # A worker per child but the first, of this node alone: a Concurrent node inside another one
+        # never waits for a thread that its parent's children hold (threads start on first use).
+        self._pool = ThreadPoolExecutor(
+            max_workers=max(1, len(self.children) - 1), thread_name_prefix=f"visograsp-{name}"
+        )
 
     def tick(self) -> typing.Iterator[Behaviour]:
         """Tick the unfinished children concurrently, then decide as described above."""
@@ -195,7 +196,7 @@ class ConcurrentNode(py_trees.composites.Parallel):
                     child.stop(Status.INVALID)
             self.initialise()
         pending = [c for c in self.children if c.status != Status.SUCCESS]
-        futures = [_CONCURRENT_POOL.submit(_ticked, c) for c in pending[1:]]
+        futures = [self._pool.submit(_ticked, c) for c in pending[1:]]
         try:
             traversals = [_ticked(pending[0])] if pending else []
         finally:  # even when the first child raised: no child may still run once the tick has ended

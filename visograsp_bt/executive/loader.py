@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import itertools
 import re
 import typing
 from collections.abc import Iterable, Mapping, Sequence
@@ -364,15 +365,14 @@ class _KeyUse:
 
 def _check_independent(children: list[Behaviour], uses: list[_KeyUse]) -> None:
     """Children of a Concurrent node must not read or write a key that another of them writes."""
-    for i, (child, use) in enumerate(zip(children, uses, strict=True)):
-        for other, other_use in list(zip(children, uses, strict=True))[i + 1 :]:
-            shared = sorted((use.reads | use.writes) & other_use.writes | use.writes & other_use.reads)
-            if shared:
-                raise ValueError(
-                    f"children '{child.name}' and '{other.name}' share blackboard key(s) "
-                    f"{', '.join(repr(k) for k in shared)} that one of them writes; the children of "
-                    "a Concurrent node run at the same time and must be independent"
-                )
+    for (child, use), (other, other_use) in itertools.combinations(zip(children, uses, strict=True), 2):
+        shared = sorted((use.reads | use.writes) & other_use.writes | use.writes & other_use.reads)
+        if shared:
+            raise ValueError(
+                f"children '{child.name}' and '{other.name}' share blackboard key(s) "
+                f"{', '.join(repr(k) for k in shared)} that one of them writes; the children of "
+                "a Concurrent node run at the same time and must be independent"
+            )
 
 
 def _check_unique_names(children: list[Behaviour], parent: NodeDef) -> None:

@@ -368,7 +368,7 @@ class GeometricGraspGenerator:
         empty = tops.take(np.zeros(0, dtype=np.int64))
         if len(tops) < 3:
             return empty
-        out, straight = self._rim_offsets(tops.points, tops.points)
+        out, straight = self._rim_offsets(tops.points)
         idx = np.flatnonzero(straight & in_roi(tops.points, roi, p.roi_margin_m))
         if len(idx) == 0:
             return empty
@@ -405,14 +405,16 @@ class GeometricGraspGenerator:
         return SurfaceCloud(points, outward[idx], rims.consistency[idx], view_cos, rims.camera_world)
 
     def _rim_offsets(
-        self, face_points: NDArray[np.float64], queries: NDArray[np.float64]
+        self, face_points: NDArray[np.float64], queries: NDArray[np.float64] | None = None
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-        """Horizontal offsets of each query from the centroid of its face neighbours, and whether they
-        fill a half disc (see :data:`STRAIGHT_RIM_OFFSET`).
+        """Horizontal offsets of each query (every face point when None) from the centroid of its face
+        neighbours, and whether they fill a half disc (see :data:`STRAIGHT_RIM_OFFSET`).
         """
         p = self.params
         faces = cKDTree(face_points)
-        qi, pj = _pairs(faces, faces if queries is face_points else queries, p.rim_radius_m)
+        qi, pj = _pairs(faces, faces if queries is None else queries, p.rim_radius_m)
+        if queries is None:
+            queries = face_points
         level = np.abs(face_points[pj, 2] - queries[qi, 2]) < p.rim_level_m
         qi, pj = qi[level], pj[level]
         count = np.bincount(qi, minlength=len(queries)).astype(np.float64)
